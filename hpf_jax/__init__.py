@@ -1,0 +1,25 @@
+"""hpf_jax: robot path planning with harmonic potential fields, in JAX.
+
+Implements Saudi, Sulaiman and Tanalol, "Path planning in structured environment using
+harmonic potential fields via block iterative method": point Gauss-Seidel, SOR and the two-
+and four-point block SOR methods, as jitted sweeps that solve one map or a batch under vmap.
+"""
+
+from .formulations import FORMULATIONS, get_formulation
+from .solution import Solution, SolveError
+from .solve import solve
+from .solvers import DEFAULT_OMEGA, METHODS, SolverSettings
+from .status import Status
+
+__all__ = [
+    "solve",
+    "Solution",
+    "SolveError",
+    "Status",
+    "SolverSettings",
+    "METHODS",
+    "DEFAULT_OMEGA",
+    "FORMULATIONS",
+    "get_formulation",
+]
+__version__ = "0.1.0"

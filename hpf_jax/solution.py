@@ -1,0 +1,124 @@
+"""The result of a solve: the field plus everything needed to judge it."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import jax
+import numpy as np
+
+from .formulations import Formulation, get_formulation
+from .status import Status
+
+
+@dataclasses.dataclass(frozen=True)
+class Solution:
+    """A solved harmonic potential field, for one map or (leading axis B) a batch.
+
+    Arrays (pytree children; under a batch every one gains a leading B axis):
+
+    - ``potential``: (H, W) float64 field in the formulation's variable (``formulation``).
+    - ``occupied``: (H, W) bool, the fixed walls (input plus the outer border).
+    - ``reachable``: (H, W) bool, cells 4-connected to the goal.
+    - ``goal``: (2,) int32 (row, col).
+    - ``iterations``: sweeps done. ``change``: the last sweep's max-norm change.
+    - ``best_change`` / ``best_iteration``: the smallest change and the sweep that first
+      reached it (Table I reports the latter as well).
+    - ``status``: an ``hpf_jax.Status`` code. ``omega``: the relaxation factor used.
+    - ``stuck_cells``: reachable free cells (goal excluded) with no strictly better
+      4-neighbour; 0 means gradient descent reaches the goal from every reachable start.
+    - ``history``: the change of each of the first ``len(history)`` sweeps (NaN after the end).
+    - ``omega_iterations``: power-iteration steps spent estimating omega (0 unless "auto").
+
+    Static: ``method``, ``formulation`` (name), ``tol``, ``max_iters``, ``patience``.
+    """
+
+    potential: Any
+    occupied: Any
+    reachable: Any
+    goal: Any
+    iterations: Any
+    change: Any
+    best_change: Any
+    best_iteration: Any
+    status: Any
+    stuck_cells: Any
+    omega: Any
+    history: Any
+    omega_iterations: Any
+    method: str = dataclasses.field(metadata=dict(static=True), default="4-blsor")
+    formulation: str = dataclasses.field(metadata=dict(static=True), default="paper")
+    tol: float = dataclasses.field(metadata=dict(static=True), default=1e-16)
+    max_iters: int = dataclasses.field(metadata=dict(static=True), default=0)
+    patience: int = dataclasses.field(metadata=dict(static=True), default=0)
+
+    @property
+    def form(self) -> Formulation:
+        return get_formulation(self.formulation)
+
+    @property
+    def batched(self) -> bool:
+        return np.ndim(self.potential) == 3
+
+    def __len__(self) -> int:
+        if not self.batched:
+            raise TypeError("a single-map Solution has no length; index a batched one")
+        return int(np.shape(self.potential)[0])
+
+    def __getitem__(self, i) -> "Solution":
+        """The i-th map of a batch, as a single-map Solution."""
+        if not self.batched:
+            raise TypeError("a single-map Solution cannot be indexed")
+        return jax.tree_util.tree_map(lambda x: x[i], self)
+
+    @property
+    def ok(self):
+        """True (per map) where the status is CONVERGED or ROUNDING_FLOOR."""
+        s = np.asarray(self.status)
+        return (s == Status.CONVERGED) | (s == Status.ROUNDING_FLOOR)
+
+    def status_message(self) -> str:
+        codes = np.atleast_1d(np.asarray(self.status))
+        if codes.size == 1:
+            return Status(int(codes[0])).message
+        return "\n".join(f"map {i}: {Status(int(c)).name}" for i, c in enumerate(codes))
+
+    def to_paper(self):
+        """The field in the paper's convention (walls 1, goal 0)."""
+        return self.form.to_paper(self.potential)
+
+    def log_distance(self):
+        """log(1 - phi) of the paper's phi: 0 at the goal, -inf at walls and where the field
+        is flat. The readable picture of any formulation's field."""
+        return self.form.to_log_flipped(self.potential)
+
+    def __repr__(self) -> str:
+        shape = tuple(np.shape(self.potential))
+        if self.batched:
+            names = [Status(int(c)).name for c in np.asarray(self.status)]
+            summary = ", ".join(f"{n} x{names.count(n)}" for n in dict.fromkeys(names))
+            return (f"Solution(batch={shape[0]}, shape={shape[1:]}, method={self.method!r}, "
+                    f"formulation={self.formulation!r}, status=[{summary}])")
+        return (
+            f"Solution(shape={shape}, method={self.method!r}, formulation={self.formulation!r}, "
+            f"omega={float(self.omega):.4g}, iterations={int(self.iterations)}, "
+            f"change={float(self.change):.3g}, status={Status(int(self.status)).name}, "
+            f"stuck_cells={int(self.stuck_cells)})"
+        )
+
+
+jax.tree_util.register_dataclass(
+    Solution,
+    data_fields=[f.name for f in dataclasses.fields(Solution) if not f.metadata.get("static")],
+    meta_fields=[f.name for f in dataclasses.fields(Solution) if f.metadata.get("static")],
+)
+
+
+class SolveError(RuntimeError):
+    """Raised by ``solve(..., throw=True)`` when a map did not converge; ``.solution`` keeps
+    the whole result so nothing computed is lost."""
+
+    def __init__(self, message: str, solution: Solution):
+        super().__init__(message)
+        self.solution = solution

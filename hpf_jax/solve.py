@@ -1,0 +1,259 @@
+"""``hpf_jax.solve``: the one entry point of the solvers."""
+
+from __future__ import annotations
+
+import functools
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._x64 import require_x64
+from .formulations import get_formulation
+from .solution import Solution, SolveError
+from .solvers import core
+from .solvers.settings import SolverSettings
+from .status import Status
+
+
+def solve(
+    occupancy,
+    goal,
+    method: str = "4-blsor",
+    omega=None,
+    tol: float = 1e-16,
+    max_iters: int = 200_000,
+    *,
+    formulation: str = "paper",
+    patience: int = 500,
+    history: int = 0,
+    progress=None,
+    throw: bool = True,
+) -> Solution:
+    """Compute the harmonic potential of an occupancy grid, or of a batch of grids at once.
+
+    Args:
+      occupancy: (H, W) bool array (True = occupied), a 0/1 integer array, an
+        ``hpf_jax.io.OccupancyMap``, or a (B, H, W) batch (one shape for the whole batch;
+        pad smaller maps with occupied cells). The outer border always counts as occupied.
+        JAX arrays (sharded ones included) are used where they are, without a copy to numpy.
+      goal: (row, col), or (B, 2) for a batch (a single (row, col) is used for every map).
+      method: "gs", "sor", "2-blsor" or "4-blsor".
+      omega: relaxation factor in (0, 2), one per map, or "auto"; default 1.85 (1 for "gs").
+      tol: stop when the max-norm change between two sweeps is below this (default 1e-16).
+      max_iters: hard limit on sweeps.
+      formulation: "paper" (walls 1, goal 0), "flipped" (walls 0, goal 1) or "log".
+      patience: sweeps without a new smallest change before stopping at the rounding floor.
+      history: record the change of the first ``history`` sweeps in ``Solution.history``.
+      progress: None, True (print sweeps and change to stderr about twice a second), or a
+        callable ``progress(iterations, change)``. Running in chunks does not change the result.
+      throw: raise ``SolveError`` (holding the Solution) if any map ends MAX_ITERS,
+        STAGNATED or NONFINITE. Pass False in batch work and read ``Solution.status``.
+
+    Returns:
+      A ``Solution``; under a batch every field has a leading B axis.
+
+    >>> import numpy as np, hpf_jax as hpf
+    >>> grid = np.zeros((16, 16), bool)
+    >>> sol = hpf.solve(grid, goal=(8, 8), method="sor")
+    >>> hpf.Status(int(sol.status)).name
+    'ROUNDING_FLOOR'
+    """
+    require_x64()
+    settings = SolverSettings(method, omega, tol, max_iters, patience, formulation, history)
+    occ = as_occupancy(occupancy)
+    batched = occ.ndim == 3
+    goals = as_goals(goal, occ)
+    check_free(occ, goals)
+    form = get_formulation(settings.formulation)
+    omega_used, omega_iters = _omega(settings, occ, goals, batched)
+
+    fns = _compiled(settings.method, form.name, settings.history, batched)
+    tol_, pat_ = jnp.float64(settings.tol), jnp.int32(settings.patience)
+    state = fns["init"](occ, goals)
+    if progress:
+        report = _stderr_progress if progress is True else progress
+        state = _run_in_chunks(fns, state, occ, goals, omega_used, tol_, pat_, settings, report)
+    else:
+        state = fns["run"](state, occ, goals, omega_used, tol_, pat_, jnp.int32(settings.max_iters))
+    out = fns["finish"](state, occ, goals, tol_, pat_)
+    sol = Solution(
+        goal=goals,
+        omega=omega_used,
+        omega_iterations=omega_iters,
+        method=settings.method,
+        formulation=form.name,
+        tol=settings.tol,
+        max_iters=settings.max_iters,
+        patience=settings.patience,
+        **out,
+    )
+    if throw:
+        _raise_on_failure(sol)
+    return sol
+
+
+def _omega(settings, occ, goals, batched):
+    b = occ.shape[0] if batched else None
+    if settings.omega == "auto":
+        from .solvers.omega import auto_omega
+
+        return auto_omega(occ, goals, settings.method, batched=batched)
+    values = np.asarray(settings.omega, np.float64)
+    if values.ndim == 1:
+        if not batched or values.shape[0] != b:
+            raise ValueError(f"omega has {values.shape[0]} values but the batch has {b if batched else 'no'} maps")
+        omega = jnp.asarray(values)
+    else:
+        omega = jnp.full((b,), values) if batched else jnp.asarray(values)
+    zeros = jnp.zeros((b,), jnp.int32) if batched else jnp.int32(0)
+    return omega, zeros
+
+
+@functools.lru_cache(maxsize=None)
+def _compiled(method, form_name, history, batched):
+    form = get_formulation(form_name)
+    init = functools.partial(core.init, form=form, history=history)
+    run = functools.partial(core.run, method=method, form=form)
+    finish = functools.partial(core.finish, form=form)
+    if batched:
+        init = jax.vmap(init)
+        run = jax.vmap(run, in_axes=(0, 0, 0, 0, None, None, None))
+        finish = jax.vmap(finish, in_axes=(0, 0, 0, None, None))
+        done = jax.vmap(core.done, in_axes=(0, None, None, None))
+    else:
+        done = core.done
+    return dict(init=jax.jit(init), run=jax.jit(run), finish=jax.jit(finish), done=jax.jit(done))
+
+
+def _run_in_chunks(fns, state, occ, goals, omega, tol, patience, settings, report):
+    limit, chunk = 0, 64
+    while True:
+        limit = min(limit + chunk, settings.max_iters)
+        t0 = time.perf_counter()
+        state = fns["run"](state, occ, goals, omega, tol, patience, jnp.int32(limit))
+        finished = np.asarray(fns["done"](state, tol, patience, settings.max_iters))
+        dt = time.perf_counter() - t0
+        k = int(np.max(np.asarray(state[1])))
+        change = np.asarray(state[2])
+        live = ~finished
+        shown = float(np.max(change[live])) if np.any(live) else float(np.max(change))
+        report(k, shown)
+        if np.all(finished) or limit >= settings.max_iters:
+            return state
+        # Aim at about half a second per chunk.
+        chunk = int(min(max(chunk * 0.5 / max(dt, 1e-3), 16), 1 << 20))
+
+
+def _stderr_progress(k, change):
+    print(f"  sweep {k:>8d}  change {change:.3e}", file=sys.stderr, flush=True)
+
+
+def _raise_on_failure(sol: Solution):
+    codes = np.atleast_1d(np.asarray(sol.status))
+    bad = [i for i, c in enumerate(codes) if not Status(int(c)).ok]
+    if not bad:
+        return
+    first = Status(int(codes[bad[0]]))
+    where = "" if not sol.batched else f" (maps {bad[:10]}{'...' if len(bad) > 10 else ''} of {codes.size})"
+    raise SolveError(
+        f"solve ended {first.name}{where} after {int(np.max(np.asarray(sol.iterations)))} sweeps: "
+        f"{first.message} Pass throw=False to get the Solution anyway.",
+        sol,
+    )
+
+
+# ---------------------------------------------------------------- input checking
+
+
+def as_occupancy(occupancy):
+    """Validate an occupancy grid or batch and return it as a JAX bool array."""
+    if hasattr(occupancy, "grid") and not isinstance(occupancy, jax.Array):
+        occupancy = occupancy.grid  # an hpf_jax.io.OccupancyMap
+    if isinstance(occupancy, jax.Array):
+        x = occupancy
+        kind = x.dtype.kind if hasattr(x.dtype, "kind") else np.dtype(x.dtype).kind
+    else:
+        if isinstance(occupancy, (list, tuple)) and occupancy and hasattr(occupancy[0], "grid"):
+            occupancy = [m.grid for m in occupancy]
+        x = np.asarray(occupancy)
+        kind = x.dtype.kind
+    if x.ndim not in (2, 3):
+        raise ValueError(f"occupancy must be a 2-D grid (H, W) or a 3-D batch (B, H, W), got shape {tuple(x.shape)}")
+    if x.size == 0:
+        raise ValueError(f"occupancy grid is empty (shape {tuple(x.shape)})")
+    if min(x.shape[-2:]) < 3:
+        raise ValueError(f"occupancy grid {tuple(x.shape[-2:])} is too small: with its border occupied it has no free cell")
+    if kind == "b":
+        return jnp.asarray(x)
+    if kind in "iu":
+        bad = ~((x == 0) | (x == 1))
+        if bool(jnp.any(bad)):
+            idx = tuple(int(i) for i in np.argwhere(np.asarray(bad))[0])
+            raise ValueError(
+                f"occupancy must be boolean or 0/1 integers; cell {idx} holds {int(np.asarray(x)[idx])}"
+            )
+        return jnp.asarray(x).astype(bool)
+    raise ValueError(
+        f"occupancy must be a boolean array (True = occupied) or 0/1 integers, got dtype {x.dtype}; "
+        "threshold an image first, e.g. with hpf_jax.load_map"
+    )
+
+
+def as_goals(goal, occ):
+    """Validate goal(s) against the grid(s); returns int32 (2,) or (B, 2)."""
+    g = np.asarray(goal)
+    if g.dtype.kind not in "iu":
+        if g.dtype.kind == "f" and np.all(np.isfinite(g)) and np.all(g == np.round(g)):
+            g = g.astype(np.int64)
+        else:
+            raise ValueError(f"goal must be integer (row, col) cell indices, got {goal!r}")
+    batched = occ.ndim == 3
+    h, w = occ.shape[-2:]
+    if batched:
+        b = occ.shape[0]
+        if g.shape == (2,):
+            g = np.broadcast_to(g, (b, 2))
+        if g.shape != (b, 2):
+            raise ValueError(f"a batch of {b} maps needs goals of shape ({b}, 2) or (2,), got shape {g.shape}")
+    elif g.shape != (2,):
+        raise ValueError(f"goal must be one (row, col) pair for a single map, got shape {g.shape}")
+    rows, cols = g[..., 0], g[..., 1]
+    outside = (rows < 0) | (rows >= h) | (cols < 0) | (cols >= w)
+    if np.any(outside):
+        i = int(np.argmax(np.atleast_1d(outside)))
+        gi = np.atleast_2d(g)[i]
+        raise ValueError(f"goal {tuple(int(v) for v in gi)}{_which(batched, i)} lies outside the {h}x{w} grid")
+    on_border = (rows == 0) | (rows == h - 1) | (cols == 0) | (cols == w - 1)
+    if np.any(on_border):
+        i = int(np.argmax(np.atleast_1d(on_border)))
+        gi = np.atleast_2d(g)[i]
+        raise ValueError(
+            f"goal {tuple(int(v) for v in gi)}{_which(batched, i)} lies on the grid's outer border, which counts as occupied"
+        )
+    gj = jnp.asarray(g, jnp.int32)
+    if batched:
+        hit = occ[jnp.arange(occ.shape[0]), gj[:, 0], gj[:, 1]]
+    else:
+        hit = occ[gj[0], gj[1]]
+    hit = np.atleast_1d(np.asarray(hit))
+    if np.any(hit):
+        i = int(np.argmax(hit))
+        gi = np.atleast_2d(g)[i]
+        raise ValueError(f"goal {tuple(int(v) for v in gi)}{_which(batched, i)} lies on an occupied cell")
+    return gj
+
+
+def check_free(occ, goals):
+    """Every map needs at least one free cell (the goal is one)."""
+    interior = ~occ[..., 1:-1, 1:-1]
+    has_free = np.atleast_1d(np.asarray(jnp.any(interior, axis=(-2, -1))))
+    if not np.all(has_free):
+        i = int(np.argmin(has_free))
+        raise ValueError(f"occupancy grid{_which(occ.ndim == 3, i)} has no free cell")
+
+
+def _which(batched, i):
+    return f" (map {i} of the batch)" if batched else ""

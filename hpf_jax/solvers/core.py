@@ -1,0 +1,154 @@
+"""The solve of one map as three pure functions (vmapped and jitted by ``hpf_jax.solve``):
+
+``init`` builds the Dirichlet problem and the loop carry, ``run`` advances the
+``lax.while_loop`` up to a sweep limit (so a caller can run it in chunks and show progress
+without changing the result), and ``finish`` decides the status once, after the loop, and
+measures the field's completeness.
+
+Stopping rule (1) ``change < tol``: CONVERGED. (2) The change has not reached a new minimum
+for ``patience`` sweeps: ROUNDING_FLOOR when that minimum is at rounding level (below
+``FLOOR_LEVEL``), STAGNATED otherwise. Measured (NOTES.md): for omega > 1 the max-norm change
+in float64 never falls below about 1.4e-15; it cycles at a few ulps for ever, so (1) alone
+would never end. (3) ``max_iters`` sweeps: MAX_ITERS. (4) A NaN change: NONFINITE.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from ..formulations import Formulation
+from ..status import Status
+from . import lattice, methods
+
+#: A stall counts as "rounding floor" when the smallest change is below this. The floor of the
+#: max-norm change is a few ulps (2.2e-16 each); anything above 1e-12 is a real stagnation.
+FLOOR_LEVEL = 1e-12
+
+
+def pad_shape(h, w):
+    return -(-h // lattice.T) * lattice.T, -(-w // lattice.T) * lattice.T
+
+
+def fixed_cells(occupancy, goal):
+    """Occupied cells with the outer border forced occupied, padded to a multiple of 4 with
+    occupied cells; and the goal mask on the padded grid."""
+    h, w = occupancy.shape
+    rows = jax.lax.broadcasted_iota(jnp.int32, (h, w), 0)
+    cols = jax.lax.broadcasted_iota(jnp.int32, (h, w), 1)
+    border = (rows == 0) | (rows == h - 1) | (cols == 0) | (cols == w - 1)
+    occ = occupancy | border
+    hp, wp = pad_shape(h, w)
+    occ = jnp.pad(occ, ((0, hp - h), (0, wp - w)), constant_values=True)
+    rows = jax.lax.broadcasted_iota(jnp.int32, (hp, wp), 0)
+    cols = jax.lax.broadcasted_iota(jnp.int32, (hp, wp), 1)
+    goal_mask = (rows == goal[0]) & (cols == goal[1])
+    return occ, goal_mask
+
+
+def init(occupancy, goal, form: Formulation, history: int):
+    """Loop carry: (phi sub-lattices, sweeps, last change, best change, sweep of best, history)."""
+    occ, goal_mask = fixed_cells(occupancy, goal)
+    values = jnp.where(occ, form.wall, jnp.where(goal_mask, form.goal, form.init)).astype(jnp.float64)
+    inf = jnp.array(jnp.inf, jnp.float64)
+    hist = jnp.full((history,), jnp.nan, jnp.float64)
+    return (lattice.split(values), jnp.int32(0), inf, inf, jnp.int32(0), hist)
+
+
+def run(state, occupancy, goal, omega, tol, patience, limit, *, method: str, form: Formulation):
+    """Sweep until a stop condition holds or ``limit`` sweeps are done in all."""
+    occ, goal_mask = fixed_cells(occupancy, goal)
+    masks = methods.make_masks(lattice.split(~(occ | goal_mask)), method)
+    omega = jnp.asarray(omega, jnp.float64)
+
+    def cond(s):
+        _, k, change, _, best_k, _ = s
+        return (k < limit) & (change >= tol) & (k - best_k < patience) & ~jnp.isnan(change)
+
+    def body(s):
+        phi, k, _, best, best_k, hist = s
+        new = methods.sweep(phi, masks, method, form, omega)
+        change = jnp.max(jnp.stack([jnp.max(form.change(o, n)) for o, n in zip(phi, new)]))
+        improved = change < best
+        best = jnp.where(improved, change, best)
+        best_k = jnp.where(improved, k + 1, best_k)
+        if hist.shape[0]:
+            hist = hist.at[k].set(change, mode="drop")
+        return (new, k + 1, change, best, best_k, hist)
+
+    return jax.lax.while_loop(cond, body, state)
+
+
+def done(state, tol, patience, max_iters):
+    """Whether ``run`` would stop for a reason other than its chunk limit."""
+    _, k, change, _, best_k, _ = state
+    return (k >= max_iters) | (change < tol) | (k - best_k >= patience) | jnp.isnan(change)
+
+
+def status_of(state, tol, patience):
+    _, k, change, best, best_k, _ = state
+    stalled = k - best_k >= patience
+    return jnp.select(
+        [jnp.isnan(change), change < tol, stalled & (best <= FLOOR_LEVEL), stalled],
+        [Status.NONFINITE, Status.CONVERGED, Status.ROUNDING_FLOOR, Status.STAGNATED],
+        Status.MAX_ITERS,
+    ).astype(jnp.int32)
+
+
+def _shift(x, dr, dc, fill):
+    """y[i, j] = x[i + dr, j + dc], ``fill`` outside."""
+    h, w = x.shape
+    x = jnp.pad(x, ((1, 1), (1, 1)), constant_values=fill)
+    return x[1 + dr : 1 + dr + h, 1 + dc : 1 + dc + w]
+
+
+def reachable(passable, goal_mask):
+    """Cells 4-connected to the goal through passable cells (a flood fill, 8 steps a round)."""
+
+    def grow(r):
+        for _ in range(8):
+            near = _shift(r, -1, 0, False) | _shift(r, 1, 0, False) | _shift(r, 0, -1, False) | _shift(r, 0, 1, False)
+            r = r | (passable & near)
+        return r
+
+    def body(c):
+        r, _ = c
+        r2 = grow(r)
+        return r2, jnp.any(r2 != r)
+
+    r, _ = jax.lax.while_loop(lambda c: c[1], body, (goal_mask & passable, jnp.array(True)))
+    return r
+
+
+def stuck_mask(potential, passable, reach, goal_mask, form: Formulation):
+    """Reachable free cells (goal excluded) with no strictly better passable 4-neighbour:
+    gradient descent (or ascent) started there cannot move."""
+    worst = jnp.inf if form.descend else -jnp.inf
+    p = jnp.where(passable, potential, worst)
+    any_better = jnp.zeros(potential.shape, bool)
+    for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+        any_better = any_better | form.better(_shift(p, dr, dc, worst), potential)
+    return reach & ~goal_mask & ~any_better
+
+
+def finish(state, occupancy, goal, tol, patience, form: Formulation):
+    """Crop the field, decide the status, count stuck cells."""
+    h, w = occupancy.shape
+    occ, goal_mask = fixed_cells(occupancy, goal)
+    phi, k, change, best, best_k, hist = state
+    full = lattice.merge(phi)
+    passable = ~occ
+    reach = reachable(passable, goal_mask)
+    stuck = stuck_mask(full, passable, reach, goal_mask, form)
+    return dict(
+        potential=full[:h, :w],
+        occupied=occ[:h, :w],
+        reachable=reach[:h, :w],
+        iterations=k,
+        change=change,
+        best_change=best,
+        best_iteration=best_k,
+        status=status_of(state, tol, patience),
+        stuck_cells=jnp.sum(stuck).astype(jnp.int32),
+        history=hist,
+    )

@@ -1,0 +1,52 @@
+"""The grid as 16 interleaved sub-lattices: cell (4 I + a, 4 J + b) lives at [I, J] of
+sub-lattice (a, b), i.e. ``phi[a::4, b::4]``.
+
+Why 4 x 4: every update set of the four methods is a union of whole sub-lattices -
+red / black points (a + b even / odd), the 2 x 2 groups of 4-BLSOR by the group checkerboard,
+the horizontal pairs of 2-BLSOR by the pair checkerboard - so each pass is dense arithmetic
+on quarter-by-quarter arrays, with a mask only for cells that are fixed or ungrouped, and no
+scatter. A neighbour of a sub-lattice is another sub-lattice, shifted by one row or column
+when the offset leaves the 4 x 4 tile. The shift wraps (``jnp.roll``); the wrapped values only
+reach cells of the outer border or of the padding, which are fixed, so they never matter.
+
+The grid is padded to a multiple of 4 with occupied cells before it is split.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+T = 4  # tile size
+CELLS = tuple((a, b) for a in range(T) for b in range(T))
+
+
+def split(full):
+    """(H, W) with H, W multiples of 4 -> tuple of 16 arrays (H/4, W/4), index 4 a + b."""
+    return tuple(full[a::T, b::T] for a, b in CELLS)
+
+
+def merge(subs):
+    """Inverse of ``split``."""
+    h4, w4 = subs[0].shape
+    stacked = jnp.stack(subs).reshape(T, T, h4, w4)
+    return stacked.transpose(2, 0, 3, 1).reshape(h4 * T, w4 * T)
+
+
+def at(subs, a, b, dr=0, dc=0):
+    """The values at offset (dr, dc) from the cells of sub-lattice (a, b), |dr|, |dc| <= 4."""
+    a2, b2 = a + dr, b + dc
+    x = subs[(a2 % T) * T + (b2 % T)]
+    si, sj = a2 // T, b2 // T  # -1, 0 or +1: which tile the neighbour lies in
+    if si:
+        x = jnp.roll(x, -si, axis=0)
+    if sj:
+        x = jnp.roll(x, -sj, axis=1)
+    return x
+
+
+def replace(subs, updates):
+    """A new tuple with the sub-lattices of ``updates`` ({(a, b): array}) replaced."""
+    out = list(subs)
+    for (a, b), x in updates.items():
+        out[a * T + b] = x
+    return tuple(out)

@@ -1,0 +1,51 @@
+"""Result codes of a solve, one per map, with a message that tells the user what to do."""
+
+import enum
+
+
+class Status(enum.IntEnum):
+    """How an iterative solve ended. Stored as an int32 code per map (``Solution.status``)."""
+
+    CONVERGED = 0
+    ROUNDING_FLOOR = 1
+    STAGNATED = 2
+    MAX_ITERS = 3
+    NONFINITE = 4
+
+    @property
+    def message(self) -> str:
+        return _MESSAGES[self]
+
+    @property
+    def ok(self) -> bool:
+        """True for the two codes whose potential is a usable, converged field."""
+        return self in (Status.CONVERGED, Status.ROUNDING_FLOOR)
+
+
+_MESSAGES = {
+    Status.CONVERGED: "Converged: the change between two sweeps fell below `tol`.",
+    Status.ROUNDING_FLOOR: (
+        "Converged to rounding level: the change stopped decreasing at a few units in the "
+        "last place of float64 and stayed there for `patience` sweeps, so `tol` cannot be "
+        "reached in this precision (typical for omega > 1 and tol = 1e-16). The field is "
+        "as accurate as float64 allows; raise `tol` above the reported change to stop earlier."
+    ),
+    Status.STAGNATED: (
+        "Stagnated: the change stopped decreasing for `patience` sweeps while still far above "
+        "rounding level, so the iteration is not converging. Try a smaller omega, or "
+        "omega='auto', or a larger `patience` if the convergence is merely slow and uneven."
+    ),
+    Status.MAX_ITERS: (
+        "The maximum number of sweeps was reached before convergence. Increase `max_iters`, "
+        "use a faster method ('4-blsor') or omega='auto'."
+    ),
+    Status.NONFINITE: (
+        "A non-finite value (NaN or inf) appeared in the potential, so the solve was stopped. "
+        "This is a bug for valid inputs: please report the map, goal, method and omega."
+    ),
+}
+
+
+def describe(code) -> str:
+    """The message for an integer status code (as stored in ``Solution.status``)."""
+    return Status(int(code)).message

@@ -1,0 +1,268 @@
+import struct
+import zlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hpf_jax.io import MapFormatError, load_map, load_scenarios, save_png
+from hpf_jax.io.images import encode_png
+
+
+def expect(path, match=None, fn=load_map, **kw):
+    with pytest.raises(MapFormatError) as ei:
+        fn(path, **kw)
+    msg = str(ei.value)
+    assert str(path) in msg, msg
+    if match:
+        assert match in msg, msg
+    assert isinstance(ei.value, ValueError)
+    return msg
+
+
+def good_png(tmp_path, name="g.png"):
+    g = np.zeros((8, 10), bool)
+    g[0] = True
+    return save_png(g, tmp_path / name).read_bytes()
+
+
+def test_missing_file(tmp_path):
+    for name in ["nope.png", "nope.map", "nope.yaml", "nope.npy", "nope"]:
+        with pytest.raises(FileNotFoundError, match="nope"):
+            load_map(tmp_path / name)
+    with pytest.raises(FileNotFoundError, match="nope.scen"):
+        load_scenarios(tmp_path / "nope.scen")
+
+
+def test_unknown_format(tmp_path):
+    p = tmp_path / "x.bin"
+    p.write_bytes(b"\x00\x01garbage")
+    expect(p, "unknown map format")
+    q = tmp_path / "x.scen"
+    q.write_text("version 1\n")
+    expect(q, "load_scenarios")
+
+
+def test_directory(tmp_path):
+    d = tmp_path / "dir.png"
+    d.mkdir()
+    expect(d, "not a regular file")
+
+
+# -- PNG ------------------------------------------------------------------------------
+
+def test_png_bad_signature(tmp_path):
+    p = tmp_path / "b.png"
+    p.write_bytes(b"\x89PNX" + good_png(tmp_path)[4:])
+    expect(p, "signature")
+
+
+@pytest.mark.parametrize("cut", [10, 20, 33, 45, -13, -5])
+def test_png_truncated(tmp_path, cut):
+    p = tmp_path / "t.png"
+    p.write_bytes(good_png(tmp_path)[:cut])
+    expect(p, "truncated")
+
+
+def test_png_bad_crc(tmp_path):
+    data = bytearray(good_png(tmp_path))
+    data[40] ^= 0xFF  # inside the IDAT payload
+    p = tmp_path / "c.png"
+    p.write_bytes(bytes(data))
+    expect(p, "CRC")
+
+
+def _png(ihdr, idat, extra=b""):
+    def chunk(t, d):
+        return struct.pack(">I", len(d)) + t + d + struct.pack(">I", zlib.crc32(t + d) & 0xFFFFFFFF)
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + extra + chunk(b"IDAT", idat) + chunk(b"IEND", b"")
+
+
+def test_png_interlaced(tmp_path):
+    p = tmp_path / "i.png"
+    p.write_bytes(_png(struct.pack(">IIBBBBB", 2, 2, 8, 0, 0, 0, 1), zlib.compress(b"\0" * 20)))
+    expect(p, "interlaced")
+
+
+def test_png_bad_zlib_and_wrong_length(tmp_path):
+    p = tmp_path / "z.png"
+    p.write_bytes(_png(struct.pack(">IIBBBBB", 2, 2, 8, 0, 0, 0, 0), b"not zlib at all"))
+    expect(p, "decompress")
+    p.write_bytes(_png(struct.pack(">IIBBBBB", 2, 2, 8, 0, 0, 0, 0), zlib.compress(b"\0\0\0")))
+    expect(p, "expected 6")
+    p.write_bytes(_png(struct.pack(">IIBBBBB", 2, 2, 8, 0, 0, 0, 0), zlib.compress(b"\x07\0\0\0\0\0")))
+    expect(p, "filter type")
+
+
+def test_png_bad_depth_and_palette(tmp_path):
+    p = tmp_path / "d.png"
+    p.write_bytes(_png(struct.pack(">IIBBBBB", 2, 2, 3, 0, 0, 0, 0), zlib.compress(b"\0" * 6)))
+    expect(p, "bit depth")
+    p.write_bytes(_png(struct.pack(">IIBBBBB", 2, 1, 8, 3, 0, 0, 0), zlib.compress(b"\0\0\0")))
+    expect(p, "PLTE")
+
+
+def test_png_no_free_cell(tmp_path):
+    p = save_png(np.ones((4, 4), bool), tmp_path / "full.png")
+    expect(p, "no free cell")
+    assert load_map(p, require_free=False).free_cells == 0
+
+
+# -- PGM ------------------------------------------------------------------------------
+
+def test_pgm_errors(tmp_path):
+    p = tmp_path / "a.pgm"
+    p.write_bytes(b"P5\n4 4\n255\n" + b"\xff" * 10)
+    expect(p, "truncated")
+    p.write_bytes(b"P5\n4 4\n")
+    expect(p, "header")
+    p.write_bytes(b"P5\n4 x 255\n")
+    expect(p, "not a number")
+    p.write_bytes(b"P2\n2 2 255\n1 2 3\n")
+    expect(p, "expected 4 values")
+    p.write_bytes(b"P2\n2 2 10\n1 2 3 11\n")
+    expect(p, "exceeds maxval")
+    p.write_bytes(b"P6\n2 2 255\n" + b"\0" * 12)
+    expect(p, "not a PGM")
+    p.write_bytes(b"P5\n1 1 70000\n\0\0")
+    expect(p, "maxval")
+
+
+# -- ROS YAML -------------------------------------------------------------------------
+
+def _ros(tmp_path, body):
+    (tmp_path / "m.pgm").write_bytes(b"P5\n2 2\n255\n" + bytes([0, 254, 254, 254]))
+    y = tmp_path / "m.yaml"
+    y.write_text(body)
+    return y
+
+
+def test_yaml_without_image(tmp_path):
+    expect(_ros(tmp_path, "resolution: 0.05\norigin: [0, 0, 0]\n"), "no 'image'")
+
+
+@pytest.mark.parametrize("extra,what", [
+    ("occupied_thresh: 1.5\n", "occupied_thresh must be in [0, 1]"),
+    ("free_thresh: -0.1\n", "free_thresh must be in [0, 1]"),
+    ("occupied_thresh: 0.3\nfree_thresh: 0.6\n", "must be below occupied_thresh"),
+    ("occupied_thresh: abc\n", "must be a number"),
+    ("mode: fancy\n", "mode must be"),
+    ("negate: 2\n", "negate"),
+])
+def test_yaml_bad_values(tmp_path, extra, what):
+    expect(_ros(tmp_path, "image: m.pgm\nresolution: 0.05\n" + extra), what)
+
+
+def test_yaml_missing_image_file_and_resolution(tmp_path):
+    expect(_ros(tmp_path, "image: other.pgm\nresolution: 0.05\n"), "other.pgm")
+    expect(_ros(tmp_path, "image: m.pgm\n"), "resolution")
+    expect(_ros(tmp_path, "image: m.pgm\nresolution: 0.1\norigin: [1, 2\n"), "line 3")
+    expect(_ros(tmp_path, "image: m.pgm\nresolution: 0.1\norigin: oops\n"), "origin")
+
+
+def test_yaml_corrupt_image(tmp_path):
+    y = _ros(tmp_path, "image: m.pgm\nresolution: 0.05\n")
+    (tmp_path / "m.pgm").write_bytes(b"P5\n2 2\n255\n\0")
+    with pytest.raises(MapFormatError, match="m.pgm"):
+        load_map(y)
+
+
+def test_yaml_not_text(tmp_path):
+    p = tmp_path / "b.yaml"
+    p.write_bytes(b"image: \xff\xfe\n")
+    expect(p, "not a text file")
+
+
+# -- Moving AI ------------------------------------------------------------------------
+
+HEADER = "type octile\nheight 3\nwidth 4\nmap\n"
+
+
+@pytest.mark.parametrize("body,what", [
+    (HEADER + "@@@@\n@..@\n", "expected 3 map rows"),
+    (HEADER + "@@@@\n@..@\n@@@@\n@@@@\n", "found more"),
+    (HEADER + "@@@@\n@..\n@@@@\n", "line 6: expected 4 characters, got 3"),
+    (HEADER + "@@@@\n@..@@\n@@@@\n", "line 6: expected 4 characters, got 5"),
+    (HEADER + "@@@@\n@.x@\n@@@@\n", "line 6: column 3: unknown map character 'x'"),
+    ("type octile\nheight three\nwidth 4\nmap\n", "line 2: bad header"),
+    ("type octile\nwidth 4\nmap\n@@@@\n", "no 'height'"),
+    ("type octile\nheight 3\nwidth 4\n", "file ends"),
+    ("height 3\nwidth 4\nmap\n@@@@\n@..@\n@@@@\n", "no 'type'"),
+    ("type octile\nheight 3\nwidth 4\nmapx\n", "bad header"),
+    (HEADER + "@@@@\n@@@@\n@@@@\n", "no free cell"),
+])
+def test_movingai_bad_map(tmp_path, body, what):
+    p = tmp_path / "bad.map"
+    p.write_text(body)
+    expect(p, what)
+
+
+def test_movingai_non_ascii(tmp_path):
+    p = tmp_path / "u.map"
+    p.write_text(HEADER + "@@@@\n@.é@\n@@@@\n", encoding="utf-8")
+    expect(p, "column 3")
+    p.write_bytes(HEADER.encode() + b"@@@@\n@.\xff@\n@@@@\n")
+    expect(p, "not a text file")
+
+
+def _scen_setup(tmp_path, rows):
+    (tmp_path / "s.map").write_text(HEADER + "@@@@\n@..@\n@@@@\n")
+    p = tmp_path / "s.scen"
+    p.write_text("version 1\n" + rows)
+    return p
+
+
+@pytest.mark.parametrize("row,what", [
+    ("0\ts.map\t4\t3\t1\t1\t2\n", "line 2: expected 9 fields"),
+    ("0\ts.map\t4\t3\t1\tone\t2\t1\t1\n", "line 2: bad scenario row"),
+    ("0\ts.map\t4\t3\t1\t1\t9\t1\t1\n", "line 2: goal (x=9, y=1) is outside"),
+])
+def test_scen_bad_rows(tmp_path, row, what):
+    expect(_scen_setup(tmp_path, row), what, fn=load_scenarios)
+
+
+@pytest.mark.parametrize("row,what", [
+    ("0\ts.map\t4\t3\t1\t1\t2\t1\t1\n0\ts.map\t4\t3\t0\t0\t2\t1\t1\n",
+     "line 3: start (row 0, col 0) is on an occupied cell"),
+    ("0\ts.map\t5\t3\t1\t1\t2\t1\t1\n", "line 2: row declares a 5x3"),
+])
+def test_scen_against_map(tmp_path, row, what):
+    p = _scen_setup(tmp_path, row)
+    expect(p, what, fn=load_scenarios, map=tmp_path / "s.map")
+
+
+def test_scen_bad_version(tmp_path):
+    p = tmp_path / "v.scen"
+    p.write_text("version 2\n")
+    expect(p, "version", fn=load_scenarios)
+
+
+# -- NumPy --------------------------------------------------------------------------
+
+def test_npy(tmp_path):
+    g = np.zeros((3, 4), bool)
+    g[0] = True
+    np.save(tmp_path / "b.npy", g)
+    assert np.array_equal(load_map(tmp_path / "b.npy").grid, g)
+    np.save(tmp_path / "i.npy", g.astype(np.int32))
+    assert np.array_equal(load_map(tmp_path / "i.npy").grid, g)
+    np.save(tmp_path / "f.npy", g.astype(np.float32))
+    expect(tmp_path / "f.npy", "dtype float32")
+    np.save(tmp_path / "t.npy", np.array([[0, 2], [1, 0]]))
+    expect(tmp_path / "t.npy", "only 0 and 1")
+    np.save(tmp_path / "3d.npy", np.zeros((2, 2, 2), bool))
+    expect(tmp_path / "3d.npy", "2-D")
+    data = (tmp_path / "b.npy").read_bytes()
+    (tmp_path / "cut.npy").write_bytes(data[:-5])
+    expect(tmp_path / "cut.npy", "cannot read")
+    (tmp_path / "junk.npy").write_bytes(b"hello")
+    expect(tmp_path / "junk.npy", "magic")
+
+
+def test_save_potential(tmp_path):
+    from hpf_jax.io import save_potential
+    a = np.linspace(0, 1, 12).reshape(3, 4)
+    p = save_potential(a, tmp_path / "pot.npy")
+    assert np.array_equal(np.load(p), a)
+    q = save_potential(a, tmp_path / "pot_noext")
+    assert q.exists() and np.array_equal(np.load(q), a)

@@ -1,0 +1,128 @@
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hpf_jax.io import MapFormatError, load_map, read_ros_yaml
+from hpf_jax.io.images import pgm_channels
+from hpf_jax.io.ros import parse_simple_yaml, ros_occupancy
+
+SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "maps"
+
+# values: 0 (black, occupied), 100, 205 (unknown grey), 254 (free), 255
+ROW = [0, 100, 205, 254, 255, 60]
+
+
+def write_pgm(path, rows):
+    a = np.asarray(rows, dtype=np.uint8)
+    h, w = a.shape
+    path.write_bytes(f"P5\n{w} {h}\n255\n".encode() + a.tobytes())
+
+
+def write_yaml(tmp_path, body, image="m.pgm", rows=(ROW, ROW)):
+    write_pgm(tmp_path / image, rows)
+    y = tmp_path / "m.yaml"
+    y.write_text(body)
+    return y
+
+
+def test_parse_simple_yaml():
+    d = parse_simple_yaml(
+        "# header\nimage: 'my map.pgm'  # trailing\nresolution: 0.050000\n"
+        "origin: [-10.0, -10.5, 0.0]\nnegate: 0\nmode: \"scale\"\nflag: true\n"
+        "block:\n  - 1\n  - 2.5\nempty:\n")
+    assert d == {"image": "my map.pgm", "resolution": 0.05, "origin": [-10.0, -10.5, 0.0],
+                 "negate": 0, "mode": "scale", "flag": True, "block": [1, 2.5], "empty": None}
+
+
+def test_trinary_default(tmp_path):
+    y = write_yaml(tmp_path, "image: m.pgm\nresolution: 0.1\norigin: [1.0, 2.0, 0.0]\n"
+                             "negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n")
+    m = load_map(y)
+    # p = (255 - v)/255: 0->1 occ, 100->0.61 unknown, 205->0.196 unknown, 254 free, 255 free,
+    # 60 -> 0.76 occ
+    assert m.grid[0].tolist() == [True, True, True, False, False, True]
+    assert m.resolution == 0.1 and m.origin == (1.0, 2.0, 0.0)
+    assert m.source == str(y)
+    mf = load_map(y, unknown="free")
+    assert mf.grid[0].tolist() == [True, False, False, False, False, True]
+
+
+def test_negate(tmp_path):
+    y = write_yaml(tmp_path, "image: m.pgm\nresolution: 0.1\norigin: [0, 0, 0]\nnegate: 1\n"
+                             "occupied_thresh: 0.65\nfree_thresh: 0.196\n")
+    # p = v/255: 0 free, 100 -> 0.39 unknown, 205 -> 0.80 occ, 254/255 occ, 60 -> 0.235 unknown
+    assert read_ros_yaml(y, unknown="free").grid[0].tolist() == [False, False, True, True, True, False]
+    assert read_ros_yaml(y).grid[0].tolist() == [False, True, True, True, True, True]
+
+
+def test_scale_mode_same_thresholds(tmp_path):
+    y = write_yaml(tmp_path, "image: m.pgm\nresolution: 1\nmode: scale\n"
+                             "occupied_thresh: 0.65\nfree_thresh: 0.196\n")
+    assert load_map(y).grid[0].tolist() == [True, True, True, False, False, True]
+
+
+def test_raw_mode(tmp_path):
+    rows = [[0, 50, 100, 101, 255, 10]] * 2
+    y = write_yaml(tmp_path, "image: m.pgm\nresolution: 1\nmode: raw\n"
+                             "occupied_thresh: 0.65\nfree_thresh: 0.196\n", rows=rows)
+    # raw: v is occupancy in percent; > 100 unknown
+    assert load_map(y, unknown="free").grid[0].tolist() == [False, False, True, False, False, False]
+    assert load_map(y).grid[0].tolist() == [False, True, True, True, True, False]
+
+
+def test_image_relative_to_yaml_folder(tmp_path, monkeypatch):
+    sub = tmp_path / "sub"
+    sub.mkdir()
+    y = write_yaml(sub, "image: m.pgm\nresolution: 0.5\n")
+    monkeypatch.chdir(tmp_path)
+    m = load_map(Path("sub") / "m.yaml")
+    assert m.shape == (2, 6) and m.origin == (0.0, 0.0, 0.0)
+
+
+def test_png_image_in_yaml(tmp_path):
+    from hpf_jax.io import save_png
+    g = np.zeros((3, 4), bool)
+    g[1, 1] = True
+    save_png(g, tmp_path / "m.png", bit_depth=8)
+    y = tmp_path / "m.yaml"
+    y.write_text("image: m.png\nresolution: 0.05\norigin: [0.0, 0.0, 0.0]\n")
+    assert np.array_equal(load_map(y).grid, g)
+
+
+# -- real maps ----------------------------------------------------------------------
+
+def _shared(sub):
+    if not SHARED.is_dir():
+        pytest.skip(f"real maps folder {SHARED} is absent (a fresh clone has no ../shared/maps)")
+    p = SHARED / sub
+    if not p.exists():
+        pytest.skip(f"{p} is absent")
+    return p
+
+
+def test_real_tb3_sandbox():
+    p = _shared("ros/tb3_sandbox.yaml")
+    m = load_map(p)
+    assert m.shape == (384, 384)
+    assert m.resolution == 0.05 and m.origin == (-10.0, -10.0, 0.0)
+    assert m.free_cells == 7903
+    assert load_map(p, unknown="free").free_cells == 146586
+    # world <-> cell round trip on the real map
+    r, c = np.argwhere(~m.grid)[0]
+    assert m.world_to_cell(*m.cell_to_world(r, c)) == (r, c)
+
+
+def test_real_depot():
+    m = load_map(_shared("ros/depot.yaml"))
+    assert m.shape == (307, 604)
+    assert m.resolution == 0.05
+    assert m.free_cells == 179481
+
+
+def test_real_willow_with_ros_semantics():
+    ch, names = pgm_channels(_shared("ros/willow-full.pgm"))
+    assert ch.shape[:2] == (526, 584)
+    occ, unknown = ros_occupancy(ch, names)  # default thresholds 0.65 / 0.196
+    assert int((~(occ | unknown)).sum()) == 134715
+    assert int(unknown.sum()) == 165508
