@@ -27,7 +27,7 @@ def solve(
     max_iters: int = 200_000,
     *,
     formulation: str = "paper",
-    patience: int = 500,
+    patience: int = 200,
     history: int = 0,
     progress=None,
     throw: bool = True,
@@ -65,8 +65,8 @@ def solve(
     settings = SolverSettings(method, omega, tol, max_iters, patience, formulation, history)
     occ = as_occupancy(occupancy)
     batched = occ.ndim == 3
+    check_free(occ)
     goals = as_goals(goal, occ)
-    check_free(occ, goals)
     form = get_formulation(settings.formulation)
     omega_used, omega_iters = _omega(settings, occ, goals, batched)
 
@@ -246,7 +246,7 @@ def as_goals(goal, occ):
     return gj
 
 
-def check_free(occ, goals):
+def check_free(occ):
     """Every map needs at least one free cell (the goal is one)."""
     interior = ~occ[..., 1:-1, 1:-1]
     has_free = np.atleast_1d(np.asarray(jnp.any(interior, axis=(-2, -1))))

@@ -21,9 +21,12 @@ from ..formulations import Formulation
 from ..status import Status
 from . import lattice, methods
 
-#: A stall counts as "rounding floor" when the smallest change is below this. The floor of the
-#: max-norm change is a few ulps (2.2e-16 each); anything above 1e-12 is a real stagnation.
-FLOOR_LEVEL = 1e-12
+#: A stall counts as "rounding floor" when the smallest change is below this. Linear SOR with
+#: 0 < omega < 2 converges in exact arithmetic, so a stall of the linear forms is rounding:
+#: a few ulps (2.2e-16 each) for the paper's absolute change, and up to ~5e-12 measured for the
+#: flipped form's relative change on small maps where omega = 1.85 is far above the optimum
+#: (rounding amplified by the non-normal iteration). A stall above 1e-10 is a real stagnation.
+FLOOR_LEVEL = 1e-10
 
 
 def pad_shape(h, w):

@@ -31,7 +31,7 @@ class SolverSettings:
     omega: object = None
     tol: float = 1e-16
     max_iters: int = 200_000
-    patience: int = 500
+    patience: int = 200
     formulation: str = "paper"
     history: int = 0
 

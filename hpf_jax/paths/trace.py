@@ -1,0 +1,365 @@
+"""Gradient-descent path search on a solved field (the paper's section 6), in JAX.
+
+From the start, step to the best of the 4 (or 8) neighbours while it is strictly better than
+the current cell, until the goal. "Better" is the formulation's own order (``sol.form``):
+lower for "paper", higher for "flipped" and "log", so callers never need to know which.
+
+One path is a ``lax.while_loop`` writing cells into a fixed-size buffer of ``max_steps + 1``
+rows (padded with -1); it is vmapped over many starts on one map, and over the maps of a
+batched Solution. The compiled functions are cached per static arguments.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import functools
+import math
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+__all__ = ["PathStatus", "Path", "trace", "stuck_mask", "validate_starts"]
+
+
+class PathStatus(enum.IntEnum):
+    """How one traced path ended."""
+
+    REACHED = 0
+    STUCK = 1
+    UNREACHABLE = 2
+    MAX_STEPS = 3
+
+    @property
+    def message(self) -> str:
+        return _MESSAGES[self]
+
+
+_MESSAGES = {
+    PathStatus.REACHED: "Reached the goal.",
+    PathStatus.STUCK: (
+        "Stuck: no neighbour is strictly better than the current cell (a flat region, where "
+        "the field underflowed, or a saddle). Use formulation='log' (or 'flipped'), which does "
+        "not underflow, or solve to a tighter tolerance."
+    ),
+    PathStatus.UNREACHABLE: (
+        "Unreachable: the start is not connected to the goal through free cells "
+        "(it lies in an enclosed pocket), so no path exists; no step was taken."
+    ),
+    PathStatus.MAX_STEPS: (
+        "The step limit was reached before the goal: raise max_steps."
+    ),
+}
+
+_RUNNING = -1
+_ORTHO = ((-1, 0), (1, 0), (0, -1), (0, 1))
+_DIAG = ((-1, -1), (-1, 1), (1, -1), (1, 1))
+
+
+# ---------------------------------------------------------------- the result
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Path:
+    """Traced path(s).
+
+    ``shape`` is ``()`` for one path, ``(K,)`` for K starts, ``(B,)`` or ``(B, K)`` for a batch.
+
+    Arrays (numpy):
+
+    - ``buffer``: (*shape, max_steps + 1, 2) int32 cells (row, col), padded with -1.
+    - ``lengths``: (*shape,) number of valid cells in ``buffer`` (steps + 1; 1 when no step).
+    - ``codes``: (*shape,) ``PathStatus`` codes.
+
+    ``connectivity`` is 4 or 8; ``resolution`` metres per cell or None.
+    """
+
+    buffer: np.ndarray
+    lengths: np.ndarray
+    codes: np.ndarray
+    connectivity: int = 4
+    resolution: float | None = None
+
+    # -- shape / indexing
+    @property
+    def shape(self) -> tuple:
+        return tuple(np.shape(self.codes))
+
+    @property
+    def single(self) -> bool:
+        return self.shape == ()
+
+    def __len__(self) -> int:
+        if self.single:
+            raise TypeError("a single Path has no length: use len(path.cells) for its cells")
+        return self.shape[0]
+
+    def __getitem__(self, i) -> "Path":
+        if self.single:
+            raise TypeError("a single Path cannot be indexed: use path.cells")
+        return dataclasses.replace(self, buffer=self.buffer[i], lengths=self.lengths[i], codes=self.codes[i])
+
+    def __iter__(self):
+        for i in range(len(self)):
+            yield self[i]
+
+    # -- per path values
+    @property
+    def cells(self):
+        """(n, 2) int array for one path (first the start, last the goal when reached);
+        a list of such arrays for many paths (a list of lists for a (B, K) batch)."""
+        if self.single:
+            return self.buffer[: int(self.lengths)].astype(np.int64)
+        return [p.cells for p in self]
+
+    @property
+    def status(self):
+        """A ``PathStatus`` for one path, a numpy int array of codes for many."""
+        if self.single:
+            return PathStatus(int(self.codes))
+        return np.asarray(self.codes)
+
+    @property
+    def statuses(self) -> list:
+        """The ``PathStatus`` of every path, flattened in row-major order."""
+        return [PathStatus(int(c)) for c in np.ravel(self.codes)]
+
+    @property
+    def message(self) -> str:
+        if self.single:
+            return self.status.message
+        return "\n".join(f"path {i}: {s.name}" for i, s in enumerate(self.statuses))
+
+    @property
+    def reached(self):
+        r = np.asarray(self.codes) == PathStatus.REACHED
+        return bool(r) if self.single else r
+
+    @property
+    def steps(self):
+        """Number of moves (cells - 1)."""
+        s = np.asarray(self.lengths) - 1
+        return int(s) if self.single else s
+
+    @property
+    def length_cells(self):
+        """Length in cell units: the number of steps with 4-connectivity; with 8 the
+        Euclidean length (a diagonal step counts sqrt(2))."""
+        n = self.buffer.shape[-2]
+        valid = np.arange(n)[None, :] < np.reshape(self.lengths, (-1, 1))
+        b = np.reshape(self.buffer, (-1, n, 2)).astype(np.float64)
+        d = np.diff(b, axis=1)
+        seg = np.sqrt(np.sum(d * d, axis=-1)) * (valid[:, 1:])
+        out = np.reshape(seg.sum(axis=1), self.shape)
+        return float(out) if self.single else out
+
+    @property
+    def length_m(self):
+        """Length in metres when a resolution is known, else None."""
+        if self.resolution is None:
+            return None
+        return self.length_cells * self.resolution
+
+    def __repr__(self) -> str:
+        if self.single:
+            return (f"Path(status={self.status.name}, cells={int(self.lengths)}, "
+                    f"length_cells={self.length_cells:.4g}, connectivity={self.connectivity})")
+        names = [s.name for s in self.statuses]
+        summary = ", ".join(f"{n} x{names.count(n)}" for n in dict.fromkeys(names))
+        return f"Path(shape={self.shape}, status=[{summary}], connectivity={self.connectivity})"
+
+
+# ---------------------------------------------------------------- the JAX kernel
+
+
+def _trace_one(potential, free, reachable, goal, start, *, max_steps, connectivity, descend):
+    h, w = potential.shape
+    offs = list(_ORTHO) + (list(_DIAG) if connectivity == 8 else [])
+    offs = jnp.asarray(offs, jnp.int32)
+    worst = jnp.inf if descend else -jnp.inf
+    start = start.astype(jnp.int32)
+    goal = goal.astype(jnp.int32)
+
+    def free_at(rc):
+        r, c = rc[..., 0], rc[..., 1]
+        inside = (r >= 0) & (r < h) & (c >= 0) & (c < w)
+        return inside & free[jnp.clip(r, 0, h - 1), jnp.clip(c, 0, w - 1)]
+
+    def better(a, b):
+        return a < b if descend else a > b
+
+    buf = jnp.full((max_steps + 1, 2), -1, jnp.int32).at[0].set(start)
+    status0 = jnp.where(reachable[start[0], start[1]], _RUNNING, PathStatus.UNREACHABLE).astype(jnp.int32)
+
+    def cond(state):
+        return state[3] == _RUNNING
+
+    def body(state):
+        i, pos, buf, _ = state
+        nbs = pos[None, :] + offs
+        ok = free_at(nbs)
+        if connectivity == 8:
+            # a diagonal step must not cut a corner: both orthogonal cells beside it free
+            d = offs[4:]
+            side_r = free_at(pos[None, :] + d * jnp.asarray([1, 0], jnp.int32))
+            side_c = free_at(pos[None, :] + d * jnp.asarray([0, 1], jnp.int32))
+            ok = ok.at[4:].set(ok[4:] & side_r & side_c)
+        nbc = jnp.stack([jnp.clip(nbs[:, 0], 0, h - 1), jnp.clip(nbs[:, 1], 0, w - 1)], -1)
+        vals = jnp.where(ok, potential[nbc[:, 0], nbc[:, 1]], worst)
+        k = jnp.argmin(vals) if descend else jnp.argmax(vals)
+        improves = ok[k] & better(vals[k], potential[pos[0], pos[1]])
+        at_goal = jnp.all(pos == goal)
+        status = jnp.where(
+            at_goal, PathStatus.REACHED,
+            jnp.where(i >= max_steps, PathStatus.MAX_STEPS,
+                      jnp.where(improves, _RUNNING, PathStatus.STUCK))).astype(jnp.int32)
+        move = status == _RUNNING
+        new_pos = jnp.where(move, nbs[k], pos)
+        i_new = i + move.astype(jnp.int32)
+        buf = buf.at[jnp.minimum(i_new, max_steps)].set(jnp.where(move, new_pos, buf[jnp.minimum(i_new, max_steps)]))
+        return i_new, new_pos, buf, status
+
+    i, _, buf, status = jax.lax.while_loop(cond, body, (jnp.int32(0), start, buf, status0))
+    return buf, i + 1, status
+
+
+@functools.lru_cache(maxsize=None)
+def _compiled(max_steps: int, connectivity: int, descend: bool, mode: str):
+    """mode: "one" (one start), "many" (K starts, one map), "batch1" ((B,) maps, one start
+    each), "batchK" ((B, K) starts)."""
+    f = functools.partial(_trace_one, max_steps=max_steps, connectivity=connectivity, descend=descend)
+    if mode in ("many", "batchK"):
+        f = jax.vmap(f, in_axes=(None, None, None, None, 0))
+    if mode in ("batch1", "batchK"):
+        f = jax.vmap(f, in_axes=(0, 0, 0, 0, 0))
+    return jax.jit(f)
+
+
+# ---------------------------------------------------------------- input checks
+
+
+def validate_starts(starts, occupied, *, name="start", batched=False):
+    """Check integer (row, col) starts against the (H, W) or (B, H, W) occupancy.
+
+    Raises a ValueError naming the first bad start and why. Returns an int64 numpy array.
+    """
+    s = np.asarray(starts)
+    if s.dtype.kind not in "iu":
+        if s.dtype.kind == "f" and s.size and np.all(np.isfinite(s)) and np.all(s == np.round(s)):
+            s = s.astype(np.int64)
+        else:
+            raise ValueError(f"{name} must be integer (row, col) cell indices, got {starts!r}")
+    if s.ndim == 0 or s.shape[-1] != 2:
+        raise ValueError(f"{name} must be (row, col) pairs (last axis of length 2), got shape {s.shape}")
+    occ = np.asarray(occupied)
+    h, w = occ.shape[-2:]
+    flat = s.reshape(-1, 2)
+    if batched:
+        b = occ.shape[0]
+        maps = np.broadcast_to(np.arange(b).reshape((b,) + (1,) * (s.ndim - 2)), s.shape[:-1]).ravel()
+    else:
+        maps = np.zeros(len(flat), np.int64)
+    for (r, c), m in zip(flat, maps):
+        where = f" (map {m} of the batch)" if batched else ""
+        if not (0 <= r < h and 0 <= c < w):
+            raise ValueError(f"{name} ({r}, {c}){where} lies outside the {h}x{w} grid")
+        grid = occ[m] if batched else occ
+        if grid[r, c]:
+            why = "the grid's outer border, which counts as occupied" if r in (0, h - 1) or c in (0, w - 1) \
+                else "an occupied cell"
+            raise ValueError(f"{name} ({r}, {c}){where} lies on {why}")
+    return s.astype(np.int64)
+
+
+# ---------------------------------------------------------------- entry point
+
+
+def trace(sol, start=None, *, starts=None, connectivity: int = 4, max_steps: int | None = None,
+          resolution: float | None = None) -> Path:
+    """Gradient-descent path(s) from ``start`` to the goal of a solved field.
+
+    Args:
+      sol: a ``Solution`` (single map or batched).
+      start: (row, col), or (K, 2) starts; for a batched Solution (B, 2) (one start per map),
+        (B, K, 2), or one (row, col) for every map. ``starts=`` is an alias.
+      connectivity: 4 (the paper) or 8 (diagonal steps too, never cutting a corner).
+      max_steps: step limit per path (default: the number of free cells, which a strictly
+        monotone path can never exceed). Each path holds a buffer of ``max_steps + 1`` cells.
+      resolution: metres per cell, to get ``Path.length_m``.
+
+    Returns:
+      a ``Path``; ``path.cells``, ``path.status``, ``path.reached``.
+
+    Raises:
+      ValueError: a start outside the grid or on an occupied cell, or bad options.
+    """
+    if (start is None) == (starts is None):
+        raise ValueError("give exactly one of start=(row, col) or starts=(K, 2) array")
+    s_in = start if start is not None else starts
+    if connectivity not in (4, 8):
+        raise ValueError(f"connectivity must be 4 or 8, got {connectivity!r}")
+    batched = sol.batched
+    occupied = np.asarray(sol.occupied)
+    s = validate_starts(s_in, occupied, batched=batched)
+    if max_steps is None:
+        free_cells = (~occupied).reshape(-1, occupied.shape[-2] * occupied.shape[-1]).sum(axis=1).max()
+        max_steps = max(int(free_cells), 1)
+    max_steps = int(max_steps)
+    if max_steps < 0:
+        raise ValueError(f"max_steps must be >= 0, got {max_steps}")
+    if resolution is not None and not (math.isfinite(float(resolution)) and float(resolution) > 0):
+        raise ValueError(f"resolution must be a positive number, got {resolution!r}")
+
+    if batched:
+        b = occupied.shape[0]
+        if s.shape == (2,):
+            s = np.broadcast_to(s, (b, 2))
+        if s.ndim == 2 and s.shape[0] == b:
+            mode = "batch1"
+        elif s.ndim == 3 and s.shape[0] == b:
+            mode = "batchK"
+        else:
+            raise ValueError(f"a batch of {b} maps needs starts of shape (2,), ({b}, 2) or ({b}, K, 2), got {s.shape}")
+    else:
+        if s.ndim == 1:
+            mode = "one"
+        elif s.ndim == 2:
+            mode = "many"
+        else:
+            raise ValueError(f"starts for a single map must have shape (2,) or (K, 2), got {s.shape}")
+
+    fn = _compiled(max_steps, connectivity, bool(sol.form.descend), mode)
+    potential = jnp.asarray(sol.potential)
+    free = ~jnp.asarray(sol.occupied)
+    buf, lengths, codes = fn(potential, free, jnp.asarray(sol.reachable), jnp.asarray(sol.goal),
+                             jnp.asarray(s, jnp.int32))
+    return Path(buffer=np.asarray(buf), lengths=np.asarray(lengths), codes=np.asarray(codes),
+                connectivity=connectivity, resolution=None if resolution is None else float(resolution))
+
+
+# ---------------------------------------------------------------- helpers
+
+
+def stuck_mask(sol) -> np.ndarray:
+    """(H, W) bool: reachable free cells other than the goal with no strictly better free
+    4-neighbour (where 4-connected descent stops). Single-map Solution."""
+    if sol.batched:
+        raise TypeError("stuck_mask takes a single-map Solution: index a batched one first")
+    p = np.asarray(sol.potential)
+    free = ~np.asarray(sol.occupied)
+    reach = np.asarray(sol.reachable) & free
+    h, w = p.shape
+    worst = np.inf if sol.form.descend else -np.inf
+    vals = np.where(free, p, worst)
+    pad = np.pad(vals, 1, constant_values=worst)
+    any_better = np.zeros_like(reach)
+    for dr, dc in _ORTHO:
+        nb = pad[1 + dr:1 + dr + h, 1 + dc:1 + dc + w]
+        with np.errstate(invalid="ignore"):
+            any_better |= np.asarray(sol.form.better(nb, p))
+    g = np.asarray(sol.goal)
+    mask = reach & ~any_better
+    mask[int(g[0]), int(g[1])] = False
+    return mask

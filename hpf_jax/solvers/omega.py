@@ -1,0 +1,275 @@
+"""``omega="auto"``: each map's own optimal relaxation factor (issue 6).
+
+For a consistently ordered (block) SOR, the best omega is
+
+    omega_opt = 2 / (1 + sqrt(1 - rho^2)),
+
+rho the spectral radius of the method's (block) Jacobi iteration on the map's free cells:
+
+* point methods ("sor"): J = D^-1 (L + U), x -> 0.25 * (sum of the 4 free neighbours);
+* "2-blsor": J = B^-1 N, B the 2 x 2 block [[4, -1], [-1, 4]] on every grouped pair and 4 on
+  the ungrouped free cells, N the couplings that leave a block (``blocks.two_point_block``);
+* "4-blsor": the same with the 4 x 4 blocks of the 2 x 2 groups (``blocks.four_point_block``).
+
+Fixed cells (walls, border, padding, the goal) hold 0. The groups are the ones of
+``methods.make_masks``: pairs (r, c), (r, c + 1) with c even, 2 x 2 groups with an even top-left
+corner, used only where all their cells are free.
+
+How rho is found. J is self-adjoint in the B inner product <x, y>_B = x . B y (B J = N is
+symmetric), nonnegative, and its spectrum is symmetric about 0 (the orderings are 2-cyclic),
+so its largest algebraic eigenvalue is its spectral radius. Plain power iteration converges
+like (lambda_2 / rho)^k, hopeless in a big room (1 - lambda_2 / rho ~ 1e-3); the same matrix-
+vector products fed to Lanczos converge like exp(-2 k sqrt(gap)) instead. So this is power
+iteration made Krylov: restarted Lanczos in the B inner product, ``CYCLE`` products a cycle,
+each cycle restarted from the Ritz vector of the largest Ritz value, started from the positive
+vector "1 on every free cell connected to the goal". It stops when the largest Ritz value
+changes by less than ``RTOL`` (relative) from one cycle to the next, or after ``MAX_STEPS``
+products. ``iterations`` counts the products with J (each costs about one sweep's stencil).
+
+Safety rule (see ``safe_rho``): two guards, both aimed at what the solve will actually see.
+
+1. Only the goal's connected component counts. Free cells cut off from the goal start at the
+   wall value and stay there (their error is exactly 0), so their eigenvalues never show in the
+   solve; a big sealed room would otherwise give an omega far too large for the goal's region.
+2. The Ritz value theta never exceeds the largest eigenvalue (Courant-Fischer), so an
+   unconverged estimate errs low, and omega below omega_opt is the expensive side of SOR's
+   asymmetric cost (above omega_opt the rate is omega - 1, nearly flat; below it falls off
+   steeply). So rho is raised to theta + r, r = ||J y - theta y||_B the B-norm residual of the
+   unit Ritz vector y: an eigenvalue lies within r of theta, so when y belongs to the top
+   eigenvalue rho <= theta + r. Converged, r is ~1e-6 or less and the margin moves omega by a
+   few 1e-4; unconverged (the step cap), it moves omega up, towards the cheap side.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+
+from . import blocks, core, lattice
+from .lattice import CELLS, T
+
+#: Omega is clipped to this range.
+OMEGA_MIN, OMEGA_MAX = 1.0, 1.999
+#: Lanczos steps per restart cycle.
+CYCLE = 48
+#: Stop when the largest Ritz value changes by less than this (relative) between cycles.
+RTOL = 1e-8
+#: At most this many products with J in all.
+MAX_STEPS = 2016
+
+
+def omega_from_rho(rho):
+    """omega_opt = 2 / (1 + sqrt(1 - rho^2)) clipped to [1, 1.999]."""
+    rho = jnp.clip(jnp.asarray(rho, jnp.float64), 0.0, 1.0)
+    omega = 2.0 / (1.0 + jnp.sqrt(jnp.maximum(1.0 - rho * rho, 0.0)))
+    return jnp.clip(omega, OMEGA_MIN, OMEGA_MAX)
+
+
+# ---------------------------------------------------------------- the Jacobi operators
+
+
+_STEPS = ((-1, 0), (1, 0), (0, -1), (0, 1))
+
+
+def _groups(method):
+    """Per group kind: the group's cells (sub-lattice (a, b) of the 4 x 4 tile) in block order."""
+    if method == "2-blsor":
+        return [((a, b), (a, b + 1)) for a in range(T) for b in (0, 2)]
+    if method == "4-blsor":
+        return [((a, b), (a, b + 1), (a + 1, b), (a + 1, b + 1)) for a in (0, 2) for b in (0, 2)]
+    return []
+
+
+class Operator:
+    """The (block) Jacobi iteration of one method on one padded map.
+
+    A field is a (16, Hp/4, Wp/4) array of the sub-lattices of ``lattice.py`` (the solver's own
+    layout: a group's cells all lie in one 4 x 4 tile, so the block parts are elementwise), 0 on
+    fixed cells. ``n`` gives N x, ``b`` B x, ``b_inv`` B^-1 y, ``apply`` J x = B^-1 N x.
+    """
+
+    def __init__(self, occupancy, goal, method):
+        occ, goal_mask = core.fixed_cells(occupancy, goal)
+        free = ~(occ | goal_mask)
+        self.method = method
+        self.free = jnp.stack(lattice.split(free))
+        self.start = jnp.stack(lattice.split(core.reachable(~occ, goal_mask) & free))
+        self.groups = []  # (cells, ok mask)
+        for cells in _groups(method):
+            ok = self.free[_i(cells[0])]
+            for c in cells[1:]:
+                ok = ok & self.free[_i(c)]
+            self.groups.append((cells, ok))
+
+    def _mates(self, x):
+        """Sum over each grouped cell's neighbours inside its own block (0 elsewhere)."""
+        out = [None] * len(CELLS)
+        for cells, ok in self.groups:
+            for c in cells:
+                mates = [d for d in cells if abs(d[0] - c[0]) + abs(d[1] - c[1]) == 1]
+                out[_i(c)] = jnp.where(ok, sum(x[_i(d)] for d in mates), 0.0)
+        zero = jnp.zeros_like(x[0])
+        return jnp.stack([zero if o is None else o for o in out])
+
+    def n(self, x):
+        subs = tuple(x[i] for i in range(len(CELLS)))
+        nb = jnp.stack([sum(lattice.at(subs, a, b, dr, dc) for dr, dc in _STEPS) for a, b in CELLS])
+        nb = jnp.where(self.free, nb, 0.0)
+        return nb - self._mates(x) if self.groups else nb
+
+    def b(self, x):
+        return 4.0 * x - self._mates(x) if self.groups else 4.0 * x
+
+    def b_inv(self, y):
+        if not self.groups:
+            return 0.25 * y
+        out = [0.25 * y[i] for i in range(len(CELLS))]
+        solve = blocks.two_point_block if self.method == "2-blsor" else blocks.four_point_block
+        for cells, ok in self.groups:
+            xs = solve(*[y[_i(c)] for c in cells])
+            for c, v in zip(cells, xs):
+                out[_i(c)] = jnp.where(ok, v, out[_i(c)])
+        return jnp.stack(out)
+
+    def apply(self, x):
+        """J x."""
+        return self.b_inv(self.n(x))
+
+
+def _i(cell):
+    return cell[0] * T + cell[1]
+
+
+def to_grid(x):
+    """(16, Hp/4, Wp/4) sub-lattices -> (Hp, Wp) grid."""
+    return lattice.merge(tuple(x[i] for i in range(len(CELLS))))
+
+
+def jacobi_apply(occupancy, goal, method, x):
+    """J x for an (Hp, Wp) field x on the padded grid (for tests); returns (Hp, Wp)."""
+    op = Operator(occupancy, goal, method)
+    xs = jnp.where(op.free, jnp.stack(lattice.split(jnp.asarray(x, jnp.float64))), 0.0)
+    return to_grid(op.apply(xs))
+
+
+# ---------------------------------------------------------------- restarted Lanczos
+
+
+def _top_ritz(alpha, beta):
+    """Largest eigenpair of the symmetric tridiagonal matrix (alpha diagonal, beta off)."""
+    t = jnp.diag(alpha) + jnp.diag(beta[:-1], 1) + jnp.diag(beta[:-1], -1)
+    vals, vecs = jnp.linalg.eigh(t)
+    return vals[-1], vecs[:, -1]
+
+
+def _cycle(op, v0, bv0, m):
+    """m Lanczos steps in the B inner product from v0 (B-unit; bv0 = B v0).
+
+    Returns (theta, Ritz vector y (B-unit), B y, residual ||J y - theta y||_B). B v is carried
+    along (B (w / beta) = (B w) / beta), so a step costs one product with J and one with B.
+    """
+
+    def step(i, c):
+        v_prev, bv_prev, v, bv, beta_prev, basis, alpha, beta = c
+        basis = basis.at[i].set(v)
+        w = op.apply(v)
+        a = jnp.sum(w * bv)
+        w = w - a * v - beta_prev * v_prev
+        # one local reorthogonalisation (dots only: B v, B v_prev are at hand)
+        w = w - jnp.sum(w * bv) * v - jnp.sum(w * bv_prev) * v_prev
+        bw = op.b(w)
+        bn = jnp.sqrt(jnp.maximum(jnp.sum(w * bw), 0.0))
+        ok = bn > 1e-14  # else: an invariant subspace, theta is exact
+        inv = jnp.where(ok, 1.0 / jnp.where(ok, bn, 1.0), 0.0)
+        bn = jnp.where(ok, bn, 0.0)
+        return (v, bv, w * inv, bw * inv, bn, basis, alpha.at[i].set(a), beta.at[i].set(bn))
+
+    basis = jnp.zeros((m,) + v0.shape, v0.dtype)
+    z = jnp.zeros((m,), jnp.float64)
+    zero = jnp.zeros_like(v0)
+    init = (zero, zero, v0, bv0, jnp.float64(0.0), basis, z, z)
+    *_, basis, alpha, beta = jax.lax.fori_loop(0, m, step, init)
+    theta, s = _top_ritz(alpha, beta)
+    resid = jnp.abs(beta[-1] * s[-1])
+    y = jnp.tensordot(s, basis, axes=1)
+    by = op.b(y)
+    ny = jnp.sqrt(jnp.maximum(jnp.sum(y * by), 1e-300))
+    return theta, y / ny, by / ny, resid
+
+
+def spectral_radius(occupancy, goal, method, *, cycle=CYCLE, rtol=RTOL, max_steps=MAX_STEPS, start="component"):
+    """Estimate rho of ``method``'s (block) Jacobi iteration on the goal's connected region.
+
+    Returns (theta, residual, steps): the largest Ritz value (a lower bound of rho), the
+    B-norm residual of its Ritz vector, and the products with J spent. Jittable and vmappable.
+    """
+    op = Operator(occupancy, goal, method)
+    v0 = op.start.astype(jnp.float64)
+    if start == "goal":
+        occ, goal_mask = core.fixed_cells(occupancy, goal)
+        near = jnp.stack(lattice.split(goal_mask.astype(jnp.float64)))
+        v0 = op.n(near) * 0 + jnp.where(op.free, jnp.stack([sum(lattice.at(tuple(near), a, b, dr, dc) for dr, dc in _STEPS) for a, b in CELLS]), 0.0)
+    n0 = jnp.sqrt(jnp.sum(v0 * op.b(v0)))
+    empty = n0 == 0
+    v0 = v0 / jnp.where(empty, 1.0, n0)
+    max_cycles = max(1, max_steps // cycle)
+
+    def cond(c):
+        k, theta, prev = c[:3]
+        moving = jnp.abs(theta - prev) > rtol * jnp.abs(theta)
+        return (k < max_cycles) & (moving | (k < 2)) & ~empty
+
+    def body(c):
+        k, theta, _, v, bv, _ = c
+        t, y, by, r = _cycle(op, v, bv, cycle)
+        return (k + 1, t, theta, y, by, r)
+
+    init = (jnp.int32(0), jnp.float64(0.0), jnp.float64(-1.0), v0, op.b(v0), jnp.float64(0.0))
+    k, theta, _, _, _, resid = jax.lax.while_loop(cond, body, init)
+    theta = jnp.where(empty, 0.0, theta)
+    return theta, resid, (k * cycle).astype(jnp.int32)
+
+
+def safe_rho(theta, resid):
+    """The safety rule: rho = theta + r, capped to [0, 1] (module docstring)."""
+    return jnp.clip(theta + resid, 0.0, 1.0)
+
+
+def _auto_one(occupancy, goal, method):
+    if method == "gs":
+        return jnp.float64(1.0), jnp.int32(0)
+    theta, resid, steps = spectral_radius(occupancy, goal, method)
+    return omega_from_rho(safe_rho(theta, resid)), steps
+
+
+@functools.lru_cache(maxsize=None)
+def _compiled(method, batched):
+    fn = functools.partial(_auto_one, method=method)
+    if batched:
+        fn = jax.vmap(fn)
+    return jax.jit(fn)
+
+
+@functools.lru_cache(maxsize=None)
+def _compiled_rho(method, batched):
+    fn = functools.partial(spectral_radius, method=method)
+    if batched:
+        fn = jax.vmap(fn)
+    return jax.jit(fn)
+
+
+def auto_omega(occ, goals, method, *, batched):
+    """Each map's optimal omega for ``method``: (omega, iterations), shapes () or (B,).
+
+    ``occ``: (H, W) or (B, H, W) bool; ``goals``: (2,) or (B, 2) int. omega is float64 in
+    [1, 1.999]; iterations (int32) counts the products with the Jacobi operator spent.
+    """
+    omega, steps = _compiled(method, bool(batched))(jnp.asarray(occ, bool), jnp.asarray(goals, jnp.int32))
+    return omega.astype(jnp.float64), steps.astype(jnp.int32)
+
+
+def estimate(occ, goals, method, *, batched=False):
+    """(theta, residual, steps) without the jit cache of ``auto_omega``'s callers: for notes/tests."""
+    return _compiled_rho(method, bool(batched))(jnp.asarray(occ, bool), jnp.asarray(goals, jnp.int32))

@@ -1,0 +1,76 @@
+"""The stopping rules: convergence, the rounding floor, stagnation, max_iters, and the
+guarantee that a solve always ends; chunked (progress) runs equal one-shot runs."""
+
+import numpy as np
+import pytest
+
+import hpf_jax as hpf
+from hpf_jax import mapgen
+
+
+@pytest.fixture(scope="module")
+def room64():
+    return mapgen.structured_room(64, 64, seed=3)
+
+
+def free_goal(grid):
+    free = np.argwhere(~np.asarray(grid))
+    return tuple(int(v) for v in free[len(free) // 3])
+
+
+def test_sor_stops_at_rounding_floor_by_itself(room64):
+    goal = free_goal(room64)
+    sol = hpf.solve(room64, goal, method="sor", omega=1.85, tol=1e-16, max_iters=100_000)
+    assert int(sol.status) == hpf.Status.ROUNDING_FLOOR
+    # Well before max_iters: the floor is reached and then `patience` sweeps without progress.
+    assert int(sol.iterations) == int(sol.best_iteration) + sol.patience
+    assert int(sol.iterations) < 10_000
+    # The floor is a few ulps of 1.0 (NOTES.md: 1.4e-15 to 2.9e-15 on a 330x270 room).
+    assert 1e-16 <= float(sol.best_change) < 1e-14
+
+
+def test_gauss_seidel_reaches_an_exact_fixed_point(room64):
+    sol = hpf.solve(room64, free_goal(room64), method="gs")
+    assert int(sol.status) == hpf.Status.CONVERGED
+    assert float(sol.change) < 1e-16
+
+
+def test_max_iters_status_and_throw(room64):
+    goal = free_goal(room64)
+    sol = hpf.solve(room64, goal, method="sor", max_iters=50, throw=False)
+    assert int(sol.status) == hpf.Status.MAX_ITERS
+    assert int(sol.iterations) == 50
+    with pytest.raises(hpf.SolveError, match="MAX_ITERS") as info:
+        hpf.solve(room64, goal, method="sor", max_iters=50)
+    assert info.value.solution.iterations == 50  # nothing computed is lost
+
+
+def test_loose_tolerance_converges(room64):
+    sol = hpf.solve(room64, free_goal(room64), method="4-blsor", tol=1e-8)
+    assert int(sol.status) == hpf.Status.CONVERGED
+    assert float(sol.change) < 1e-8
+
+
+def test_history_records_each_sweep(room64):
+    sol = hpf.solve(room64, free_goal(room64), method="sor", history=100, max_iters=60, throw=False)
+    h = np.asarray(sol.history)
+    assert h.shape == (100,)
+    assert np.all(np.isfinite(h[:60])) and np.all(np.isnan(h[60:]))
+    assert h[59] == pytest.approx(float(sol.change))
+
+
+def test_progress_chunks_give_the_same_result(room64):
+    goal = free_goal(room64)
+    seen = []
+    chunked = hpf.solve(room64, goal, method="sor", progress=lambda k, c: seen.append((k, c)))
+    plain = hpf.solve(room64, goal, method="sor")
+    np.testing.assert_array_equal(np.asarray(chunked.potential), np.asarray(plain.potential))
+    assert int(chunked.iterations) == int(plain.iterations)
+    assert len(seen) >= 2 and seen[-1][0] == int(plain.iterations)
+    assert all(k1 <= k2 for (k1, _), (k2, _) in zip(seen, seen[1:]))
+
+
+def test_status_messages_say_what_to_do():
+    for s in hpf.Status:
+        assert len(s.message) > 30
+    assert "max_iters" in hpf.Status.MAX_ITERS.message

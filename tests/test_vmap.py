@@ -1,0 +1,42 @@
+"""A batch solved in one vmapped call equals the same maps solved one by one."""
+
+import numpy as np
+import pytest
+
+import hpf_jax as hpf
+import reference as ref
+
+
+@pytest.mark.parametrize("method", ["sor", "4-blsor"])
+def test_batch_equals_one_by_one(method):
+    rng = np.random.default_rng(5)
+    maps = [ref.random_map(rng, 13, 17) for _ in range(4)]
+    occ = np.stack([m for m, _ in maps])
+    goals = np.array([g for _, g in maps])
+    omegas = np.array([1.5, 1.85, 1.7, 1.2])
+    batch = hpf.solve(occ, goals, method=method, omega=omegas)
+    for i in range(4):
+        one = hpf.solve(occ[i], tuple(goals[i]), method=method, omega=float(omegas[i]))
+        np.testing.assert_array_equal(np.asarray(batch.potential[i]), np.asarray(one.potential))
+        assert int(batch.iterations[i]) == int(one.iterations)
+        assert int(batch.status[i]) == int(one.status)
+        assert int(batch.stuck_cells[i]) == int(one.stuck_cells)
+    # Indexing a batch gives a single-map Solution.
+    assert batch[2].potential.shape == (13, 17)
+    assert len(batch) == 4
+
+
+def test_single_goal_broadcasts_over_a_batch():
+    occ = np.zeros((3, 13, 17), bool)
+    occ[1, 5, 2:10] = True
+    sol = hpf.solve(occ, (3, 3), method="sor")
+    assert sol.goal.shape == (3, 2)
+    assert np.all(np.asarray(sol.goal) == [3, 3])
+
+
+def test_jax_arrays_pass_straight_through():
+    import jax.numpy as jnp
+
+    occ = jnp.zeros((2, 13, 17), bool).at[1, 6, 1:12].set(True)
+    sol = hpf.solve(occ, jnp.array([[3, 3], [9, 9]]), method="sor")
+    assert np.all(sol.ok)
