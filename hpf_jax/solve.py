@@ -70,7 +70,12 @@ def solve(
     form = get_formulation(settings.formulation)
     omega_used, omega_iters = _omega(settings, occ, goals, batched)
 
-    fns = _compiled(settings.method, form.name, settings.history, batched)
+    # A single map runs as a batch of one: one code path, so a map solved alone and the same
+    # map inside a batch give bit-identical results (separately compiled unbatched code
+    # differed in the last ulp, and so in where the rounding floor was met).
+    if not batched:
+        occ, goals, omega_used, omega_iters = occ[None], goals[None], omega_used[None], omega_iters[None]
+    fns = _compiled(settings.method, form.name, settings.history)
     tol_, pat_ = jnp.float64(settings.tol), jnp.int32(settings.patience)
     state = fns["init"](occ, goals)
     if progress:
@@ -79,10 +84,10 @@ def solve(
     else:
         state = fns["run"](state, occ, goals, omega_used, tol_, pat_, jnp.int32(settings.max_iters))
     out = fns["finish"](state, occ, goals, tol_, pat_)
+    out.update(goal=goals, omega=omega_used, omega_iterations=omega_iters)
+    if not batched:
+        out = {k: v[0] for k, v in out.items()}
     sol = Solution(
-        goal=goals,
-        omega=omega_used,
-        omega_iterations=omega_iters,
         method=settings.method,
         formulation=form.name,
         tol=settings.tol,
@@ -97,7 +102,7 @@ def solve(
 
 def _omega(settings, occ, goals, batched):
     b = occ.shape[0] if batched else None
-    if settings.omega == "auto":
+    if isinstance(settings.omega, str):
         from .solvers.omega import auto_omega
 
         return auto_omega(occ, goals, settings.method, batched=batched)
@@ -113,18 +118,13 @@ def _omega(settings, occ, goals, batched):
 
 
 @functools.lru_cache(maxsize=None)
-def _compiled(method, form_name, history, batched):
+def _compiled(method, form_name, history):
+    """The jitted, vmapped pieces of a batched solve, one set per static configuration."""
     form = get_formulation(form_name)
-    init = functools.partial(core.init, form=form, history=history)
-    run = functools.partial(core.run, method=method, form=form)
-    finish = functools.partial(core.finish, form=form)
-    if batched:
-        init = jax.vmap(init)
-        run = jax.vmap(run, in_axes=(0, 0, 0, 0, None, None, None))
-        finish = jax.vmap(finish, in_axes=(0, 0, 0, None, None))
-        done = jax.vmap(core.done, in_axes=(0, None, None, None))
-    else:
-        done = core.done
+    init = jax.vmap(functools.partial(core.init, form=form, history=history))
+    run = jax.vmap(functools.partial(core.run, method=method, form=form), in_axes=(0, 0, 0, 0, None, None, None))
+    finish = jax.vmap(functools.partial(core.finish, form=form), in_axes=(0, 0, 0, None, None))
+    done = jax.vmap(core.done, in_axes=(0, None, None, None))
     return dict(init=jax.jit(init), run=jax.jit(run), finish=jax.jit(finish), done=jax.jit(done))
 
 

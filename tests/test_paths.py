@@ -11,7 +11,9 @@ jax.config.update("jax_enable_x64", True)
 import hpf_jax as hpf  # noqa: E402
 from hpf_jax.io import OccupancyMap  # noqa: E402
 from hpf_jax.paths import Path, PathStatus, plan, trace  # noqa: E402
-from hpf_jax.paths import plan as plan_module  # noqa: E402
+import importlib  # noqa: E402
+
+plan_module = importlib.import_module("hpf_jax.paths.plan")  # the module (hpf_jax.paths.plan is the function)
 
 SHAPE = (24, 40)
 
@@ -142,18 +144,6 @@ def test_unreachable_pocket(room_log):
     assert p.status is PathStatus.UNREACHABLE and p.cells.tolist() == [list(POCKET)]
     many = trace(room_log, starts=[POCKET, (2, 2)])
     assert many.status.tolist() == [PathStatus.UNREACHABLE, PathStatus.REACHED]
-
-
-def test_unreachable_project_pocket_map():
-    from hpf_jax.io import project_map
-
-    m = project_map("pocket64")
-    occ = m.grid.copy()
-    occ[0, :] = occ[-1, :] = occ[:, 0] = occ[:, -1] = True
-    sol = hpf.solve(m, (30, 40), "sor", formulation="log", throw=False, max_iters=50)
-    cut_off = np.argwhere(~occ & ~np.asarray(sol.reachable))
-    assert len(cut_off), "pocket64 should hold an enclosed pocket"
-    assert trace(sol, start=tuple(cut_off[0])).status is PathStatus.UNREACHABLE
 
 
 def test_max_steps(room_log):

@@ -18,26 +18,28 @@ corner, used only where all their cells are free.
 How rho is found. J is self-adjoint in the B inner product <x, y>_B = x . B y (B J = N is
 symmetric), nonnegative, and its spectrum is symmetric about 0 (the orderings are 2-cyclic),
 so its largest algebraic eigenvalue is its spectral radius. Plain power iteration converges
-like (lambda_2 / rho)^k, hopeless in a big room (1 - lambda_2 / rho ~ 1e-3); the same matrix-
-vector products fed to Lanczos converge like exp(-2 k sqrt(gap)) instead. So this is power
-iteration made Krylov: restarted Lanczos in the B inner product, ``CYCLE`` products a cycle,
-each cycle restarted from the Ritz vector of the largest Ritz value, started from the positive
-vector "1 on every free cell connected to the goal". It stops when the largest Ritz value
-changes by less than ``RTOL`` (relative) from one cycle to the next, or after ``MAX_STEPS``
-products. ``iterations`` counts the products with J (each costs about one sweep's stencil).
+like (lambda_2 / rho)^k, hopeless in a big room (1 - lambda_2 / rho ~ 1e-4); the same products
+fed to Lanczos converge like exp(-2 k sqrt(gap)) instead. So this is power iteration made
+Krylov: restarted Lanczos in the B inner product, ``CYCLE`` products a cycle, each cycle
+restarted from the Ritz vector of the largest Ritz value. It stops when that value changes by
+less than ``RTOL`` (relative) between cycles, or after ``MAX_STEPS`` products; ``iterations``
+counts the products with J (each a little dearer than one sweep).
 
-Safety rule (see ``safe_rho``): two guards, both aimed at what the solve will actually see.
+Safety rule (what the estimate is of, and the margin):
 
-1. Only the goal's connected component counts. Free cells cut off from the goal start at the
-   wall value and stay there (their error is exactly 0), so their eigenvalues never show in the
-   solve; a big sealed room would otherwise give an omega far too large for the goal's region.
+1. The start vector is the goal's free neighbours, where the solve's first residual lives (all
+   free cells start at the wall value, so the error is 1 - phi*, fed from the goal). The
+   Krylov space is the one the solve's error explores, and the stop test ends the estimate at
+   the eigenvalue cluster that error sees. A region far from the goal behind narrow doors (or
+   cut off from it) holds an error below rounding in the "paper" formulation, so its larger
+   eigenvalue never governs the solve and would only give an omega too large: measured on
+   room1 (goal in a small room), the component's rho gives omega 1.908 and 341 sweeps, 1.85
+   gives 207, the goal-seen rho 1.842 and 209.
 2. The Ritz value theta never exceeds the largest eigenvalue (Courant-Fischer), so an
    unconverged estimate errs low, and omega below omega_opt is the expensive side of SOR's
-   asymmetric cost (above omega_opt the rate is omega - 1, nearly flat; below it falls off
-   steeply). So rho is raised to theta + r, r = ||J y - theta y||_B the B-norm residual of the
-   unit Ritz vector y: an eigenvalue lies within r of theta, so when y belongs to the top
-   eigenvalue rho <= theta + r. Converged, r is ~1e-6 or less and the margin moves omega by a
-   few 1e-4; unconverged (the step cap), it moves omega up, towards the cheap side.
+   asymmetric cost. Where the estimate stops at the cap, rho is raised to theta + r,
+   r = ||J y - theta y||_B the residual of the unit Ritz vector (an eigenvalue lies within r of
+   theta). When the relative change test is met, theta is used as it is.
 """
 
 from __future__ import annotations
@@ -55,7 +57,7 @@ OMEGA_MIN, OMEGA_MAX = 1.0, 1.999
 #: Lanczos steps per restart cycle.
 CYCLE = 48
 #: Stop when the largest Ritz value changes by less than this (relative) between cycles.
-RTOL = 1e-8
+RTOL = 1e-6
 #: At most this many products with J in all.
 MAX_STEPS = 2016
 
@@ -199,18 +201,25 @@ def _cycle(op, v0, bv0, m):
     return theta, y / ny, by / ny, resid
 
 
-def spectral_radius(occupancy, goal, method, *, cycle=CYCLE, rtol=RTOL, max_steps=MAX_STEPS, start="component"):
+def spectral_radius(occupancy, goal, method, *, cycle=CYCLE, rtol=RTOL, max_steps=MAX_STEPS, start="goal"):
     """Estimate rho of ``method``'s (block) Jacobi iteration on the goal's connected region.
 
-    Returns (theta, residual, steps): the largest Ritz value (a lower bound of rho), the
-    B-norm residual of its Ritz vector, and the products with J spent. Jittable and vmappable.
+    ``start="goal"`` (the default) starts from the goal's free neighbours, where the solve's
+    first residual lives, so the Krylov space is the one the solve's own error explores;
+    ``start="component"`` from 1 on every free cell connected to the goal (converges to the
+    component's rho; used by the tests against dense eigenvalues).
+
+    Returns (theta, residual, steps, converged): the largest Ritz value (a lower bound of rho),
+    the B-norm residual of its Ritz vector, the products with J spent, and whether the relative
+    change test was met (False: stopped at the cap). Jittable and vmappable.
     """
     op = Operator(occupancy, goal, method)
     v0 = op.start.astype(jnp.float64)
     if start == "goal":
         occ, goal_mask = core.fixed_cells(occupancy, goal)
         near = jnp.stack(lattice.split(goal_mask.astype(jnp.float64)))
-        v0 = op.n(near) * 0 + jnp.where(op.free, jnp.stack([sum(lattice.at(tuple(near), a, b, dr, dc) for dr, dc in _STEPS) for a, b in CELLS]), 0.0)
+        nb = [sum(lattice.at(tuple(near), a, b, dr, dc) for dr, dc in _STEPS) for a, b in CELLS]
+        v0 = jnp.where(op.free, jnp.stack(nb), 0.0)  # the goal's free neighbours
     n0 = jnp.sqrt(jnp.sum(v0 * op.b(v0)))
     empty = n0 == 0
     v0 = v0 / jnp.where(empty, 1.0, n0)
@@ -227,21 +236,22 @@ def spectral_radius(occupancy, goal, method, *, cycle=CYCLE, rtol=RTOL, max_step
         return (k + 1, t, theta, y, by, r)
 
     init = (jnp.int32(0), jnp.float64(0.0), jnp.float64(-1.0), v0, op.b(v0), jnp.float64(0.0))
-    k, theta, _, _, _, resid = jax.lax.while_loop(cond, body, init)
+    k, theta, prev, _, _, resid = jax.lax.while_loop(cond, body, init)
+    converged = (jnp.abs(theta - prev) <= rtol * jnp.abs(theta)) | empty | (resid == 0)
     theta = jnp.where(empty, 0.0, theta)
-    return theta, resid, (k * cycle).astype(jnp.int32)
+    return theta, resid, (k * cycle).astype(jnp.int32), converged
 
 
-def safe_rho(theta, resid):
-    """The safety rule: rho = theta + r, capped to [0, 1] (module docstring)."""
-    return jnp.clip(theta + resid, 0.0, 1.0)
+def safe_rho(theta, resid, converged):
+    """The safety rule's margin: theta when converged, theta + r at the cap (module docstring)."""
+    return jnp.clip(theta + jnp.where(converged, 0.0, resid), 0.0, 1.0)
 
 
 def _auto_one(occupancy, goal, method):
     if method == "gs":
         return jnp.float64(1.0), jnp.int32(0)
-    theta, resid, steps = spectral_radius(occupancy, goal, method)
-    return omega_from_rho(safe_rho(theta, resid)), steps
+    theta, resid, steps, converged = spectral_radius(occupancy, goal, method)
+    return omega_from_rho(safe_rho(theta, resid, converged)), steps
 
 
 @functools.lru_cache(maxsize=None)
@@ -253,8 +263,8 @@ def _compiled(method, batched):
 
 
 @functools.lru_cache(maxsize=None)
-def _compiled_rho(method, batched):
-    fn = functools.partial(spectral_radius, method=method)
+def _compiled_rho(method, batched, start):
+    fn = functools.partial(spectral_radius, method=method, start=start)
     if batched:
         fn = jax.vmap(fn)
     return jax.jit(fn)
@@ -270,6 +280,6 @@ def auto_omega(occ, goals, method, *, batched):
     return omega.astype(jnp.float64), steps.astype(jnp.int32)
 
 
-def estimate(occ, goals, method, *, batched=False):
-    """(theta, residual, steps) without the jit cache of ``auto_omega``'s callers: for notes/tests."""
-    return _compiled_rho(method, bool(batched))(jnp.asarray(occ, bool), jnp.asarray(goals, jnp.int32))
+def estimate(occ, goals, method, *, batched=False, start="goal"):
+    """``spectral_radius`` jitted (and vmapped for a batch): (theta, residual, steps, converged)."""
+    return _compiled_rho(method, bool(batched), start)(jnp.asarray(occ, bool), jnp.asarray(goals, jnp.int32))

@@ -1,0 +1,131 @@
+"""omega="auto" (issue 6): the spectral-radius estimate and the omega it gives."""
+
+import numpy as np
+import pytest
+
+import hpf_jax as hpf
+from hpf_jax import mapgen
+from hpf_jax.solvers import omega as om
+from reference import random_map, with_border
+
+METHODS = ("sor", "2-blsor", "4-blsor")
+
+
+def dense_jacobi(occ, goal, method):
+    """The (block) Jacobi matrix B^-1 N on the free cells, built independently in numpy."""
+    occ = with_border(occ)
+    h, w = occ.shape
+    free = ~occ
+    free[goal] = False
+    cells = [tuple(x) for x in np.argwhere(free)]
+    idx = {c: i for i, c in enumerate(cells)}
+    n = len(cells)
+    a = 4.0 * np.eye(n)
+    for (r, c), i in idx.items():
+        for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+            j = idx.get((r + dr, c + dc))
+            if j is not None:
+                a[i, j] = -1.0
+    group = -np.ones(n, int)
+    if method != "sor":
+        sh = (1, 2) if method == "2-blsor" else (2, 2)
+        g = 0
+        for r in range(0, h - sh[0] + 1, sh[0]):
+            for c in range(0, w - sh[1] + 1, sh[1]):
+                if free[r:r + sh[0], c:c + sh[1]].all():
+                    for rr in range(r, r + sh[0]):
+                        for cc in range(c, c + sh[1]):
+                            group[idx[(rr, cc)]] = g
+                    g += 1
+    same = (group[:, None] == group[None, :]) & (group[:, None] >= 0)
+    b = np.where(same | np.eye(n, dtype=bool), a, 0.0)
+    return np.linalg.solve(b, b - a)
+
+
+def connected_map(rng, h, w):
+    occ, _ = random_map(rng, h, w, 0.2)
+    occ = with_border(~mapgen.keep_largest_component(~occ))
+    free = np.argwhere(~occ)
+    return occ, tuple(int(v) for v in free[rng.integers(len(free))])
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_rho_matches_dense_eigenvalues(method):
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        h, w = (int(v) for v in rng.integers(8, 15, 2))
+        occ, goal = connected_map(rng, h, w)
+        exact = np.max(np.abs(np.linalg.eigvals(dense_jacobi(occ, goal, method))))
+        for start in ("goal", "component"):
+            theta, _, steps, _ = om.estimate(occ, goal, method, start=start)
+            assert abs(float(theta) - exact) < 1e-3, (method, start, h, w, float(theta), exact)
+            assert int(steps) > 0
+
+
+def test_rho_of_open_room_is_cos():
+    # 2-D Laplacian on an open (n-2) x (n-2) interior: point Jacobi rho = cos(pi / (n - 1)).
+    occ = mapgen.open_room(34, 34)
+    theta, *_ = om.estimate(occ, (1, 1), "sor", start="component")
+    # the goal cell is one more fixed cell: rho drops slightly below the room's
+    assert 0.99 < float(theta) < np.cos(np.pi / 33) + 1e-12
+
+
+def test_sealed_pocket_is_ignored():
+    # a big sealed room far from the goal must not drive omega: only the goal's component counts
+    occ = mapgen.open_room(40, 64)
+    occ[:, 16] = True  # goal side: 38 x 15, the other side 38 x 46, sealed off
+    goal = (20, 8)
+    theta, *_ = om.estimate(occ, goal, "sor", start="component")
+    left = occ.copy()
+    left[:, 16:] = True
+    exact = np.max(np.abs(np.linalg.eigvals(dense_jacobi(left, goal, "sor"))))
+    assert abs(float(theta) - exact) < 1e-3
+
+
+ROOMS = [mapgen.structured_room(48, 48, seed=s) for s in (0, 1)] + [
+    mapgen.structured_room(64, 64, seed=2), mapgen.open_room(40, 40), mapgen.open_room(56, 44)]
+
+
+def _goal(occ):
+    free = np.argwhere(~with_border(occ))
+    return tuple(int(v) for v in free[len(free) // 3])
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_auto_needs_no_more_sweeps_than_185(method):
+    for occ in ROOMS:
+        goal = _goal(occ)
+        auto = hpf.solve(occ, goal, method=method, omega="auto")
+        fixed = hpf.solve(occ, goal, method=method, omega=1.85)
+        assert int(auto.best_iteration) <= int(fixed.best_iteration), (
+            method, occ.shape, float(auto.omega), int(auto.best_iteration), int(fixed.best_iteration))
+
+
+def test_batched_auto_equals_per_map():
+    occs = np.stack([mapgen.structured_room(48, 48, seed=s) for s in (0, 1, 4)])
+    goals = np.array([_goal(o) for o in occs])
+    batch = hpf.solve(occs, goals, method="4-blsor", omega="auto")
+    for i in range(len(occs)):
+        one = hpf.solve(occs[i], tuple(goals[i]), method="4-blsor", omega="auto")
+        np.testing.assert_allclose(float(batch.omega[i]), float(one.omega), rtol=1e-12)
+        assert int(batch.omega_iterations[i]) == int(one.omega_iterations)
+        assert int(batch.best_iteration[i]) == int(one.best_iteration)
+        assert int(batch.iterations[i]) == int(one.iterations)
+
+
+def test_solution_reports_omega():
+    occ = mapgen.structured_room(48, 48, seed=0)
+    sol = hpf.solve(occ, _goal(occ), method="sor", omega="auto")
+    w = float(sol.omega)
+    assert np.asarray(sol.omega).dtype == np.float64 and np.asarray(sol.omega).shape == ()
+    assert 1.0 <= w <= 1.999 and w != 1.85
+    assert int(sol.omega_iterations) > 0
+    gs = hpf.solve(occ, _goal(occ), method="gs", omega="auto")
+    assert float(gs.omega) == 1.0 and int(gs.omega_iterations) == 0
+
+
+def test_omega_formula_and_clip():
+    assert float(om.omega_from_rho(0.0)) == 1.0
+    assert float(om.omega_from_rho(1.0)) == 1.999
+    rho = 0.99
+    assert abs(float(om.omega_from_rho(rho)) - 2 / (1 + np.sqrt(1 - rho**2))) < 1e-15
