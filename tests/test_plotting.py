@@ -37,7 +37,7 @@ def corridor():
 
 @pytest.fixture(scope="module")
 def sol():
-    return hpf.solve(room(), (20, 35), "sor", formulation="log", throw=False, history=300)
+    return hpf.solve(room(), (20, 35), "sor", formulation="log", throw=False)
 
 
 def lines(ax, gid):
@@ -103,7 +103,8 @@ def test_plot_potential_marks_flat_and_stuck():
 
 
 def test_plot_convergence(sol):
-    hist = np.asarray(sol.history)
+    hist = np.full(300, np.nan)  # like Solution.history: NaN after the last sweep
+    hist[:200] = 0.5 ** np.arange(200)
     fig = plot_convergence({"sor": hist, "other": hist[:50] * 2}, tol=1e-16)
     ax = fig.axes[0]
     assert ax.get_yscale() == "log"
