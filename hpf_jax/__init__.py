@@ -5,7 +5,10 @@ harmonic potential fields via block iterative method": point Gauss-Seidel, SOR a
 and four-point block SOR methods, as jitted sweeps that solve one map or a batch under vmap.
 """
 
+from . import io, mapgen
 from .formulations import FORMULATIONS, get_formulation
+from .io import load_map
+from .paths import Path, PathStatus, Streamline, plan, streamline, trace
 from .solution import Solution, SolveError
 from .solve import solve
 from .solvers import DEFAULT_OMEGA, METHODS, SolverSettings
@@ -13,6 +16,15 @@ from .status import Status
 
 __all__ = [
     "solve",
+    "trace",
+    "plan",
+    "streamline",
+    "Path",
+    "PathStatus",
+    "Streamline",
+    "load_map",
+    "io",
+    "mapgen",
     "Solution",
     "SolveError",
     "Status",

@@ -352,11 +352,13 @@ def cmd_demo(args):
     field_png = os.path.join(args.out, "hpf_demo_field.png")
     same_goal = [r for r in rows if r["gi"] == first["gi"]]
     fig = plot_potential(sol[first["gi"]], paths=[r["path"] for r in same_goal],
-                         labels=[r["name"] for r in same_goal],
+                         labels=[r["name"] + ("" if r["path"].reached else f" ({r['path'].status.name})")
+                                 for r in same_goal],
                          title=f"{args.map}: field for goal {first['goal']} ({args.method}, {args.formulation})")
     fig.savefig(field_png, dpi=110)
     paths_png = os.path.join(args.out, "hpf_demo_paths.png")
-    fig = plot_map(m, paths=[r["path"] for r in rows], labels=[r["name"] for r in rows],
+    fig = plot_map(m, paths=[r["path"] for r in rows],
+                   labels=[r["name"] + ("" if r["path"].reached else f" ({r['path'].status.name})") for r in rows],
                    goal=np.array([r["goal"] for r in rows]),
                    title=f"{args.map}: {len(rows)} planned paths (4-connected descent)")
     fig.savefig(paths_png, dpi=110)

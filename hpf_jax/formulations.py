@@ -19,7 +19,10 @@ Change between sweeps, per cell (the solver stops when its maximum is below ``to
   relative to itself, meaningful down to psi ~ 1e-300.
 * log: |new - old| / max(1, |new|). |du| is the relative change of psi, so for |u| <= 1 this
   is the flipped rule; for |u| > 1 one ulp of u is already |u| * 1.1e-16, so the change is
-  measured relative to u itself. A cell passing from -inf to finite counts as a change of 1.
+  measured relative to u itself.
+In the two relative forms a cell that leaves (or returns to) its starting value 0 / -inf has
+no relative change; it is counted apart as an "arrival" (``arrived``): while the front of
+nonzero values still moves through the map the solve neither converges nor stalls.
 """
 
 from __future__ import annotations
@@ -58,7 +61,13 @@ class Formulation:
         if not self.relative_change:
             return d
         scale = jnp.maximum(jnp.abs(new), jnp.abs(old))
-        return jnp.where(d == 0, 0.0, d / jnp.where(scale == 0, 1.0, scale))
+        return jnp.where(self.arrived(old, new) | (d == 0), 0.0, d / jnp.where(scale == 0, 1.0, scale))
+
+    def arrived(self, old, new):
+        """Cells entering or leaving the starting value (None: not tracked, paper form)."""
+        if not self.relative_change:
+            return None
+        return (old == self.init) != (new == self.init)
 
     def to_paper(self, potential):
         """The same field in the paper's convention (walls 1, goal 0), as precisely as float64 can."""
@@ -105,8 +114,6 @@ class LogFormulation(Formulation):
     def change(self, old, new):
         finite = jnp.isfinite(old) & jnp.isfinite(new)
         d = jnp.where(finite, jnp.abs(new - old), 0.0) / jnp.maximum(1.0, jnp.abs(jnp.where(finite, new, 0.0)))
-        d = jnp.where(finite, d, 1.0)
-        d = jnp.where(new == old, 0.0, d)
         return jnp.where(jnp.isnan(new) | jnp.isnan(old), jnp.nan, d)
 
     def to_paper(self, potential):

@@ -172,13 +172,14 @@ def plot_potential(sol, paths=None, starts=None, ax=None, *, title=None, contour
     if flat.any():
         ax.imshow(np.ma.masked_array(np.ones_like(L), mask=~flat), cmap=ListedColormap(["#f4a6c0"]),
                   vmin=0, vmax=1, interpolation="nearest")
+        why = "not reached yet (solve unconverged)" if sol.formulation == "log" else "1 - φ underflowed to 0"
         handles.append(Patch(facecolor="#f4a6c0", edgecolor="none",
-                             label=f"flat: 1-φ underflowed ({int(flat.sum())} cells)"))
+                             label=f"flat, {why} ({int(flat.sum())} cells)"))
     if mark_stuck:
         stuck = stuck_mask(sol) & ~flat
         if stuck.any():
             rr, cc = np.nonzero(stuck)
-            ax.plot(cc, rr, "x", color="magenta", markersize=4, label=f"stuck cells ({int(stuck.sum())})",
+            ax.plot(cc, rr, "x", color="magenta", markersize=4, label=f"stuck cells{' outside flat areas' if flat.any() else ''} ({int(stuck.sum())})",
                     gid="stuck")
     _draw_overlays(ax, starts, np.asarray(sol.goal), paths, labels)
     if title is None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .trace import Path, trace, validate_starts
+from .trace import trace, validate_starts
 
 __all__ = ["plan", "DEFAULT_FORMULATION"]
 

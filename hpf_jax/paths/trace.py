@@ -15,7 +15,6 @@ import dataclasses
 import enum
 import functools
 import math
-from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -40,9 +39,10 @@ class PathStatus(enum.IntEnum):
 _MESSAGES = {
     PathStatus.REACHED: "Reached the goal.",
     PathStatus.STUCK: (
-        "Stuck: no neighbour is strictly better than the current cell (a flat region, where "
-        "the field underflowed, or a saddle). Use formulation='log' (or 'flipped'), which does "
-        "not underflow, or solve to a tighter tolerance."
+        "Stuck: no neighbour is strictly better than the current cell: a flat region where the "
+        "field underflowed (the paper formulation far from the goal: use formulation='log' or "
+        "'flipped'), or a local optimum of a field that has not converged (check the solve's "
+        "status and stuck_cells)."
     ),
     PathStatus.UNREACHABLE: (
         "Unreachable: the start is not connected to the goal through free cells "

@@ -50,12 +50,13 @@ def fixed_cells(occupancy, goal):
 
 
 def init(occupancy, goal, form: Formulation, history: int):
-    """Loop carry: (phi sub-lattices, sweeps, last change, best change, sweep of best, history)."""
+    """Loop carry: (phi sub-lattices, sweeps, last change, best change, sweep of best, history,
+    moving: whether the last sweep had arrivals, see ``formulations``)."""
     occ, goal_mask = fixed_cells(occupancy, goal)
     values = jnp.where(occ, form.wall, jnp.where(goal_mask, form.goal, form.init)).astype(jnp.float64)
     inf = jnp.array(jnp.inf, jnp.float64)
     hist = jnp.full((history,), jnp.nan, jnp.float64)
-    return (lattice.split(values), jnp.int32(0), inf, inf, jnp.int32(0), hist)
+    return (lattice.split(values), jnp.int32(0), inf, inf, jnp.int32(0), hist, jnp.array(True))
 
 
 def run(state, occupancy, goal, omega, tol, patience, limit, *, method: str, form: Formulation):
@@ -65,34 +66,38 @@ def run(state, occupancy, goal, omega, tol, patience, limit, *, method: str, for
     omega = jnp.asarray(omega, jnp.float64)
 
     def cond(s):
-        _, k, change, _, best_k, _ = s
-        return (k < limit) & (change >= tol) & (k - best_k < patience) & ~jnp.isnan(change)
+        _, k, change, _, best_k, _, moving = s
+        return (k < limit) & ((change >= tol) | moving) & (k - best_k < patience) & ~jnp.isnan(change)
 
     def body(s):
-        phi, k, _, best, best_k, hist = s
+        phi, k, _, best, best_k, hist, _ = s
         new = methods.sweep(phi, masks, method, form, omega)
         change = jnp.max(jnp.stack([jnp.max(form.change(o, n)) for o, n in zip(phi, new)]))
-        improved = change < best
+        if form.relative_change:
+            moving = jnp.any(jnp.stack([jnp.any(form.arrived(o, n)) for o, n in zip(phi, new)]))
+        else:
+            moving = jnp.array(False)
+        improved = (change < best) | moving
         best = jnp.where(improved, change, best)
         best_k = jnp.where(improved, k + 1, best_k)
         if hist.shape[0]:
             hist = hist.at[k].set(change, mode="drop")
-        return (new, k + 1, change, best, best_k, hist)
+        return (new, k + 1, change, best, best_k, hist, moving)
 
     return jax.lax.while_loop(cond, body, state)
 
 
 def done(state, tol, patience, max_iters):
     """Whether ``run`` would stop for a reason other than its chunk limit."""
-    _, k, change, _, best_k, _ = state
-    return (k >= max_iters) | (change < tol) | (k - best_k >= patience) | jnp.isnan(change)
+    _, k, change, _, best_k, _, moving = state
+    return (k >= max_iters) | ((change < tol) & ~moving) | (k - best_k >= patience) | jnp.isnan(change)
 
 
 def status_of(state, tol, patience):
-    _, k, change, best, best_k, _ = state
+    _, k, change, best, best_k, _, moving = state
     stalled = k - best_k >= patience
     return jnp.select(
-        [jnp.isnan(change), change < tol, stalled & (best <= FLOOR_LEVEL), stalled],
+        [jnp.isnan(change), (change < tol) & ~moving, stalled & (best <= FLOOR_LEVEL), stalled],
         [Status.NONFINITE, Status.CONVERGED, Status.ROUNDING_FLOOR, Status.STAGNATED],
         Status.MAX_ITERS,
     ).astype(jnp.int32)
@@ -138,7 +143,7 @@ def finish(state, occupancy, goal, tol, patience, form: Formulation):
     """Crop the field, decide the status, count stuck cells."""
     h, w = occupancy.shape
     occ, goal_mask = fixed_cells(occupancy, goal)
-    phi, k, change, best, best_k, hist = state
+    phi, k, change, best, best_k, hist, _ = state
     full = lattice.merge(phi)
     passable = ~occ
     reach = reachable(passable, goal_mask)
