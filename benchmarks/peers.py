@@ -38,6 +38,9 @@ from . import common  # noqa: E402
 NAME = "peers"
 VALUES = {"paper": (1.0, 0.0), "flipped": (0.0, 1.0)}  # (wall, goal)
 TOLS = [10.0 ** -k for k in range(4, 16)]
+#: A peer's error counts as matched when within twice hpf's, or below this (float64's floor
+#: for values near 1 is a few 1e-16, and no solver gets every cell to the last ulp).
+MATCH_FLOOR = 1e-14
 
 
 def assemble(occ, goal, wall, goal_value):
@@ -108,11 +111,13 @@ def psi_of(field, form):
     return f
 
 
-def errors(field_psi, ref_psi, mask):
+def errors(field_psi, ref_psi, mask, rel_ref=None):
+    """(max abs error against ref_psi, max relative error against rel_ref (default ref_psi))."""
     d = np.abs(field_psi - ref_psi)[mask]
-    ref = np.abs(ref_psi[mask])
+    ref = np.abs((ref_psi if rel_ref is None else rel_ref)[mask])
+    d_rel = d if rel_ref is None else np.abs(field_psi - rel_ref)[mask]
     with np.errstate(divide="ignore", invalid="ignore"):
-        rel = np.where(ref > 0, d / ref, np.where(d > 0, np.inf, 0.0))
+        rel = np.where(ref > 0, d_rel / ref, np.where(d_rel > 0, np.inf, 0.0))
     return float(d.max()) if d.size else 0.0, float(rel.max()) if rel.size else 0.0
 
 
@@ -124,7 +129,7 @@ def calibrate(run, target, ref_psi, mask, form):
         err, _ = errors(psi_of(field, form), ref_psi, mask)
         if best is None or err < best[1]:
             best = (tol, err)
-        if err <= target:
+        if err <= max(2.0 * target, MATCH_FLOOR):
             return tol, err, True
     return best[0], best[1], False
 
@@ -190,10 +195,14 @@ def main(argv=None) -> dict:
             field = to_grid(t["result"], idx, values)
             refs[sform] = dict(a=a, b=b, idx=idx, values=values, field=field, psi=psi_of(field, sform), asm=t_asm)
             add(solver="scipy spsolve", formulation=sform, tol=None, setup_s=t_asm, solve_s=t["median_s"],
-                total_s=t_asm + t["median_s"], compile_s=None, max_abs_err=0.0, max_rel_err=0.0,
+                total_s=t_asm + t["median_s"], compile_s=None, max_abs_err=0.0, max_rel_err=None,
                 stuck_cells=common.stuck_cells(field, occ, reach, goal, sform == "paper"), note="reference")
-        # psi references: the flipped solve keeps relative precision, so it is the one for psi
+        # psi references (abs error in the same linear variable); the relative error of psi is
+        # always against the flipped solve, which keeps relative precision where phi is flat
         ref_psi = {"paper": refs["paper"]["psi"], "flipped": refs["flipped"]["psi"], "log": refs["flipped"]["psi"]}
+        for r in here:  # the references' own relative error of psi
+            r["max_rel_err"] = errors(refs[r["formulation"]]["psi"], refs[r["formulation"]]["psi"], mask,
+                                      refs["flipped"]["psi"])[1]
 
         # --- hpf
         targets = {}
@@ -204,7 +213,7 @@ def main(argv=None) -> dict:
                                  warmup=lambda: hpf.solve(occ, goal, max_iters=1, **kw))
             sol = t["result"]
             psi = psi_of(sol.potential, form)
-            err, rel = errors(psi, ref_psi[form], mask)
+            err, rel = errors(psi, ref_psi[form], mask, refs['flipped']['psi'])
             targets[form] = err
             add(solver=f"hpf {args.method}", formulation=form, tol=sol.tol, setup_s=0.0, solve_s=t["median_s"],
                 total_s=t["median_s"], compile_s=t["compile_s"], max_abs_err=err, max_rel_err=rel,
@@ -233,7 +242,7 @@ def main(argv=None) -> dict:
                     tol, err, met = calibrate(run, max(target[sform], 1e-300), ref_psi[sform], mask, sform)
                     t = common.time_call(lambda: run(tol), repeats=repeats)
                     field = t["result"]
-                    _, rel = errors(psi_of(field, sform), ref_psi[sform], mask)
+                    _, rel = errors(psi_of(field, sform), ref_psi[sform], mask, refs['flipped']['psi'])
                     add(solver=amg_name, formulation=sform, tol=tol, setup_s=t_setup["median_s"], solve_s=t["median_s"],
                         total_s=t_setup["median_s"] + t["median_s"], compile_s=None, max_abs_err=err, max_rel_err=rel,
                         stuck_cells=common.stuck_cells(field, occ, reach, goal, sform == "paper"),
@@ -257,7 +266,7 @@ def main(argv=None) -> dict:
                 tol, err, met = calibrate(run, max(target[sform], 1e-300), ref_psi[sform], mask, sform)
                 t = common.time_call(lambda: cg(tol, maxiter), repeats=repeats)
                 field = np.asarray(t["result"])
-                _, rel = errors(psi_of(field, sform), ref_psi[sform], mask)
+                _, rel = errors(psi_of(field, sform), ref_psi[sform], mask, refs['flipped']['psi'])
                 add(solver="jax cg", formulation=sform, tol=tol, setup_s=0.0, solve_s=t["median_s"],
                     total_s=t["median_s"], compile_s=max(t_first - t["median_s"], 0.0), max_abs_err=err,
                     max_rel_err=rel, stuck_cells=common.stuck_cells(field, occ, reach, goal, sform == "paper"),
@@ -265,7 +274,7 @@ def main(argv=None) -> dict:
 
         common.print_table(here, ["solver", "formulation", "tol", ("setup_s", "setup s"), ("solve_s", "solve s"),
                                   ("total_s", "total s"), ("compile_s", "compile s"), ("max_abs_err", "max err"),
-                                  ("max_rel_err", "max rel err"), ("stuck_cells", "stuck"), ("flat_pct", "flat %"),
+                                  ("max_rel_err", "max rel err"), ("iterations", "sweeps"), ("stuck_cells", "stuck"), ("flat_pct", "flat %"),
                                   "note"],
                            f"{map_name} ({occ.shape[0]}x{occ.shape[1]}), goal {pair['name']} {goal}, "
                            f"{n_reach} reachable free cells")

@@ -115,7 +115,7 @@ def ratios(group: list[dict], paper_room: str) -> list[dict]:
             continue
         a, b = by[num], by[den]
         row = dict(ratio=f"{num}/{den}")
-        for key, pk in (("sweeps_1e14", 0), ("seconds_1e14", 1), ("iterations", None), ("seconds", None)):
+        for key in ("sweeps_1e14", "seconds_1e14", "iterations", "seconds"):
             x, y = a.get(key), b.get(key)
             row[key] = (x / y) if (x and y) else None
         row["paper_sweeps"] = paper[num][0] / paper[den][0]
@@ -173,11 +173,11 @@ def main(argv=None) -> dict:
                         if key not in cache:
                             common.progress(f"{map_name} goal {goal_name} {tuple(goal)}: {method}, {form}, omega {omega}")
                             cache[key] = run_one(grid, goal, method, omega, form, args, repeats)
-                        fig, hist = cache[key]
+                        figures, hist = cache[key]
                         row = dict(map=map_name, goal_name=goal_name, goal=list(goal), formulation=form,
                                    omega=str(omega), method=method, paper_room=room,
                                    paper_sweeps=PAPER[room][method][0], paper_seconds=PAPER[room][method][1],
-                                   **fig)
+                                   **figures)
                         group.append(row)
                         if form == "paper" and omega == omegas[0]:
                             histories[(map_name, goal_name, method)] = hist

@@ -44,17 +44,17 @@ class Formulation:
     descend: bool  # True: the path goes to lower values (paper); False: to higher values.
     relative_change: bool
 
-    def update(self, olds, rhs_terms, block, omega):
+    def update(self, olds, rhs_terms, block, omegas):
         """One (block) SOR update of a group of cells, eq. (4), (13), (17).
 
         Args:
           olds: the cells' current values, one array per cell of the group.
           rhs_terms: per cell, the list of its neighbours outside the group.
           block: ``blocks.point``, ``blocks.two_point_block`` or ``blocks.four_point_block``.
-          omega: relaxation factor (a scalar array).
+          omegas: per cell, its relaxation factor (scalar or array).
         """
         targets = block(*[_sum(terms) for terms in rhs_terms])
-        return tuple(o + omega * (t - o) for o, t in zip(olds, targets))
+        return tuple(o + w * (t - o) for o, t, w in zip(olds, targets, omegas))
 
     def change(self, old, new):
         d = jnp.abs(new - old)
@@ -88,7 +88,7 @@ class Formulation:
 class LogFormulation(Formulation):
     """u = log(psi). See the module docstring."""
 
-    def update(self, olds, rhs_terms, block, omega):
+    def update(self, olds, rhs_terms, block, omegas):
         # 1. Shift by m, the largest value the group touches (neighbours and own old values),
         #    so that every exp below is <= 1 and none overflows; m = -inf (nothing reached
         #    yet) is replaced by 0, which keeps exp(-inf - 0) = 0 and avoids -inf - -inf.
@@ -105,7 +105,7 @@ class LogFormulation(Formulation):
         m = jnp.where(jnp.isfinite(m), m, 0.0)
         targets = block(*[_sum([jnp.exp(x - m) for x in terms]) for terms in rhs_terms])
         out = []
-        for o, t in zip(olds, targets):
+        for o, t, omega in zip(olds, targets, omegas):
             relaxed = omega * t - (omega - 1.0) * jnp.exp(o - m)
             keep = relaxed >= 0.5 * t
             out.append(m + jnp.log(jnp.where(keep, relaxed, t)))

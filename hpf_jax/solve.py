@@ -29,6 +29,7 @@ def solve(
     formulation: str = "paper",
     patience: int = 200,
     history: int = 0,
+    damp_walls=None,
     progress=None,
     throw: bool = True,
 ) -> Solution:
@@ -47,6 +48,9 @@ def solve(
       formulation: "paper" (walls 1, goal 0), "flipped" (walls 0, goal 1) or "log".
       patience: sweeps without a new smallest change before stopping at the rounding floor.
       history: record the change of the first ``history`` sweeps in ``Solution.history``.
+      damp_walls: relax cells next to a wall or the goal with omega = 1 (see
+        ``methods.wall_damped_omega``). None: on for "flipped" and "log", whose relative
+        stopping rule needs it; off for "paper", which then is exactly the paper's method.
       progress: None, True (print sweeps and change to stderr about twice a second), or a
         callable ``progress(iterations, change)``. Running in chunks does not change the result.
       throw: raise ``SolveError`` (holding the Solution) if any map ends MAX_ITERS,
@@ -62,7 +66,7 @@ def solve(
     'ROUNDING_FLOOR'
     """
     require_x64()
-    settings = SolverSettings(method, omega, tol, max_iters, patience, formulation, history)
+    settings = SolverSettings(method, omega, tol, max_iters, patience, formulation, history, damp_walls)
     occ = as_occupancy(occupancy)
     batched = occ.ndim == 3
     check_free(occ)
@@ -75,7 +79,7 @@ def solve(
     # differed in the last ulp, and so in where the rounding floor was met).
     if not batched:
         occ, goals, omega_used, omega_iters = occ[None], goals[None], omega_used[None], omega_iters[None]
-    fns = _compiled(settings.method, form.name, settings.history)
+    fns = _compiled(settings.method, form.name, settings.history, settings.damp_walls)
     tol_, pat_ = jnp.float64(settings.tol), jnp.int32(settings.patience)
     state = fns["init"](occ, goals)
     if progress:
@@ -118,11 +122,12 @@ def _omega(settings, occ, goals, batched):
 
 
 @functools.lru_cache(maxsize=None)
-def _compiled(method, form_name, history):
+def _compiled(method, form_name, history, damp_walls):
     """The jitted, vmapped pieces of a batched solve, one set per static configuration."""
     form = get_formulation(form_name)
     init = jax.vmap(functools.partial(core.init, form=form, history=history))
-    run = jax.vmap(functools.partial(core.run, method=method, form=form), in_axes=(0, 0, 0, 0, None, None, None))
+    run = functools.partial(core.run, method=method, form=form, damp_walls=damp_walls)
+    run = jax.vmap(run, in_axes=(0, 0, 0, 0, None, None, None))
     finish = jax.vmap(functools.partial(core.finish, form=form), in_axes=(0, 0, 0, None, None))
     done = jax.vmap(core.done, in_axes=(0, None, None, None))
     return dict(init=jax.jit(init), run=jax.jit(run), finish=jax.jit(finish), done=jax.jit(done))

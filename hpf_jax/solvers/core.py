@@ -6,8 +6,9 @@ without changing the result), and ``finish`` decides the status once, after the 
 measures the field's completeness.
 
 Stopping rule (1) ``change < tol``: CONVERGED. (2) The change has not reached a new minimum
-for ``patience`` sweeps: ROUNDING_FLOOR when that minimum is at rounding level (below
-``FLOOR_LEVEL``), STAGNATED otherwise. Measured (NOTES.md): for omega > 1 the max-norm change
+for ``patience`` sweeps and that minimum is at rounding level (below ``FLOOR_LEVEL``):
+ROUNDING_FLOOR; above it, STAGNATED once the whole second half of the run brought no new
+minimum (see ``stalled``). Measured (NOTES.md): for omega > 1 the max-norm change
 in float64 never falls below about 1.4e-15; it cycles at a few ulps for ever, so (1) alone
 would never end. (3) ``max_iters`` sweeps: MAX_ITERS. (4) A NaN change: NONFINITE.
 """
@@ -59,15 +60,20 @@ def init(occupancy, goal, form: Formulation, history: int):
     return (lattice.split(values), jnp.int32(0), inf, inf, jnp.int32(0), hist, jnp.array(True))
 
 
-def run(state, occupancy, goal, omega, tol, patience, limit, *, method: str, form: Formulation):
+def run(state, occupancy, goal, omega, tol, patience, limit, *, method: str, form: Formulation, damp_walls: bool):
     """Sweep until a stop condition holds or ``limit`` sweeps are done in all."""
     occ, goal_mask = fixed_cells(occupancy, goal)
     masks = methods.make_masks(lattice.split(~(occ | goal_mask)), method)
     omega = jnp.asarray(omega, jnp.float64)
+    if damp_walls:
+        omega = methods.wall_damped_omega(masks.free, omega)
+    else:
+        omega = (omega,) * len(lattice.CELLS)
 
     def cond(s):
-        _, k, change, _, best_k, _, moving = s
-        return (k < limit) & ((change >= tol) | moving) & (k - best_k < patience) & ~jnp.isnan(change)
+        _, k, change, best, best_k, _, moving = s
+        floor, stuck = stalled(k, best, best_k, patience)
+        return (k < limit) & ((change >= tol) | moving) & ~floor & ~stuck & ~jnp.isnan(change)
 
     def body(s):
         phi, k, _, best, best_k, hist, _ = s
@@ -89,15 +95,28 @@ def run(state, occupancy, goal, omega, tol, patience, limit, *, method: str, for
 
 def done(state, tol, patience, max_iters):
     """Whether ``run`` would stop for a reason other than its chunk limit."""
-    _, k, change, _, best_k, _, moving = state
-    return (k >= max_iters) | ((change < tol) & ~moving) | (k - best_k >= patience) | jnp.isnan(change)
+    _, k, change, best, best_k, _, moving = state
+    floor, stuck = stalled(k, best, best_k, patience)
+    return (k >= max_iters) | ((change < tol) & ~moving) | floor | stuck | jnp.isnan(change)
+
+
+def stalled(k, best, best_k, patience):
+    """(at the rounding floor, stagnated). The floor: no new smallest change for `patience`
+    sweeps with that change at rounding level. Stagnation, above that level, needs the whole
+    second half of the run (and at least `patience` sweeps) without a new smallest change:
+    the relative changes of the complete formulations plateau for hundreds of sweeps while
+    the front of values fills far rooms, and that is progress, not stagnation."""
+    idle = k - best_k
+    floor = (idle >= patience) & (best <= FLOOR_LEVEL)
+    stuck = (idle >= patience) & (idle >= k // 2) & (best > FLOOR_LEVEL)
+    return floor, stuck
 
 
 def status_of(state, tol, patience):
     _, k, change, best, best_k, _, moving = state
-    stalled = k - best_k >= patience
+    floor, stuck = stalled(k, best, best_k, patience)
     return jnp.select(
-        [jnp.isnan(change), (change < tol) & ~moving, stalled & (best <= FLOOR_LEVEL), stalled],
+        [jnp.isnan(change), (change < tol) & ~moving, floor, stuck],
         [Status.NONFINITE, Status.CONVERGED, Status.ROUNDING_FLOOR, Status.STAGNATED],
         Status.MAX_ITERS,
     ).astype(jnp.int32)

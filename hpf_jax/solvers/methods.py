@@ -73,7 +73,7 @@ def _point_pass(phi, mask, cells, form, omega):
     updates = {}
     for a, b in cells:
         (new,) = form.update(
-            (phi[a * T + b],), [[at(phi, a, b, dr, dc) for dr, dc in _STEPS]], blocks.point, omega
+            (phi[a * T + b],), [[at(phi, a, b, dr, dc) for dr, dc in _STEPS]], blocks.point, (omega[a * T + b],)
         )
         updates[(a, b)] = jnp.where(mask[a * T + b], new, phi[a * T + b])
     return replace(phi, updates)
@@ -85,7 +85,7 @@ def _pair_pass(phi, masks, corners, form, omega):
         left = [at(phi, a, b, -1, 0), at(phi, a, b, 1, 0), at(phi, a, b, 0, -1)]
         right = [at(phi, a, b + 1, -1, 0), at(phi, a, b + 1, 1, 0), at(phi, a, b + 1, 0, 1)]
         olds = (phi[a * T + b], phi[a * T + b + 1])
-        new = form.update(olds, [left, right], blocks.two_point_block, omega)
+        new = form.update(olds, [left, right], blocks.two_point_block, (omega[a * T + b], omega[a * T + b + 1]))
         ok = masks.group[(a, b)]
         updates[(a, b)] = jnp.where(ok, new[0], olds[0])
         updates[(a, b + 1)] = jnp.where(ok, new[1], olds[1])
@@ -103,7 +103,7 @@ def _quad_pass(phi, masks, corners, form, omega):
             [at(phi, a + 1, b + 1, 1, 0), at(phi, a + 1, b + 1, 0, 1)],  # cell 4: down, right
         ]
         olds = tuple(phi[ca * T + cb] for ca, cb in cells)
-        new = form.update(olds, outside, blocks.four_point_block, omega)
+        new = form.update(olds, outside, blocks.four_point_block, tuple(omega[ca * T + cb] for ca, cb in cells))
         ok = masks.group[(a, b)]
         for cell, o, n in zip(cells, olds, new):
             updates[cell] = jnp.where(ok, n, o)
@@ -111,7 +111,8 @@ def _quad_pass(phi, masks, corners, form, omega):
 
 
 def sweep(phi, masks, method, form, omega):
-    """One full sweep of ``method``; phi is the tuple of 16 sub-lattices."""
+    """One full sweep of ``method``; phi and omega are tuples of 16 sub-lattices (omega's
+    entries may be scalars)."""
     if method == "2-blsor":
         phi = _pair_pass(phi, masks, PAIRS[0], form, omega)
         phi = _pair_pass(phi, masks, PAIRS[1], form, omega)
@@ -121,3 +122,34 @@ def sweep(phi, masks, method, form, omega):
     phi = _point_pass(phi, masks.point, RED, form, omega)
     phi = _point_pass(phi, masks.point, BLACK, form, omega)
     return phi
+
+
+#: Cells within this many cells (in rows and columns) of a wall or the goal relax with omega = 1.
+DAMP_DISTANCE = 2
+
+
+def wall_damped_omega(free, omega):
+    """Per-cell relaxation: omega where the 5 x 5 window around the cell is all free, 1
+    (Gauss-Seidel) at cells within ``DAMP_DISTANCE`` of a wall or the goal.
+
+    Why: over-relaxation carries a perturbation forward by about omega / 4 per cell within a
+    sweep, while the exact field along a corridor of width w decays by about
+    exp(-pi / (w + 1)) per cell (0.27 for w = 1, 0.46 for w = 3). Where the field decays
+    faster than omega / 4 (0.46 at omega = 1.85), rounding noise outgrows the field and a
+    relative stopping rule is never met. Measured: on a 37-cell one-cell corridor the relative
+    change of the flipped form stays at 2.0 and of the log form at 0.03 for ever at
+    omega = 1.85, and both converge in 55 sweeps with this damping; on room1 with damping only
+    next to walls the log form still cycled at 7e-3 (3-cell corridors). Gauss-Seidel is
+    monotone and keeps every cell's relative accuracy, and narrow corridors' own optimal
+    omega is close to 1 (their Jacobi radius is about 0.5-0.7), so little speed is lost.
+    """
+    d = DAMP_DISTANCE
+    out = []
+    for a, b in CELLS:
+        inner = free[a * T + b]
+        for dr in range(-d, d + 1):
+            for dc in range(-d, d + 1):
+                if dr or dc:
+                    inner = inner & at(free, a, b, dr, dc)
+        out.append(jnp.where(inner, omega, 1.0))
+    return tuple(out)

@@ -25,6 +25,8 @@ class SolverSettings:
       after which the solve stops at the rounding floor (or reports stagnation).
     - ``formulation``: "paper", "flipped" or "log" (see ``hpf_jax.formulations``).
     - ``history``: record the change of the first ``history`` sweeps (0: none).
+    - ``damp_walls``: omega = 1 at cells next to a wall or the goal; None: True for the
+      relative formulations ("flipped", "log"), False for "paper".
     """
 
     method: str = "4-blsor"
@@ -34,13 +36,20 @@ class SolverSettings:
     patience: int = 200
     formulation: str = "paper"
     history: int = 0
+    damp_walls: object = None
 
     def __post_init__(self):
         method = str(self.method).lower()
         if method not in METHODS:
             raise ValueError(f"unknown method {self.method!r}: choose one of {', '.join(map(repr, METHODS))}")
         object.__setattr__(self, "method", method)
-        object.__setattr__(self, "formulation", get_formulation(self.formulation).name)
+        form = get_formulation(self.formulation)
+        object.__setattr__(self, "formulation", form.name)
+        if self.damp_walls is None:
+            object.__setattr__(self, "damp_walls", form.relative_change)
+        elif not isinstance(self.damp_walls, (bool, np.bool_)):
+            raise ValueError(f"damp_walls must be True, False or None, got {self.damp_walls!r}")
+        object.__setattr__(self, "damp_walls", bool(self.damp_walls))
         object.__setattr__(self, "omega", _check_omega(self.omega, method))
         tol = _number(self.tol, "tol")
         if not (np.isfinite(tol) and tol > 0):

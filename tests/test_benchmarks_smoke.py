@@ -1,0 +1,86 @@
+"""Smoke tests of the benchmarks (``benchmarks/``): each main runs with ``--quick`` on tiny
+inputs, narrowed further to one or two compiled configurations so the whole file stays cheap,
+and must write its JSON with the expected keys."""
+
+import json
+import pathlib
+import sys
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+MACHINE_KEYS = {"cpu", "cores", "jax", "devices", "date"}
+
+
+def _check(out, name, payload, keys):
+    path = out / f"{name}.json"
+    assert path.is_file()
+    data = json.loads(path.read_text())
+    assert data["benchmark"] == name
+    assert MACHINE_KEYS <= set(data["machine"])
+    assert {"settings", "rows"} <= set(data)
+    assert data["rows"], "no rows written"
+    for row in data["rows"]:
+        assert keys <= set(row), keys - set(row)
+    assert (out / f"{name}.csv").is_file()
+    assert payload["benchmark"] == name
+    return data
+
+
+def test_table1(tmp_path, capsys):
+    from benchmarks import table1
+
+    payload = table1.main(["--quick", "--methods", "gs,sor", "--omega", "1.85", "--max-iters", "3000",
+                           "--out", str(tmp_path)])
+    data = _check(tmp_path, "table1", payload,
+                  {"map", "goal", "method", "formulation", "iterations", "best_iteration", "sweeps_1e14",
+                   "seconds", "compile_s", "stuck_cells", "paper_sweeps"})
+    assert {r["method"] for r in data["rows"]} == {"gs", "sor"}
+    assert data["ratios"][0]["ratio"] == "sor/gs"
+    out = capsys.readouterr().out
+    assert "machine:" in out and "sor/gs" in out
+
+
+def test_peers(tmp_path):
+    pytest.importorskip("scipy")
+    from benchmarks import peers
+
+    payload = peers.main(["--quick", "--formulations", "paper", "--omega", "1.85", "--no-cg",
+                          "--out", str(tmp_path)])
+    data = _check(tmp_path, "peers", payload,
+                  {"solver", "formulation", "solve_s", "total_s", "max_abs_err", "stuck_cells"})
+    solvers = {r["solver"] for r in data["rows"]}
+    assert "scipy spsolve" in solvers and any(s.startswith("hpf") for s in solvers)
+    assert data["ratios"] and "ratio_total" in data["ratios"][0]
+
+
+def test_sweep_cost(tmp_path):
+    from benchmarks import sweep_cost
+
+    payload = sweep_cost.main(["--quick", "--sizes", "16", "--methods", "sor", "--target-s", "0.01",
+                               "--out", str(tmp_path)])
+    data = _check(tmp_path, "sweep_cost", payload, {"size", "method", "formulation", "ns_per_cell", "ratio_to_floor"})
+    assert {r["method"] for r in data["rows"]} == {"floor", "sor"}
+
+
+def test_batches(tmp_path):
+    from benchmarks import batches
+
+    payload = batches.main(["--quick", "--sizes", "1,2", "--kinds", "goals", "--converge-max", "1",
+                            "--out", str(tmp_path)])
+    data = _check(tmp_path, "batches", payload, {"kind", "batch", "maps_per_s", "ms_per_map"})
+    assert [r["batch"] for r in data["rows"]] == [1, 2]
+    assert data["convergence"][0]["batch"] == 1
+
+
+def test_paths_movingai(tmp_path, shared_maps):
+    from benchmarks import paths_movingai
+
+    payload = paths_movingai.main(["--quick", "--problems", "4", "--omega", "1.85", "--connectivity", "8",
+                                   "--dir", str(shared_maps / "movingai"), "--out", str(tmp_path)])
+    data = _check(tmp_path, "paths_movingai", payload,
+                  {"map", "formulation", "connectivity", "reached_pct", "ratio_median"})
+    assert data["rows"][0]["problems"] == 4
