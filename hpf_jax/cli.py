@@ -63,7 +63,9 @@ def _positive_int(text):
 
 
 def build_parser():
-    from .paths.plan import DEFAULT_FORMULATION
+    from .formulations import FORMULATIONS
+    from .paths.plan import DEFAULT_FORMULATION, DEFAULT_METHOD
+    from .solvers import METHODS
 
     p = _Parser(prog=PROG, description="Harmonic potential field path planning (JAX).")
     sub = p.add_subparsers(dest="command", metavar="{plan,solve,demo}", parser_class=_Parser)
@@ -71,12 +73,12 @@ def build_parser():
     def solver_options(sp):
         sp.add_argument("map", metavar="MAP", help="a map file (png, pgm, yaml, map, npy) or a project map name (room1, ...)")
         sp.add_argument("--goal", type=_cell, required=True, metavar="R,C", help="goal cell (row, col)")
-        sp.add_argument("--method", default="4-blsor", choices=["gs", "sor", "2-blsor", "4-blsor"])
+        sp.add_argument("--method", default=DEFAULT_METHOD, choices=list(METHODS))
         sp.add_argument("--omega", type=_omega, default=None, help="relaxation factor in (0, 2) or 'auto'")
-        sp.add_argument("--formulation", default=DEFAULT_FORMULATION, choices=["paper", "flipped", "log"])
+        sp.add_argument("--formulation", default=DEFAULT_FORMULATION, choices=list(FORMULATIONS))
         sp.add_argument("--tol", type=float, default=1e-16, help="stop when the change is below this")
         sp.add_argument("--max-iters", type=_positive_int, default=200_000)
-        sp.add_argument("--patience", type=_positive_int, default=500)
+        sp.add_argument("--patience", type=_positive_int, default=200)
         sp.add_argument("--json", action="store_true", help="print one JSON object to stdout")
         sp.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
@@ -94,12 +96,12 @@ def build_parser():
     sd = sub.add_parser("demo", help="plan the project's start/goal pairs and draw them")
     sd.add_argument("--out", default="hpf_demo", metavar="DIR", help="folder for the pictures (default ./hpf_demo)")
     sd.add_argument("--map", default="room1", help="project map whose pairs to plan (default room1)")
-    sd.add_argument("--method", default="4-blsor", choices=["gs", "sor", "2-blsor", "4-blsor"])
-    sd.add_argument("--formulation", default=DEFAULT_FORMULATION, choices=["paper", "flipped", "log"])
+    sd.add_argument("--method", default=DEFAULT_METHOD, choices=list(METHODS))
+    sd.add_argument("--formulation", default=DEFAULT_FORMULATION, choices=list(FORMULATIONS))
     sd.add_argument("--omega", type=_omega, default=None)
     sd.add_argument("--tol", type=float, default=1e-16)
     sd.add_argument("--max-iters", type=_positive_int, default=200_000)
-    sd.add_argument("--patience", type=_positive_int, default=500)
+    sd.add_argument("--patience", type=_positive_int, default=200)
     sd.add_argument("--quiet", action="store_true")
     return p
 

@@ -6,10 +6,15 @@ import numpy as np
 
 from .trace import trace, validate_starts
 
-__all__ = ["plan", "DEFAULT_FORMULATION"]
+__all__ = ["plan", "DEFAULT_FORMULATION", "DEFAULT_METHOD"]
 
 #: The formulation ``plan`` solves in when none is given (read at call time).
+# The defaults users should get: "log" is the formulation with zero stuck cells on every map
+# tried (room1 with a central goal needs psi down to e^-900, below float64's range, so
+# "flipped" underflows there), and with "log", point SOR was the fastest method measured on
+# room1 (7 s against 12.5 s for 4-BLSOR, whose ungrouped pass pays the log-sum-exp twice).
 DEFAULT_FORMULATION = "log"
+DEFAULT_METHOD = "sor"
 
 
 def _to_cells(m, points, what):
@@ -23,7 +28,7 @@ def _to_cells(m, points, what):
     return np.stack([np.asarray(r), np.asarray(c)], axis=-1).astype(np.int64)
 
 
-def plan(grid_or_map, start, goal, method: str = "4-blsor", *, formulation: str | None = None,
+def plan(grid_or_map, start, goal, method: str = DEFAULT_METHOD, *, formulation: str | None = None,
          connectivity: int = 4, max_steps: int | None = None, units: str = "cells",
          resolution: float | None = None, **solve_kwargs):
     """Solve the harmonic potential of a map for ``goal`` and trace a path from ``start``.
