@@ -15,55 +15,35 @@ import importlib  # noqa: E402
 
 plan_module = importlib.import_module("hpf_jax.paths.plan")  # the module (hpf_jax.paths.plan is the function)
 
-SHAPE = (24, 40)
-
+from grids import SHAPE, block_room, corridor, open_room  # noqa: E402,F401
 
 def room():
     """Open room with a block obstacle and an enclosed pocket (cells rows 5-8, cols 30-34)."""
-    g = np.zeros(SHAPE, bool)
-    g[0, :] = g[-1, :] = g[:, 0] = g[:, -1] = True
-    g[8:16, 12:20] = True           # obstacle
+    g = block_room()
     g[4, 29:36] = g[9, 29:36] = True  # pocket walls
     g[4:10, 29] = g[4:10, 35] = True
     return g
-
-
-def corridor():
-    """A 1-cell-wide serpentine corridor, about 120 cells long: the paper's phi underflows."""
-    g = np.ones(SHAPE, bool)
-    g[2, 1:39] = False
-    g[2:7, 38] = False
-    g[6, 1:39] = False
-    g[6:11, 1] = False
-    g[10, 1:39] = False
-    return g
-
 
 ROOM_GOAL = (20, 35)
 CORR_GOAL = (2, 1)
 POCKET = (6, 32)
 
-
 @pytest.fixture(scope="module")
 def room_log():
     return hpf.solve(room(), ROOM_GOAL, "sor", formulation="log", throw=False)
-
 
 @pytest.fixture(scope="module")
 def room_paper():
     return hpf.solve(room(), ROOM_GOAL, "sor", formulation="paper", throw=False)
 
-
 @pytest.fixture(scope="module")
 def corr_paper():
     return hpf.solve(corridor(), CORR_GOAL, "sor", formulation="paper", throw=False)
-
 
 def free_starts(grid, sol, k, seed=0):
     rng = np.random.default_rng(seed)
     cells = np.argwhere(~grid & np.asarray(sol.reachable))
     return cells[rng.choice(len(cells), k, replace=False)]
-
 
 def check_path(sol, cells, start, status, connectivity=4):
     occ = np.asarray(sol.occupied)
@@ -84,7 +64,6 @@ def check_path(sol, cells, start, status, connectivity=4):
     if status == PathStatus.REACHED:
         assert tuple(cells[-1]) == tuple(np.asarray(sol.goal))
 
-
 @pytest.mark.parametrize("fixture", ["room_log", "room_paper"])
 @pytest.mark.parametrize("connectivity", [4, 8])
 def test_paths_are_valid(request, fixture, connectivity):
@@ -103,7 +82,6 @@ def test_paths_are_valid(request, fixture, connectivity):
     if connectivity == 8:
         assert any((np.abs(np.diff(c, axis=0)).sum(axis=1) == 2).any() for c in path.cells)
 
-
 def test_single_path_fields(room_log):
     p = trace(room_log, start=(2, 2))
     assert p.single and p.status is PathStatus.REACHED and p.reached is True
@@ -116,18 +94,15 @@ def test_single_path_fields(room_log):
     with pytest.raises(TypeError):
         len(p)
 
-
 def test_goal_start_is_reached_without_steps(room_log):
     p = trace(room_log, start=ROOM_GOAL)
     assert p.status is PathStatus.REACHED and p.cells.tolist() == [list(ROOM_GOAL)]
-
 
 def test_stuck_on_underflowed_corridor(corr_paper):
     p = trace(corr_paper, start=(10, 38))
     assert p.status is PathStatus.STUCK and not p.reached
     check_path(corr_paper, p.cells, (10, 38), p.status)
     assert "flat" in p.status.message
-
 
 def test_log_formulation_reaches_through_corridor():
     # omega = 1 (Gauss-Seidel): over-relaxed log solves of this corridor do not settle yet
@@ -138,19 +113,16 @@ def test_log_formulation_reaches_through_corridor():
     check_path(sol, p.cells, (10, 38), p.status)
     assert len(p.cells) > 100
 
-
 def test_unreachable_pocket(room_log):
     p = trace(room_log, start=POCKET)
     assert p.status is PathStatus.UNREACHABLE and p.cells.tolist() == [list(POCKET)]
     many = trace(room_log, starts=[POCKET, (2, 2)])
     assert many.status.tolist() == [PathStatus.UNREACHABLE, PathStatus.REACHED]
 
-
 def test_max_steps(room_log):
     p = trace(room_log, start=(2, 2), max_steps=3)
     assert p.status is PathStatus.MAX_STEPS and len(p.cells) == 4
     assert p.buffer.shape == (4, 2)
-
 
 def test_vmapped_equals_one_by_one(room_log):
     starts = free_starts(room(), room_log, 9, seed=3)
@@ -163,7 +135,6 @@ def test_vmapped_equals_one_by_one(room_log):
         np.testing.assert_array_equal(one.buffer, many.buffer[i])
     assert many[0].status == PathStatus(int(many.status[0]))
     assert [p.status for p in many] == many.statuses
-
 
 def test_batched_triples_equal_one_by_one():
     grids = np.stack([room(), corridor()])
@@ -184,7 +155,6 @@ def test_batched_triples_equal_one_by_one():
     assert batch.status[0, 2] == PathStatus.UNREACHABLE
     assert batch.reached[1].all()
 
-
 @pytest.mark.parametrize("start, words", [
     ((30, 3), ["(30, 3)", "outside"]),
     ((-1, 3), ["(-1, 3)", "outside"]),
@@ -198,13 +168,11 @@ def test_bad_starts_raise(room_log, start, words):
     for w in words:
         assert w in str(e.value)
 
-
 def test_bad_options(room_log):
     with pytest.raises(ValueError, match="connectivity"):
         trace(room_log, start=(2, 2), connectivity=6)
     with pytest.raises(ValueError, match="exactly one"):
         trace(room_log)
-
 
 def test_plan_grid_and_map_in_metres(monkeypatch):
     sol, path = plan(room(), start=(2, 2), goal=ROOM_GOAL, method="sor", throw=False)
@@ -221,7 +189,6 @@ def test_plan_grid_and_map_in_metres(monkeypatch):
     monkeypatch.setattr(plan_module, "DEFAULT_FORMULATION", "paper")
     sol3, _ = plan(room(), start=(2, 2), goal=ROOM_GOAL, method="sor", throw=False)
     assert sol3.formulation == "paper"
-
 
 def test_plan_rejects_bad_start_before_solving():
     with pytest.raises(ValueError, match=r"start \(10, 15\)"):

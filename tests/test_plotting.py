@@ -15,34 +15,16 @@ from hpf_jax.io import OccupancyMap  # noqa: E402
 from hpf_jax.paths import streamline, trace  # noqa: E402
 from hpf_jax.plotting import plot_convergence, plot_map, plot_potential  # noqa: E402
 
-SHAPE = (24, 40)
+from grids import SHAPE, block_room, corridor, open_room  # noqa: E402,F401
 
-
-def room():
-    g = np.zeros(SHAPE, bool)
-    g[0, :] = g[-1, :] = g[:, 0] = g[:, -1] = True
-    g[8:16, 12:20] = True
-    return g
-
-
-def corridor():
-    g = np.ones(SHAPE, bool)
-    g[2, 1:39] = False
-    g[2:7, 38] = False
-    g[6, 1:39] = False
-    g[6:11, 1] = False
-    g[10, 1:39] = False
-    return g
-
+room = block_room
 
 @pytest.fixture(scope="module")
 def sol():
     return hpf.solve(room(), (20, 35), "sor", formulation="log", throw=False)
 
-
 def lines(ax, gid):
     return [ln for ln in ax.get_lines() if ln.get_gid() == gid]
-
 
 def test_plot_map(sol, tmp_path):
     paths = trace(sol, starts=[(2, 2), (22, 1), (3, 30)])
@@ -63,7 +45,6 @@ def test_plot_map(sol, tmp_path):
     assert ax.get_legend() is not None
     fig.savefig(tmp_path / "map.png")
 
-
 def test_plot_map_from_grid_and_solution(sol):
     fig = plot_map(sol, starts=(2, 2))
     ax = fig.axes[0]
@@ -75,7 +56,6 @@ def test_plot_map_from_grid_and_solution(sol):
     f = Figure()
     ax = f.add_subplot()
     assert plot_map(room(), ax=ax) is f
-
 
 def test_plot_potential(sol, tmp_path):
     fig = plot_potential(sol, paths=[trace(sol, start=(2, 2)), streamline(sol, (3.3, 30.2))])
@@ -91,7 +71,6 @@ def test_plot_potential(sol, tmp_path):
     assert not lines(ax, "stuck")
     fig.savefig(tmp_path / "field.png")
 
-
 def test_plot_potential_marks_flat_and_stuck():
     paper = hpf.solve(corridor(), (2, 1), "sor", formulation="paper", throw=False)
     fig = plot_potential(paper)
@@ -100,7 +79,6 @@ def test_plot_potential_marks_flat_and_stuck():
     assert any(lb.startswith("flat") for lb in labels)
     assert any(lb.startswith("stuck") for lb in labels) or int(paper.stuck_cells) == 0
     assert len(ax.get_images()) == 3  # map, field, flat-cell overlay
-
 
 def test_plot_convergence(sol):
     hist = np.full(300, np.nan)  # like Solution.history: NaN after the last sweep

@@ -9,35 +9,15 @@ jax.config.update("jax_enable_x64", True)
 import hpf_jax as hpf  # noqa: E402
 from hpf_jax.paths import PathStatus, streamline  # noqa: E402
 
-SHAPE = (24, 40)  # the same shape and solver as tests/test_paths.py: one compile
-
-
-def open_room():
-    g = np.zeros(SHAPE, bool)
-    g[0, :] = g[-1, :] = g[:, 0] = g[:, -1] = True
-    return g
-
+from grids import block_room, corridor, open_room  # noqa: E402  (24 x 40, as in test_paths: one compile)
 
 def obstacle_room():
-    g = open_room()
-    g[8:16, 12:20] = True
+    g = block_room()
     g[2:12, 26] = True  # a wall stub to go round
     return g
 
-
-def corridor():
-    g = np.ones(SHAPE, bool)
-    g[2, 1:39] = False
-    g[2:7, 38] = False
-    g[6, 1:39] = False
-    g[6:11, 1] = False
-    g[10, 1:39] = False
-    return g
-
-
 def cells_of(points):
     return np.floor(points + 0.5).astype(int)
-
 
 def check_free(sol, points):
     occ = np.asarray(sol.occupied)
@@ -45,7 +25,6 @@ def check_free(sol, points):
     assert not occ[c[:, 0], c[:, 1]].any(), "a sample point lies in an occupied cell"
     mid = cells_of(0.5 * (points[1:] + points[:-1]))
     assert not occ[mid[:, 0], mid[:, 1]].any()
-
 
 @pytest.mark.parametrize("grid, goal, starts", [
     (open_room(), (12, 20), [(2, 2), (21.6, 37.2), (3, 30)]),
@@ -68,7 +47,6 @@ def test_streamline_reaches_goal_and_stays_free(grid, goal, starts):
         # smooth: shorter than a 4-connected staircase from the same cell
         assert line.length_cells < np.abs(np.subtract(s, goal)).sum() + 1
 
-
 def test_streamline_hugging_a_wall_never_enters_it():
     g = obstacle_room()
     sol = hpf.solve(g, (20, 35), "sor", formulation="log", throw=False)
@@ -77,13 +55,11 @@ def test_streamline_hugging_a_wall_never_enters_it():
         assert line.reached
         check_free(sol, line.points)
 
-
 def test_streamline_stuck_in_flat_paper_field():
     sol = hpf.solve(corridor(), (2, 1), "sor", formulation="paper", throw=False)
     line = streamline(sol, (10, 38))
     assert line.status is PathStatus.STUCK
     check_free(sol, line.points)
-
 
 def test_streamline_errors_and_unreachable():
     g = open_room()
