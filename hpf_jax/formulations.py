@@ -76,7 +76,7 @@ class Formulation:
     def to_log_flipped(self, potential):
         """log(1 - phi): the log formulation's variable, -inf where the field is flat."""
         if self.descend:
-            return jnp.log1p(-potential)
+            return jnp.log1p(-jnp.minimum(potential, 1.0))  # rounding can leave phi a ulp above 1
         return jnp.log(potential)
 
     def better(self, a, b):

@@ -10,6 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import sharding
 from ._x64 import require_x64
 from .formulations import get_formulation
 from .solution import Solution, SolveError
@@ -32,6 +33,7 @@ def solve(
     damp_walls=None,
     progress=None,
     throw: bool = True,
+    devices=None,
 ) -> Solution:
     """Compute the harmonic potential of an occupancy grid, or of a batch of grids at once.
 
@@ -55,6 +57,12 @@ def solve(
         callable ``progress(iterations, change)``. Running in chunks does not change the result.
       throw: raise ``SolveError`` (holding the Solution) if any map ends MAX_ITERS,
         STAGNATED or NONFINITE. Pass False in batch work and read ``Solution.status``.
+      devices: split a (B, H, W) batch over several devices (``hpf_jax.sharding``): "all"
+        (every local device), an int, a list of devices, a ``Mesh`` or a ``NamedSharding``;
+        the batch is padded to a multiple of the device count and the padding dropped after.
+        None (default): a batch that arrives as a ``jax.Array`` split along axis 0 by a
+        ``NamedSharding`` stays split, and the Solution's arrays come back sharded the same way;
+        anything else runs as before. Ignored for a single (H, W) map.
 
     Returns:
       A ``Solution``; under a batch every field has a leading B axis.
@@ -72,14 +80,18 @@ def solve(
     check_free(occ)
     goals = as_goals(goal, occ)
     form = get_formulation(settings.formulation)
-    omega_used, omega_iters = _omega(settings, occ, goals, batched)
 
     # A single map runs as a batch of one: one code path, so a map solved alone and the same
     # map inside a batch give bit-identical results (separately compiled unbatched code
     # differed in the last ulp, and so in where the rounding floor was met).
     if not batched:
-        occ, goals, omega_used, omega_iters = occ[None], goals[None], omega_used[None], omega_iters[None]
+        occ, goals = occ[None], goals[None]
+    omega_used, omega_iters = _omega(settings, occ, goals, batched)
     fns = _compiled(settings.method, form.name, settings.history, settings.damp_walls)
+    plan = sharding.plan_for(occ, devices) if batched else None
+    if plan is not None:
+        occ, goals, omega_used, omega_iters = plan.place(occ, goals, omega_used, omega_iters)
+        fns = plan.wrap_solver(fns)
     tol_, pat_ = jnp.float64(settings.tol), jnp.int32(settings.patience)
     state = fns["init"](occ, goals)
     if progress:
@@ -89,6 +101,8 @@ def solve(
         state = fns["run"](state, occ, goals, omega_used, tol_, pat_, jnp.int32(settings.max_iters))
     out = fns["finish"](state, occ, goals, tol_, pat_)
     out.update(goal=goals, omega=omega_used, omega_iterations=omega_iters)
+    if plan is not None:
+        out = plan.unpad(out)
     if not batched:
         out = {k: v[0] for k, v in out.items()}
     sol = Solution(
@@ -105,20 +119,20 @@ def solve(
 
 
 def _omega(settings, occ, goals, batched):
-    b = occ.shape[0] if batched else None
+    """(omega, power-iteration steps), one per map of the (B, H, W) batch ``occ``."""
+    b = occ.shape[0]
     if isinstance(settings.omega, str):
         from .solvers.omega import auto_omega
 
-        return auto_omega(occ, goals, settings.method, batched=batched)
+        return auto_omega(occ, goals, settings.method, batched=True)
     values = np.asarray(settings.omega, np.float64)
     if values.ndim == 1:
         if not batched or values.shape[0] != b:
             raise ValueError(f"omega has {values.shape[0]} values but the batch has {b if batched else 'no'} maps")
         omega = jnp.asarray(values)
     else:
-        omega = jnp.full((b,), values) if batched else jnp.asarray(values)
-    zeros = jnp.zeros((b,), jnp.int32) if batched else jnp.int32(0)
-    return omega, zeros
+        omega = jnp.full((b,), values)
+    return omega, jnp.zeros((b,), jnp.int32)
 
 
 @functools.lru_cache(maxsize=None)

@@ -20,6 +20,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .. import sharding
+
 __all__ = ["PathStatus", "Path", "trace", "stuck_mask", "validate_starts"]
 
 
@@ -277,7 +279,7 @@ def validate_starts(starts, occupied, *, name="start", batched=False):
 
 
 def trace(sol, start=None, *, starts=None, connectivity: int = 4, max_steps: int | None = None,
-          resolution: float | None = None) -> Path:
+          resolution: float | None = None, devices=None) -> Path:
     """Gradient-descent path(s) from ``start`` to the goal of a solved field.
 
     Args:
@@ -288,6 +290,8 @@ def trace(sol, start=None, *, starts=None, connectivity: int = 4, max_steps: int
       max_steps: step limit per path (default: the number of free cells, which a strictly
         monotone path can never exceed). Each path holds a buffer of ``max_steps + 1`` cells.
       resolution: metres per cell, to get ``Path.length_m``.
+      devices: for a batched Solution, split the maps over devices as ``hpf.solve`` does
+        (``hpf_jax.sharding``); None follows the sharding of ``sol.potential``.
 
     Returns:
       a ``Path``; ``path.cells``, ``path.status``, ``path.reached``.
@@ -333,8 +337,14 @@ def trace(sol, start=None, *, starts=None, connectivity: int = 4, max_steps: int
     fn = _compiled(max_steps, connectivity, bool(sol.form.descend), mode)
     potential = jnp.asarray(sol.potential)
     free = ~jnp.asarray(sol.occupied)
-    buf, lengths, codes = fn(potential, free, jnp.asarray(sol.reachable), jnp.asarray(sol.goal),
-                             jnp.asarray(s, jnp.int32))
+    args = (potential, free, jnp.asarray(sol.reachable), jnp.asarray(sol.goal), jnp.asarray(s, jnp.int32))
+    plan = sharding.plan_for(potential, devices) if batched else None
+    if plan is not None:
+        fn = plan.wrap(fn, (1, 1, 1, 1, 1))
+        args = plan.place(*args)
+    buf, lengths, codes = fn(*args)
+    if plan is not None:
+        buf, lengths, codes = plan.unpad((buf, lengths, codes))
     return Path(buffer=np.asarray(buf), lengths=np.asarray(lengths), codes=np.asarray(codes),
                 connectivity=connectivity, resolution=None if resolution is None else float(resolution))
 

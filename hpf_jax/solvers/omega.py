@@ -277,7 +277,11 @@ def auto_omega(occ, goals, method, *, batched):
     [1, 1.999]; iterations (int32) counts the products with the Jacobi operator spent.
     """
     omega, steps = _compiled(method, bool(batched))(jnp.asarray(occ, bool), jnp.asarray(goals, jnp.int32))
-    return omega.astype(jnp.float64), steps.astype(jnp.int32)
+    # Quantise to 2**-32: the Lanczos dot products round differently with the batch size (last
+    # ulps measured), and an omega a few ulps apart changes where the rounding floor is met.
+    # Rounded, a map solved alone and inside a batch gets the same omega and the same sweeps.
+    omega = jnp.round(omega.astype(jnp.float64) * 2.0**32) / 2.0**32
+    return omega, steps.astype(jnp.int32)
 
 
 def estimate(occ, goals, method, *, batched=False, start="goal"):
