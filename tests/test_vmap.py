@@ -11,9 +11,11 @@ import reference as ref
 def test_batch_equals_one_by_one(method):
     rng = np.random.default_rng(5)
     maps = [ref.random_map(rng, 13, 17) for _ in range(4)]
-    occ = np.stack([m for m, _ in maps])
-    goals = np.array([g for _, g in maps])
-    omegas = np.array([1.5, 1.85, 1.7, 1.2])
+    # 16 maps (the 4 repeated): XLA emitted batches of 8 and of 16 differently, which once
+    # changed 4-BLSOR's last ulps (see solvers/blocks.py); a batch of 4 did not show it.
+    occ = np.stack([m for m, _ in maps] * 4)
+    goals = np.array([g for _, g in maps] * 4)
+    omegas = np.array([1.5, 1.85, 1.7, 1.2] * 4)
     batch = hpf.solve(occ, goals, method=method, omega=omegas)
     for i in range(4):
         one = hpf.solve(occ[i], tuple(goals[i]), method=method, omega=float(omegas[i]))
@@ -23,7 +25,7 @@ def test_batch_equals_one_by_one(method):
         assert int(batch.stuck_cells[i]) == int(one.stuck_cells)
     # Indexing a batch gives a single-map Solution.
     assert batch[2].potential.shape == (13, 17)
-    assert len(batch) == 4
+    assert len(batch) == 16
 
 
 def test_single_goal_broadcasts_over_a_batch():

@@ -5,6 +5,11 @@ Each function maps the right-hand sides of one block system to its exact solutio
 linear with positive weights, so they work unchanged on numpy or JAX arrays, on the linear
 potential and on exp-shifted values in the log formulation (see ``formulations.py``).
 
+The products are all by powers of two (exact), so whether the compiler fuses a product and a
+sum into one FMA cannot change the result: measured, the literal 6 * b1 + c1 of eq. (16) gave
+4-BLSOR results that differed in the last ulp between batches of 8 and of 16 maps (XLA emitted
+the two batch sizes differently), and so different sweep counts at the rounding floor.
+
 Cell order inside a block follows the paper: for the two-point block, (r, c) then (r, c+1);
 for the four-point block, 1 = (r, c), 2 = (r, c+1), 3 = (r+1, c), 4 = (r+1, c+1). Cells 1-4 and
 2-3 are diagonal, not neighbours.
@@ -31,8 +36,7 @@ def two_point_block(b1, b2):
 
     x1 = (3 b1 + c1) / 15 = (4 b1 + b2) / 15, x2 = (c1 + 3 b2) / 15, with c1 = b1 + b2.
     """
-    c1 = b1 + b2
-    return (3.0 * b1 + c1) / 15.0, (c1 + 3.0 * b2) / 15.0
+    return (4.0 * b1 + b2) / 15.0, (b1 + 4.0 * b2) / 15.0
 
 
 def four_point_block(b1, b2, b3, b4):
@@ -42,13 +46,14 @@ def four_point_block(b1, b2, b3, b4):
     c1 = 2 (b2 + b3) + b1 + b4 and c2 = 2 (b1 + b4) + b2 + b3; this is the corrected inverse
     (1/24) [[7,2,2,1],[2,7,1,2],[2,1,7,2],[1,2,2,7]] of NOTES.md.
     """
-    c1 = 2.0 * (b2 + b3) + b1 + b4
-    c2 = 2.0 * (b1 + b4) + b2 + b3
+    # 6 b + c1 = 8 b - b + c1 written as 4 b + 2 b + c1: exact scalings only.
+    c1 = 2.0 * (b2 + b3) + (b1 + b4)
+    c2 = 2.0 * (b1 + b4) + (b2 + b3)
     return (
-        (6.0 * b1 + c1) / 24.0,
-        (6.0 * b2 + c2) / 24.0,
-        (6.0 * b3 + c2) / 24.0,
-        (6.0 * b4 + c1) / 24.0,
+        (4.0 * b1 + 2.0 * b1 + c1) / 24.0,
+        (4.0 * b2 + 2.0 * b2 + c2) / 24.0,
+        (4.0 * b3 + 2.0 * b3 + c2) / 24.0,
+        (4.0 * b4 + 2.0 * b4 + c1) / 24.0,
     )
 
 
