@@ -366,25 +366,3 @@ def first_below(history, threshold: float):
     h = np.asarray(history, np.float64)
     idx = np.flatnonzero(h < threshold)
     return int(idx[0]) + 1 if idx.size else None
-
-
-def optional_paths():
-    """(trace, plan) from hpf_jax, or (None, None) with a message if not available yet."""
-    try:
-        from hpf_jax.paths import plan, trace
-    except Exception as e:  # being written by others: keep the benchmark running
-        print(f"hpf_jax.trace / hpf_jax.plan: not available ({type(e).__name__}: {e})")
-        return None, None
-    return trace, plan
-
-
-def auto_available() -> tuple[bool, str]:
-    """Whether ``omega="auto"`` works in this checkout (it is being written by others)."""
-    import hpf_jax as hpf
-
-    try:
-        g = np.zeros((8, 8), bool)
-        hpf.solve(g, (4, 4), "sor", omega="auto", max_iters=2, throw=False)
-        return True, ""
-    except Exception as e:
-        return False, f"{type(e).__name__}: {e}"

@@ -61,18 +61,13 @@ def main(argv=None) -> dict:
     n_prob = args.problems or (8 if args.quick else 100)
     conns = [int(c) for c in common.split_list(args.connectivity)]
     omega = common.omega_arg(args.omega)
-    if omega == "auto":
-        ok, why = common.auto_available()
-        if not ok:
-            print(f'omega="auto": not available ({why}); using 1.85')
-            omega = 1.85
     folder = common.Path(args.dir)
     names = common.split_list(args.maps) or (["den312d.map"] if args.quick else
                                               sorted(q.name for q in folder.glob("*.map")) if folder.is_dir() else [])
     settings = dict(maps=names, problems=n_prob, formulations=forms, method=args.method, omega=omega,
                     max_iters=args.max_iters, batch=args.batch, connectivity=conns)
     common.print_header(NAME, m, settings)
-    trace, _ = common.optional_paths()
+    from hpf_jax.paths import trace
     if not folder.is_dir():
         print(f"Moving AI maps not found at {folder}: nothing to do (they live in ../shared/maps/movingai/)")
         names = []
@@ -117,8 +112,6 @@ def main(argv=None) -> dict:
                 sweeps += np.asarray(sol.iterations)[:n].tolist()
                 stuck += np.asarray(sol.stuck_cells)[:n].tolist()
                 statuses.update(common.status_name(c) for c in np.asarray(sol.status)[:n])
-                if trace is None:
-                    continue
                 for i, g in enumerate(chunk):
                     si = sol[i]
                     starts = np.asarray([[v + 1 for v in s.start] for s in by_goal[g]], np.int64)
@@ -149,9 +142,9 @@ def main(argv=None) -> dict:
                             ("ratio_median", "len/opt median"), ("ratio_p90", "p90"), ("ratio_max", "max"),
                             ("solve_s", "solve s"), ("compile_s", "compile s"), ("sweeps_mean", "mean sweeps"), ("sweeps_max", "max sweeps"),
                             ("stuck_mean", "mean stuck"), "status"],
-                           f"{name}: {args.method}, omega {omega}" + ("" if trace else " (trace not available)"))
+                           f"{name}: {args.method}, omega {omega}")
 
-    payload = dict(benchmark=NAME, machine=m, settings=settings, rows=rows, trace_available=trace is not None)
+    payload = dict(benchmark=NAME, machine=m, settings=settings, rows=rows)
     res.write_json(payload)
     res.write_csv(rows)
     res.write_csv(problems, f"{NAME}_problems.csv")

@@ -149,11 +149,6 @@ def main(argv=None) -> dict:
     maps = common.split_list(args.maps) or (["small64"] if args.quick else ["room1", "room2"])
     forms = common.split_list(args.formulations) or list(hpf.FORMULATIONS)
     omega = common.omega_arg(args.omega)
-    if omega == "auto":
-        ok, why = common.auto_available()
-        if not ok:
-            print(f'omega="auto": not available ({why}); using 1.85')
-            omega = 1.85
     try:
         import pyamg
     except ImportError:

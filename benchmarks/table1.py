@@ -151,10 +151,6 @@ def main(argv=None) -> dict:
     forms = common.split_list(args.formulations) or (["paper"] if args.quick else list(hpf.FORMULATIONS))
     omegas = [common.omega_arg(o) for o in common.split_list(args.omega)]
     methods = common.split_list(args.methods)
-    auto_ok, why = common.auto_available()
-    if "auto" in omegas and not auto_ok:
-        print(f'omega="auto": not available ({why}); skipped')
-        omegas = [o for o in omegas if o != "auto"]
     m = common.machine()
     settings = dict(tol=args.tol, max_iters=args.max_iters, patience=args.patience, repeats=repeats,
                     omegas=omegas, formulations=forms, methods=methods, quick=args.quick)
