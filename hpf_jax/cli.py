@@ -241,8 +241,7 @@ def cmd_plan(args):
 
     import numpy as np
 
-    occ = np.array(as_occupancy(m))
-    occ[0, :] = occ[-1, :] = occ[:, 0] = occ[:, -1] = True
+    occ = np.asarray(as_occupancy(m))
     try:
         validate_starts(start, occ)
     except ValueError as e:

@@ -61,10 +61,8 @@ def plan(grid_or_map, start, goal, method: str = DEFAULT_METHOD, *, formulation:
         raise ValueError(f"units must be 'cells' or 'm', got {units!r}")
     if resolution is None and m is not None:
         resolution = m.resolution
-    # Check the start before the (much longer) solve; the border counts as occupied.
-    occ = np.array(as_occupancy(grid_or_map))
-    occ[..., 0, :] = occ[..., -1, :] = True
-    occ[..., :, 0] = occ[..., :, -1] = True
+    # Check the start before the (much longer) solve.
+    occ = np.asarray(as_occupancy(grid_or_map))
     validate_starts(start, occ, batched=occ.ndim == 3)
     sol = solve(grid_or_map, goal, method, formulation=formulation, **solve_kwargs)
     path = trace(sol, start, connectivity=connectivity, max_steps=max_steps, resolution=resolution)

@@ -268,10 +268,10 @@ def validate_starts(starts, occupied, *, name="start", batched=False):
         if not (0 <= r < h and 0 <= c < w):
             raise ValueError(f"{name} ({r}, {c}){where} lies outside the {h}x{w} grid")
         grid = occ[m] if batched else occ
+        if r in (0, h - 1) or c in (0, w - 1):
+            raise ValueError(f"{name} ({r}, {c}){where} lies on the grid's outer border, which counts as occupied")
         if grid[r, c]:
-            why = "the grid's outer border, which counts as occupied" if r in (0, h - 1) or c in (0, w - 1) \
-                else "an occupied cell"
-            raise ValueError(f"{name} ({r}, {c}){where} lies on {why}")
+            raise ValueError(f"{name} ({r}, {c}){where} lies on an occupied cell")
     return s.astype(np.int64)
 
 
@@ -354,22 +354,13 @@ def trace(sol, start=None, *, starts=None, connectivity: int = 4, max_steps: int
 
 def stuck_mask(sol) -> np.ndarray:
     """(H, W) bool: reachable free cells other than the goal with no strictly better free
-    4-neighbour (where 4-connected descent stops). Single-map Solution."""
+    4-neighbour (where 4-connected descent stops); the cells ``Solution.stuck_cells`` counts.
+    Single-map Solution."""
+    from ..solvers.core import stuck_mask as _stuck_mask
+
     if sol.batched:
         raise TypeError("stuck_mask takes a single-map Solution: index a batched one first")
-    p = np.asarray(sol.potential)
-    free = ~np.asarray(sol.occupied)
-    reach = np.asarray(sol.reachable) & free
-    h, w = p.shape
-    worst = np.inf if sol.form.descend else -np.inf
-    vals = np.where(free, p, worst)
-    pad = np.pad(vals, 1, constant_values=worst)
-    any_better = np.zeros_like(reach)
-    for dr, dc in _ORTHO:
-        nb = pad[1 + dr:1 + dr + h, 1 + dc:1 + dc + w]
-        with np.errstate(invalid="ignore"):
-            any_better |= np.asarray(sol.form.better(nb, p))
-    g = np.asarray(sol.goal)
-    mask = reach & ~any_better
-    mask[int(g[0]), int(g[1])] = False
-    return mask
+    occupied = jnp.asarray(sol.occupied)
+    rows, cols = jnp.indices(occupied.shape)
+    goal_mask = (rows == sol.goal[0]) & (cols == sol.goal[1])
+    return np.asarray(_stuck_mask(jnp.asarray(sol.potential), ~occupied, jnp.asarray(sol.reachable), goal_mask, sol.form))
