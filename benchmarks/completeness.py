@@ -2,7 +2,7 @@
 strictly better 4-neighbour) on every map of ``maps/`` and ``../shared/maps/`` and on generated
 perfect mazes, for goals spread over each map.
 
-    python -m benchmarks.completeness [--quick] [--formulations log,paper] [--goals 2]
+    python -m benchmarks.completeness [--quick] [--formulations log,paper] [--goals 2] [--maps maze512]
 """
 
 from __future__ import annotations
@@ -50,6 +50,7 @@ def main(argv=None) -> dict:
     p.add_argument("--method", default="sor")
     p.add_argument("--goals", type=int, default=2)
     p.add_argument("--max-iters", type=int, default=200_000)
+    p.add_argument("--maps", default=None, help="comma list of substrings: only the maps whose name holds one (e.g. maze512)")
     args = p.parse_args(argv)
     common.require_x64()
     import hpf_jax as hpf
@@ -58,7 +59,10 @@ def main(argv=None) -> dict:
     forms = common.split_list(args.formulations)
     common.print_header("completeness", m, dict(formulations=forms, method=args.method, goals=args.goals))
     rows = []
+    keep = common.split_list(args.maps)
     for name, grid in maps(args.quick):
+        if keep and not any(k in name for k in keep):
+            continue
         for goal in spread_goals(grid, 1 if args.quick else args.goals):
             for form in forms:
                 common.progress(f"{name} {grid.shape} goal {goal}: {form}")

@@ -12,17 +12,21 @@ computed for it. The sweeps (``solvers/methods.py``) are written once against th
   space it becomes a weighted log-sum-exp (Wray, Ruiz, Zilberstein, IROS 2016, do this for
   Gauss-Seidel; here the same holds for the block formulas). Over-relaxation is done in the
   linear domain after a shift by the block's maximum, see ``LogFormulation.update``.
+* ``"extended"``: the flipped iteration with a mantissa and an exponent per cell,
+  psi = m * 2 ** E (``ExtendedFormulation``). Never underflows either, and gives the flipped
+  form's sweeps bit for bit wherever that one is representable; a sweep needs no exp or log,
+  only exact power-of-two scalings. ``Solution.potential`` is log(psi), as in "log".
 
 Change between sweeps, per cell (the solver stops when its maximum is below ``tol``):
 * paper: |new - old| (the paper's absolute max-norm).
-* flipped: |new - old| / max(|new|, |old|), 0 where both are 0: every cell converged
-  relative to itself, meaningful down to psi ~ 1e-300.
-* log: |new - old| / max(1, |new|). |du| is the relative change of psi, so for |u| <= 1 this
-  is the flipped rule; for |u| > 1 one ulp of u is already |u| * 1.1e-16, so the change is
-  measured relative to u itself.
-In the two relative forms a cell that leaves (or returns to) its starting value 0 / -inf has
-no relative change; it is counted apart as an "arrival" (``arrived``): while the front of
-nonzero values still moves through the map the solve neither converges nor stalls.
+* flipped and extended: |new - old| / max(|new|, |old|): every cell converged relative to
+  itself, meaningful down to psi ~ 1e-300 (flipped) or without limit (extended).
+* log: |new - old| / max(1, |new|, |old|). |du| is the relative change of psi, so for |u| <= 1
+  this is the flipped rule; for |u| > 1 one ulp of u is already |u| * 1.1e-16, so the change
+  is measured relative to u itself.
+In the three relative forms a cell that leaves (or returns to) its starting value 0 / -inf
+has a change of exactly 1 and is also counted as an "arrival" (``arrived``): while the front
+of nonzero values still moves through the map the solve neither converges nor stalls.
 """
 
 from __future__ import annotations
@@ -30,7 +34,16 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import jax
 import jax.numpy as jnp
+
+
+def _relative(d, a, b):
+    """d / max(|a|, |b|), 0 where both are 0 (then d is 0 too), and exactly 1 at an arrival (one
+    of them 0). Measured: a select in this reduction (to leave arrivals out) made the whole
+    4-BLSOR sweep 2.2x slower on the CPU (0.38 s against 0.18 s for 400 sweeps of a 256^2 room),
+    so arrivals stay in as 1 and are tracked apart by ``arrived``."""
+    return d / jnp.maximum(jnp.maximum(jnp.abs(a), jnp.abs(b)), 2.0 ** -1022)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,12 +69,19 @@ class Formulation:
         targets = block(*[_sum(terms) for terms in rhs_terms])
         return tuple(o + w * (t - o) for o, t, w in zip(olds, targets, omegas))
 
+    def encode(self, values):
+        """The loop's state for a field of values (walls, goal and free cells set)."""
+        return values
+
+    def decode(self, state):
+        """The field (in the formulation's variable, ``Solution.potential``) of a state."""
+        return state
+
     def change(self, old, new):
         d = jnp.abs(new - old)
         if not self.relative_change:
             return d
-        scale = jnp.maximum(jnp.abs(new), jnp.abs(old))
-        return jnp.where(self.arrived(old, new) | (d == 0), 0.0, d / jnp.where(scale == 0, 1.0, scale))
+        return _relative(d, old, new)
 
     def arrived(self, old, new):
         """Cells entering or leaving the starting value (None: not tracked, paper form)."""
@@ -112,9 +132,95 @@ class LogFormulation(Formulation):
         return tuple(out)
 
     def change(self, old, new):
-        finite = jnp.isfinite(old) & jnp.isfinite(new)
-        d = jnp.where(finite, jnp.abs(new - old), 0.0) / jnp.maximum(1.0, jnp.abs(jnp.where(finite, new, 0.0)))
-        return jnp.where(jnp.isnan(new) | jnp.isnan(old), jnp.nan, d)
+        # -inf is clamped to -1e300: both -inf gives 0 (no NaN from -inf - -inf), an arrival
+        # gives 1, as in the flipped form (see ``_relative``); NaN passes through the maximum.
+        o = jnp.maximum(old, -1e300)
+        n = jnp.maximum(new, -1e300)
+        return jnp.abs(n - o) / jnp.maximum(jnp.maximum(jnp.abs(n), jnp.abs(o)), 1.0)
+
+    def to_paper(self, potential):
+        return -jnp.expm1(potential)
+
+    def to_log_flipped(self, potential):
+        return potential
+
+
+#: The exponent of an exact 0 (walls, cells not reached yet) in the "extended" form: far below
+#: any real exponent, so it never wins a block's maximum and scales to exactly 0.
+ZERO_EXPONENT = -(2.0 ** 52)
+_EXP_MASK = 0x7FF << 52
+_ONE_EXP = 1023 << 52
+
+
+def _pow2(k):
+    """2 ** k, exactly, for integer-valued float64 k <= 1023; 0 for k < -1022 (where a term is
+    far below the rounding of the sum it enters, see ``ExtendedFormulation.update``). Built
+    from the exponent bits: no transcendental function."""
+    n = jnp.clip(k, -1023.0, 1023.0).astype(jnp.int64) + 1023
+    return jax.lax.bitcast_convert_type(n << 52, jnp.float64)
+
+
+def _normalise(r, e):
+    """(m, E) with m * 2 ** E = r * 2 ** e exactly and |m| in [1, 2); (0, ZERO_EXPONENT) for
+    0 and subnormal r (see ``update``), r itself for inf and NaN, so they are still seen."""
+    bits = jax.lax.bitcast_convert_type(r, jnp.int64)
+    ex = (bits >> 52) & 0x7FF
+    m = jax.lax.bitcast_convert_type((bits & ~_EXP_MASK) | _ONE_EXP, jnp.float64)
+    zero = ex == 0
+    m = jnp.where(zero, 0.0, jnp.where(ex == 0x7FF, r, m))
+    e = jnp.where(zero, ZERO_EXPONENT, e + (ex - 1023).astype(jnp.float64))
+    return jnp.stack([m, e])
+
+
+@dataclasses.dataclass(frozen=True)
+class ExtendedFormulation(Formulation):
+    """The flipped iteration in a float64 with an unbounded exponent: each cell holds
+    psi = m * 2 ** E as two channels, a mantissa |m| in [1, 2) and an integer exponent E (stored
+    as float64). ``wall``, ``goal`` and ``init`` are the flipped form's psi values.
+
+    An update scales every value it reads to the largest exponent among them, 2 ** (E - E_max),
+    runs the flipped formula on the scaled mantissas and renormalises the result. The scalings
+    are exact powers of two and rounding commutes with them, so while the flipped form stays
+    in float64's normal range this gives its results bit for bit (tested); beyond it, the same
+    iteration goes on where the flipped form underflows to 0. No exp or log is evaluated in a
+    sweep: the scalings and the renormalisation are integer operations on the exponent bits.
+    Terms more than 2 ** 1022 below the largest (scaled to 0 by ``_pow2``) lie far below the
+    rounding of a sum that holds a term of size >= 1.
+
+    The change between sweeps is the flipped form's relative one, on the values themselves.
+    ``Solution.potential`` is u = log(psi), as in "log" (walls and unreached cells -inf), so
+    tracing, stuck-cell counts and pictures are those of the log form.
+    """
+
+    def encode(self, values):
+        return jnp.stack([values, jnp.where(values == 0, ZERO_EXPONENT, 0.0)])
+
+    def decode(self, state):
+        m, e = state[0], state[1]
+        u = jnp.log(jnp.where(m > 0, m, 1.0)) + e * math.log(2.0)
+        return jnp.where(m > 0, u, jnp.where(jnp.isnan(m), jnp.nan, -jnp.inf))
+
+    def update(self, olds, rhs_terms, block, omegas):
+        values = [x for terms in rhs_terms for x in terms] + list(olds)
+        e_max = values[0][1]
+        for x in values[1:]:
+            e_max = jnp.maximum(e_max, x[1])
+        scaled = lambda x: x[0] * _pow2(x[1] - e_max)  # noqa: E731
+        targets = block(*[_sum([scaled(x) for x in terms]) for terms in rhs_terms])
+        out = []
+        for o, t, w in zip(olds, targets, omegas):
+            o = scaled(o)
+            out.append(_normalise(o + w * (t - o), e_max))
+        return tuple(out)
+
+    def change(self, old, new):
+        e = jnp.maximum(old[1], new[1])
+        a = old[0] * _pow2(old[1] - e)
+        b = new[0] * _pow2(new[1] - e)
+        return _relative(jnp.abs(b - a), a, b)
+
+    def arrived(self, old, new):
+        return (old[0] == 0) != (new[0] == 0)
 
     def to_paper(self, potential):
         return -jnp.expm1(potential)
@@ -133,8 +239,9 @@ def _sum(terms):
 PAPER = Formulation("paper", wall=1.0, goal=0.0, init=1.0, descend=True, relative_change=False)
 FLIPPED = Formulation("flipped", wall=0.0, goal=1.0, init=0.0, descend=False, relative_change=True)
 LOG = LogFormulation("log", wall=-math.inf, goal=0.0, init=-math.inf, descend=False, relative_change=True)
+EXTENDED = ExtendedFormulation("extended", wall=0.0, goal=1.0, init=0.0, descend=False, relative_change=True)
 
-FORMULATIONS = {f.name: f for f in (PAPER, FLIPPED, LOG)}
+FORMULATIONS = {f.name: f for f in (PAPER, FLIPPED, LOG, EXTENDED)}
 
 
 def get_formulation(name) -> Formulation:

@@ -1,5 +1,5 @@
 """Completeness: on a narrow maze the paper's and the flipped fields go flat (they underflow),
-the log field does not; no NaN anywhere, enclosed pockets included."""
+the log and extended fields do not; no NaN anywhere, enclosed pockets included."""
 
 import numpy as np
 import pytest
@@ -15,9 +15,10 @@ def maze():
     return grid, tuple(int(v) for v in free[0])
 
 
-def test_log_field_is_complete_where_paper_and_flipped_fail(maze):
+@pytest.mark.parametrize("formulation", ["log", "extended"])
+def test_complete_field_where_paper_and_flipped_fail(maze, formulation):
     grid, goal = maze
-    log = hpf.solve(grid, goal, method="sor", formulation="log")
+    log = hpf.solve(grid, goal, method="sor", formulation=formulation)
     assert log.ok and int(log.stuck_cells) == 0
     assert np.all(np.isfinite(np.asarray(log.potential)[np.asarray(log.reachable)]))
     # The field spans far beyond float64: psi below 1e-308 somewhere on this maze.
@@ -36,7 +37,7 @@ def test_every_reachable_start_reaches_the_goal(maze):
     assert np.all(paths.reached)
 
 
-@pytest.mark.parametrize("formulation", ["paper", "flipped", "log"])
+@pytest.mark.parametrize("formulation", ["paper", "flipped", "log", "extended"])
 def test_no_nan_with_an_enclosed_pocket(formulation):
     grid = np.zeros((20, 24), bool)
     grid[5:15, 12] = grid[5:15, 20] = grid[5, 12:21] = grid[14, 12:21] = True  # closed box
@@ -51,6 +52,8 @@ def test_no_nan_with_an_enclosed_pocket(formulation):
     # rounded) * 24 need not give 1.0 back.
     if formulation == "paper":
         np.testing.assert_allclose(phi[inside], 1.0, rtol=0, atol=1e-14)
-    else:
-        assert np.all(phi[inside] == sol.form.wall)
+    elif formulation == "flipped":
+        assert np.all(phi[inside] == 0.0)
+    else:  # log(psi) in "log" and "extended"
+        assert np.all(phi[inside] == -np.inf)
     assert int(sol.stuck_cells) == 0

@@ -40,7 +40,7 @@ def test_paper_formulation_matches_direct_solve(batches, method, shape):
 
 
 @pytest.mark.parametrize("method", hpf.METHODS)
-@pytest.mark.parametrize("formulation", ["flipped", "log"])
+@pytest.mark.parametrize("formulation", ["flipped", "log", "extended"])
 def test_complete_formulations_match_direct_solve(batches, method, formulation):
     occ, goals, exact, flipped = batches["odd"]
     sol = hpf.solve(occ, goals, method=method, formulation=formulation)

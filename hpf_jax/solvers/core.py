@@ -57,7 +57,7 @@ def init(occupancy, goal, form: Formulation, history: int):
     values = jnp.where(occ, form.wall, jnp.where(goal_mask, form.goal, form.init)).astype(jnp.float64)
     inf = jnp.array(jnp.inf, jnp.float64)
     hist = jnp.full((history,), jnp.nan, jnp.float64)
-    return (lattice.split(values), jnp.int32(0), inf, inf, jnp.int32(0), hist, jnp.array(True))
+    return (lattice.split(form.encode(values)), jnp.int32(0), inf, inf, jnp.int32(0), hist, jnp.array(True))
 
 
 def run(state, occupancy, goal, omega, tol, patience, limit, *, method: str, form: Formulation, damp_walls: bool):
@@ -163,7 +163,7 @@ def finish(state, occupancy, goal, tol, patience, form: Formulation):
     h, w = occupancy.shape
     occ, goal_mask = fixed_cells(occupancy, goal)
     phi, k, change, best, best_k, hist, _ = state
-    full = lattice.merge(phi)
+    full = form.decode(lattice.merge(phi))
     passable = ~occ
     reach = reachable(passable, goal_mask)
     stuck = stuck_mask(full, passable, reach, goal_mask, form)

@@ -21,15 +21,18 @@ CELLS = tuple((a, b) for a in range(T) for b in range(T))
 
 
 def split(full):
-    """(H, W) with H, W multiples of 4 -> tuple of 16 arrays (H/4, W/4), index 4 a + b."""
-    return tuple(full[a::T, b::T] for a, b in CELLS)
+    """(..., H, W) with H, W multiples of 4 -> tuple of 16 arrays (..., H/4, W/4), index 4 a + b.
+    Leading axes (a formulation's channels) pass through."""
+    return tuple(full[..., a::T, b::T] for a, b in CELLS)
 
 
 def merge(subs):
     """Inverse of ``split``."""
-    h4, w4 = subs[0].shape
-    stacked = jnp.stack(subs).reshape(T, T, h4, w4)
-    return stacked.transpose(2, 0, 3, 1).reshape(h4 * T, w4 * T)
+    *lead, h4, w4 = subs[0].shape
+    n = len(lead)
+    stacked = jnp.stack(subs, axis=n).reshape(*lead, T, T, h4, w4)
+    order = tuple(range(n)) + (n + 2, n, n + 3, n + 1)
+    return stacked.transpose(order).reshape(*lead, h4 * T, w4 * T)
 
 
 def at(subs, a, b, dr=0, dc=0):
@@ -38,9 +41,9 @@ def at(subs, a, b, dr=0, dc=0):
     x = subs[(a2 % T) * T + (b2 % T)]
     si, sj = a2 // T, b2 // T  # -1, 0 or +1: which tile the neighbour lies in
     if si:
-        x = jnp.roll(x, -si, axis=0)
+        x = jnp.roll(x, -si, axis=-2)
     if sj:
-        x = jnp.roll(x, -sj, axis=1)
+        x = jnp.roll(x, -sj, axis=-1)
     return x
 
 
