@@ -69,9 +69,11 @@ def measure_solve(grid, goal, method, form, target_s, repeats):
     n = calibrate(one, t1["median_s"], target_s, 8, 200_000)
     tn = common.time_call(lambda: one(n), repeats=repeats)
     its = int(tn["result"].iterations)
+    # A run that stopped before n sweeps (a change of exactly 0 is below any tol: the paper
+    # form's GS on a large open room can stop at once) has no per-sweep figure.
+    per_sweep = max(tn["median_s"] - t1["median_s"], 0.0) / (its - 1) if its == n else None
     return dict(sweeps=its, requested=n, t_n=tn["median_s"], t_1=t1["median_s"], compile_s=t1["compile_s"],
-                per_sweep_s=max(tn["median_s"] - t1["median_s"], 0.0) / max(its - 1, 1),
-                status=common.status_name(tn["result"].status))
+                per_sweep_s=per_sweep, status=common.status_name(tn["result"].status))
 
 
 def measure_floor(shape, target_s, repeats):
@@ -116,9 +118,10 @@ def main(argv=None) -> dict:
             for method in methods:
                 common.progress(f"{n}x{n}: {method} {form}")
                 r = measure_solve(grid, goal, method, form, target_s, repeats)
-                ns = 1e9 * r["per_sweep_s"] / cells
+                ns = 1e9 * r["per_sweep_s"] / cells if r["per_sweep_s"] is not None else None
                 here.append(dict(size=n, method=method, formulation=form, sweeps=r["sweeps"], ns_per_cell=ns,
-                                 ms_per_sweep=1e3 * r["per_sweep_s"], ratio_to_floor=ns / floor_ns if floor_ns else None,
+                                 ms_per_sweep=1e3 * r["per_sweep_s"] if ns is not None else None,
+                                 ratio_to_floor=ns / floor_ns if (floor_ns and ns is not None) else None,
                                  compile_s=r["compile_s"], status=r["status"]))
                 rows.append(here[-1])
         common.print_table(here, ["method", "formulation", ("sweeps", "N"), ("ms_per_sweep", "ms/sweep"),
@@ -145,7 +148,7 @@ def main(argv=None) -> dict:
         fig, ax = res.figure()
         if fig is not None:
             for r in pivot:
-                ys = [r[f"{n}"] for n in sizes]
+                ys = [np.nan if r[f"{n}"] is None else r[f"{n}"] for n in sizes]
                 ax.loglog([n * n for n in sizes], ys, "o-", label=f"{r['method']} {r['formulation']}",
                           color="k" if r["method"] == "floor" else None)
             ax.set_xlabel("cells (n^2)")

@@ -152,23 +152,31 @@ _EXP_MASK = 0x7FF << 52
 _ONE_EXP = 1023 << 52
 
 
+# Integer <-> float without a conversion instruction: for an integer j in [0, 2**52), the
+# float64 2**52 + j holds j in its low mantissa bits, exactly.
+_MAGIC = 2.0 ** 52
+_MAGIC_BITS = 0x4330000000000000  # the bits of 2**52
+
+
 def _pow2(k):
     """2 ** k, exactly, for integer-valued float64 k <= 1023; 0 for k < -1022 (where a term is
-    far below the rounding of the sum it enters, see ``ExtendedFormulation.update``). Built
-    from the exponent bits: no transcendental function."""
-    n = jnp.clip(k, -1023.0, 1023.0).astype(jnp.int64) + 1023
-    return jax.lax.bitcast_convert_type(n << 52, jnp.float64)
+    far below the rounding of the sum it enters, see ``ExtendedFormulation.update``). The
+    bits of 2**52 + (k + 1023) end in k + 1023; shifted left by 52 they are the bits of 2**k
+    (the high bits fall off). No conversion and no transcendental function."""
+    j = jnp.maximum(k, -1023.0) + (_MAGIC + 1023.0)
+    return jax.lax.bitcast_convert_type(jax.lax.bitcast_convert_type(j, jnp.int64) << 52, jnp.float64)
 
 
 def _normalise(r, e):
     """(m, E) with m * 2 ** E = r * 2 ** e exactly and |m| in [1, 2); (0, ZERO_EXPONENT) for
     0 and subnormal r (see ``update``), r itself for inf and NaN, so they are still seen."""
     bits = jax.lax.bitcast_convert_type(r, jnp.int64)
-    ex = (bits >> 52) & 0x7FF
+    ex_bits = (bits >> 52) & 0x7FF
     m = jax.lax.bitcast_convert_type((bits & ~_EXP_MASK) | _ONE_EXP, jnp.float64)
-    zero = ex == 0
-    m = jnp.where(zero, 0.0, jnp.where(ex == 0x7FF, r, m))
-    e = jnp.where(zero, ZERO_EXPONENT, e + (ex - 1023).astype(jnp.float64))
+    ex = jax.lax.bitcast_convert_type(ex_bits | _MAGIC_BITS, jnp.float64) - (_MAGIC + 1023.0)  # exponent of r
+    zero = ex_bits == 0
+    m = jnp.where(zero, 0.0, jnp.where(ex_bits == 0x7FF, r, m))
+    e = jnp.where(zero, ZERO_EXPONENT, e + ex)
     return jnp.stack([m, e])
 
 
