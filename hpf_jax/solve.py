@@ -47,11 +47,12 @@ def solve(
       omega: relaxation factor in (0, 2), one per map, or "auto"; default 1.85 (1 for "gs").
       tol: stop when the max-norm change between two sweeps is below this (default 1e-16).
       max_iters: hard limit on sweeps.
-      formulation: "paper" (walls 1, goal 0), "flipped" (walls 0, goal 1) or "log".
+      formulation: "paper" (walls 1, goal 0), "flipped" (walls 0, goal 1), "log" (log of
+        flipped) or "extended" (flipped with an unbounded exponent); see ``hpf_jax.formulations``.
       patience: sweeps without a new smallest change before stopping at the rounding floor.
       history: record the change of the first ``history`` sweeps in ``Solution.history``.
       damp_walls: relax cells next to a wall or the goal with omega = 1 (see
-        ``methods.wall_damped_omega``). None: on for "flipped" and "log", whose relative
+        ``methods.wall_damped_omega``). None: on for "flipped", "log" and "extended", whose relative
         stopping rule needs it; off for "paper", which then is exactly the paper's method.
       progress: None, True (print sweeps and change to stderr about twice a second), or a
         callable ``progress(iterations, change)``. Running in chunks does not change the result.
@@ -124,7 +125,8 @@ def _omega(settings, occ, goals, batched):
     if isinstance(settings.omega, str):
         from .solvers.omega import auto_omega
 
-        return auto_omega(occ, goals, settings.method, batched=True)
+        relative = get_formulation(settings.formulation).relative_change
+        return auto_omega(occ, goals, settings.method, batched=True, relative=relative)
     values = np.asarray(settings.omega, np.float64)
     if values.ndim == 1:
         if not batched or values.shape[0] != b:

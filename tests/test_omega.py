@@ -135,3 +135,20 @@ def test_omega_formula_and_clip():
     assert float(om.omega_from_rho(1.0)) == 1.999
     rho = 0.99
     assert abs(float(om.omega_from_rho(rho)) - 2 / (1 + np.sqrt(1 - rho**2))) < 1e-15
+
+
+def test_auto_is_capped_in_relative_formulations():
+    # An open 96 x 96 room: omega_opt ~ 2 / (1 + sin(pi / 95)) ~ 1.94, above the cap of the
+    # relative forms, where omega near 2 amplifies rounding beside the cells' tiny values.
+    occ = mapgen.open_room(96, 96)
+    goal = (48, 48)
+    free, _ = om.auto_omega(occ, np.array(goal), "sor", batched=False)
+    capped, _ = om.auto_omega(occ, np.array(goal), "sor", batched=False, relative=True)
+    assert float(free) > om.RELATIVE_OMEGA_MAX
+    assert float(capped) == om.RELATIVE_OMEGA_MAX
+    for form, expected in (("paper", float(free)), ("extended", om.RELATIVE_OMEGA_MAX)):
+        sol = hpf.solve(occ, goal, method="sor", omega="auto", formulation=form, max_iters=1, throw=False)
+        assert float(sol.omega) == expected, form
+    # An omega given by number is used as it is.
+    sol = hpf.solve(occ, goal, method="sor", omega=1.95, formulation="extended", max_iters=1, throw=False)
+    assert float(sol.omega) == 1.95

@@ -176,7 +176,7 @@ def test_bad_options(room_log):
 
 def test_plan_grid_and_map_in_metres(monkeypatch):
     sol, path = plan(room(), start=(2, 2), goal=ROOM_GOAL, method="sor", throw=False)
-    assert sol.formulation == plan_module.DEFAULT_FORMULATION == "log"
+    assert sol.formulation == plan_module.DEFAULT_FORMULATION == "extended"
     assert path.reached and tuple(path.cells[-1]) == ROOM_GOAL and path.length_m is None
 
     m = OccupancyMap(room(), resolution=0.1, origin=(1.0, 2.0, 0.0))

@@ -9,11 +9,12 @@ from .trace import trace, validate_starts
 __all__ = ["plan", "DEFAULT_FORMULATION", "DEFAULT_METHOD"]
 
 #: The formulation ``plan`` solves in when none is given (read at call time).
-# The defaults users should get: "log" is the formulation with zero stuck cells on every map
-# tried (room1 with a central goal needs psi down to e^-900, below float64's range, so
-# "flipped" underflows there), and with "log", point SOR was the fastest method measured on
-# room1 (7 s against 12.5 s for 4-BLSOR, whose ungrouped pass pays the log-sum-exp twice).
-DEFAULT_FORMULATION = "log"
+# The defaults users should get: "extended" has zero stuck cells on every map tried, as "log"
+# has (room1 with a central goal needs psi down to e^-900, and a 512x512 maze with one-cell
+# corridors e^-49,740, far below float64's range, where "flipped" underflows), and it costs
+# no exp or log per update: measured 2-4x faster than "log" to the same complete field
+# (benchmarks/RESULTS.md, section 6). Point SOR is the fastest method measured in it.
+DEFAULT_FORMULATION = "extended"
 DEFAULT_METHOD = "sor"
 
 
@@ -38,7 +39,7 @@ def plan(grid_or_map, start, goal, method: str = DEFAULT_METHOD, *, formulation:
       start: (row, col), or (K, 2) starts (batch: (B, 2) or (B, K, 2)).
       goal: (row, col) (batch: (B, 2) or one for all).
       method: the solver ("gs", "sor", "2-blsor", "4-blsor").
-      formulation: default ``DEFAULT_FORMULATION`` ("log").
+      formulation: default ``DEFAULT_FORMULATION`` ("extended").
       connectivity: 4 or 8 for the trace; ``max_steps``: the trace's step limit.
       units: "cells" (default) or "m": start and goal as world (x, y) metres, converted with
         the map's ``world_to_cell`` (needs an OccupancyMap with a resolution).

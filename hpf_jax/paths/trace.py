@@ -2,7 +2,7 @@
 
 From the start, step to the best of the 4 (or 8) neighbours while it is strictly better than
 the current cell, until the goal. "Better" is the formulation's own order (``sol.form``):
-lower for "paper", higher for "flipped" and "log", so callers never need to know which.
+lower for "paper", higher for "flipped", "log" and "extended", so callers never need to know which.
 
 One path is a ``lax.while_loop`` writing cells into a fixed-size buffer of ``max_steps + 1``
 rows (padded with -1); it is vmapped over many starts on one map, and over the maps of a

@@ -24,10 +24,14 @@ from . import lattice, methods
 
 #: A stall counts as "rounding floor" when the smallest change is below this. Linear SOR with
 #: 0 < omega < 2 converges in exact arithmetic, so a stall of the linear forms is rounding:
-#: a few ulps (2.2e-16 each) for the paper's absolute change, and up to ~5e-12 measured for the
-#: flipped form's relative change on small maps where omega = 1.85 is far above the optimum
-#: (rounding amplified by the non-normal iteration). A stall above 1e-10 is a real stagnation.
-FLOOR_LEVEL = 1e-10
+#: a few ulps (2.2e-16 each) for the paper's absolute change; in the relative forms rounding
+#: is amplified more the closer omega is to 2, because the field is tiny beside its
+#: neighbours' differences. Measured smallest relative changes (extended form, wall-damped):
+#: the authors' room, SOR, 8e-14 at omega 1.85, 1.5e-12 at 1.9, 1.5e-11 at 1.93, 1.5e-10 at
+#: 1.96; project room1, 4-BLSOR, 6.8e-14 at 1.85, 1.8e-10 at 1.9. With 0 stuck cells in all of
+#: them. A stall above 1e-8 (2e-7 for room1 SOR at 1.95, 0.03-2.0 in an undamped one-cell
+#: corridor) is a real stagnation: the field is not converged.
+FLOOR_LEVEL = 1e-8
 
 
 def pad_shape(h, w):

@@ -40,6 +40,14 @@ Safety rule (what the estimate is of, and the margin):
    asymmetric cost. Where the estimate stops at the cap, rho is raised to theta + r,
    r = ||J y - theta y||_B the residual of the unit Ritz vector (an eigenvalue lies within r of
    theta). When the relative change test is met, theta is used as it is.
+3. In the relative formulations ("flipped", "log", "extended") the automatic omega is capped
+   at ``RELATIVE_OMEGA_MAX`` (an omega given by number is used as it is). There rounding is
+   amplified relative to each cell's tiny value more the closer omega is to 2 (see
+   ``core.FLOOR_LEVEL``), and the sweeps are bounded below by the front of values crossing
+   the map, not by rho. Measured on project room1 (goal (158, 169), extended form, SOR): the
+   sweeps to a relative change of 1e-6 are 1,901 at 1.85, 1,584 at 1.9 and 1,418 at 1.95,
+   but at 1.95 the change never gets below 2e-7 (STAGNATED), at 1.98 never below 1e-3.
+   4-BLSOR there stalls at 1.8e-10 already at 1.9 (still a converged, complete field).
 """
 
 from __future__ import annotations
@@ -54,6 +62,8 @@ from .lattice import CELLS, T
 
 #: Omega is clipped to this range.
 OMEGA_MIN, OMEGA_MAX = 1.0, 1.999
+#: The largest automatic omega in the relative formulations (rule 3 of the module docstring).
+RELATIVE_OMEGA_MAX = 1.9
 #: Lanczos steps per restart cycle.
 CYCLE = 48
 #: Stop when the largest Ritz value changes by less than this (relative) between cycles.
@@ -270,17 +280,20 @@ def _compiled_rho(method, batched, start):
     return jax.jit(fn)
 
 
-def auto_omega(occ, goals, method, *, batched):
+def auto_omega(occ, goals, method, *, batched, relative=False):
     """Each map's optimal omega for ``method``: (omega, iterations), shapes () or (B,).
 
     ``occ``: (H, W) or (B, H, W) bool; ``goals``: (2,) or (B, 2) int. omega is float64 in
-    [1, 1.999]; iterations (int32) counts the products with the Jacobi operator spent.
+    [1, 1.999], or [1, ``RELATIVE_OMEGA_MAX``] when ``relative`` (a formulation with a
+    relative change); iterations (int32) counts the products with the Jacobi operator spent.
     """
     omega, steps = _compiled(method, bool(batched))(jnp.asarray(occ, bool), jnp.asarray(goals, jnp.int32))
     # Quantise to 2**-32: the Lanczos dot products round differently with the batch size (last
     # ulps measured), and an omega a few ulps apart changes where the rounding floor is met.
     # Rounded, a map solved alone and inside a batch gets the same omega and the same sweeps.
     omega = jnp.round(omega.astype(jnp.float64) * 2.0**32) / 2.0**32
+    if relative:
+        omega = jnp.minimum(omega, RELATIVE_OMEGA_MAX)
     return omega, steps.astype(jnp.int32)
 
 

@@ -23,10 +23,10 @@ class SolverSettings:
     - ``tol``: stop when the max-norm change between sweeps is below it (default 1e-16).
     - ``max_iters``: hard limit on sweeps. ``patience``: sweeps without a new smallest change
       after which the solve stops at the rounding floor (or reports stagnation).
-    - ``formulation``: "paper", "flipped" or "log" (see ``hpf_jax.formulations``).
+    - ``formulation``: "paper", "flipped", "log" or "extended" (see ``hpf_jax.formulations``).
     - ``history``: record the change of the first ``history`` sweeps (0: none).
     - ``damp_walls``: omega = 1 at cells next to a wall or the goal; None: True for the
-      relative formulations ("flipped", "log"), False for "paper".
+      relative formulations ("flipped", "log", "extended"), False for "paper".
     """
 
     method: str = "4-blsor"
