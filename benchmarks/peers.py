@@ -106,7 +106,7 @@ def psi_of(field, form):
     f = np.asarray(field, np.float64)
     if form == "paper":
         return 1.0 - f
-    if form == "log":
+    if form in ("log", "extended"):  # both hold log(psi)
         return np.exp(f)
     return f
 
@@ -194,7 +194,7 @@ def main(argv=None) -> dict:
                 stuck_cells=common.stuck_cells(field, occ, reach, goal, sform == "paper"), note="reference")
         # psi references (abs error in the same linear variable); the relative error of psi is
         # always against the flipped solve, which keeps relative precision where phi is flat
-        ref_psi = {"paper": refs["paper"]["psi"], "flipped": refs["flipped"]["psi"], "log": refs["flipped"]["psi"]}
+        ref_psi = {"paper": refs["paper"]["psi"], **{f: refs["flipped"]["psi"] for f in ("flipped", "log", "extended")}}
         for r in here:  # the references' own relative error of psi
             r["max_rel_err"] = errors(refs[r["formulation"]]["psi"], refs[r["formulation"]]["psi"], mask,
                                       refs["flipped"]["psi"])[1]

@@ -25,10 +25,12 @@ class Status(enum.IntEnum):
 _MESSAGES = {
     Status.CONVERGED: "Converged: the change between two sweeps fell below `tol`.",
     Status.ROUNDING_FLOOR: (
-        "Converged to rounding level: the change stopped decreasing at a few units in the "
-        "last place of float64 and stayed there for `patience` sweeps, so `tol` cannot be "
-        "reached in this precision (typical for omega > 1 and tol = 1e-16). The field is "
-        "as accurate as float64 allows; raise `tol` above the reported change to stop earlier."
+        "Converged to rounding level: the change stopped decreasing at rounding level (below "
+        "1e-8; a few units in the last place for the paper's absolute change, more for the "
+        "relative changes of the complete formulations, where omega near 2 amplifies "
+        "rounding) and stayed there for `patience` sweeps, so `tol` cannot be reached in this "
+        "precision (typical for omega > 1 and tol = 1e-16). `best_change` says how accurate "
+        "the field is; raise `tol` above it to stop earlier."
     ),
     Status.STAGNATED: (
         "Stagnated: the change stopped decreasing for `patience` sweeps while still far above "

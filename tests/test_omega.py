@@ -138,10 +138,10 @@ def test_omega_formula_and_clip():
 
 
 def test_auto_is_capped_in_relative_formulations():
-    # An open 96 x 96 room: omega_opt ~ 2 / (1 + sin(pi / 95)) ~ 1.94, above the cap of the
-    # relative forms, where omega near 2 amplifies rounding beside the cells' tiny values.
-    occ = mapgen.open_room(96, 96)
-    goal = (48, 48)
+    # An open 200 x 200 room: omega_opt ~ 2 / (1 + sin(pi / 199)) ~ 1.969, above the cap of
+    # the relative forms, where omega near 2 amplifies rounding beside the cells' tiny values.
+    occ = mapgen.open_room(200, 200)
+    goal = (100, 100)
     free, _ = om.auto_omega(occ, np.array(goal), "sor", batched=False)
     capped, _ = om.auto_omega(occ, np.array(goal), "sor", batched=False, relative=True)
     assert float(free) > om.RELATIVE_OMEGA_MAX

@@ -46,8 +46,11 @@ Safety rule (what the estimate is of, and the margin):
    ``core.FLOOR_LEVEL``), and the sweeps are bounded below by the front of values crossing
    the map, not by rho. Measured on project room1 (goal (158, 169), extended form, SOR): the
    sweeps to a relative change of 1e-6 are 1,901 at 1.85, 1,584 at 1.9 and 1,418 at 1.95,
-   but at 1.95 the change never gets below 2e-7 (STAGNATED), at 1.98 never below 1e-3.
-   4-BLSOR there stalls at 1.8e-10 already at 1.9 (still a converged, complete field).
+   but at 1.95 the change never gets below 2e-7 (STAGNATED), at 1.98 never below 1e-3. On the
+   authors' room (goal (60, 60)) SOR at 1.95 stalls at 2e-11 and at its auto 1.96 at 1.5e-10,
+   both complete fields. The cap keeps the measured safe range of the open rooms; on room1
+   auto gives 1.88 (SOR) and 1.84 (4-BLSOR), below it. It is a guard for maps like these, not
+   a bound proven for all.
 """
 
 from __future__ import annotations
@@ -63,7 +66,7 @@ from .lattice import CELLS, T
 #: Omega is clipped to this range.
 OMEGA_MIN, OMEGA_MAX = 1.0, 1.999
 #: The largest automatic omega in the relative formulations (rule 3 of the module docstring).
-RELATIVE_OMEGA_MAX = 1.9
+RELATIVE_OMEGA_MAX = 1.95
 #: Lanczos steps per restart cycle.
 CYCLE = 48
 #: Stop when the largest Ritz value changes by less than this (relative) between cycles.
