@@ -2,7 +2,7 @@
 strictly better 4-neighbour) on every map of ``maps/`` and ``../shared/maps/`` and on generated
 perfect mazes, for goals spread over each map.
 
-    python -m benchmarks.completeness [--quick] [--formulations log,paper] [--goals 2] [--maps maze512]
+    python -m benchmarks.completeness [--quick] [--formulations extended,paper] [--goals 2] [--maps maze512-c]
 """
 
 from __future__ import annotations
@@ -46,11 +46,11 @@ def spread_goals(grid, k, seed=0):
 
 def main(argv=None) -> dict:
     p = common.parser("completeness", __doc__.splitlines()[0], repeats=1)
-    p.add_argument("--formulations", default="log,paper")
+    p.add_argument("--formulations", default="extended,paper")
     p.add_argument("--method", default="sor")
     p.add_argument("--goals", type=int, default=2)
     p.add_argument("--max-iters", type=int, default=200_000)
-    p.add_argument("--maps", default=None, help="comma list of substrings: only the maps whose name holds one (e.g. maze512)")
+    p.add_argument("--maps", default=None, help="comma list of substrings: only the maps whose name holds one (e.g. maze512-c: the generated 512 mazes)")
     args = p.parse_args(argv)
     common.require_x64()
     import hpf_jax as hpf

@@ -1,7 +1,7 @@
 """Paths on the Moving AI benchmark maps: how often the traced path reaches the goal, and how
 long it is against the optimal length of the ``.scen`` problem.
 
-    python -m benchmarks.paths_movingai [--quick] [--problems 100] [--formulations paper,flipped,log]
+    python -m benchmarks.paths_movingai [--quick] [--problems 100] [--formulations paper,extended]
 
 For every ``.map`` in ``../shared/maps/movingai/`` with its ``.scen``: ``--problems`` problems
 evenly spread over the file (which is sorted by bucket, so over the buckets). Problems are

@@ -1,7 +1,7 @@
 """Table I of the paper: sweeps and seconds of GS, SOR, 2-BLSOR and 4-BLSOR.
 
     python -m benchmarks.table1 [--quick] [--repeats 3] [--omega 1.85,auto]
-                                [--formulations paper,flipped,log] [--all-goals]
+                                [--formulations paper,flipped,log,extended] [--all-goals]
 
 On the project's room1 and room2 and, when ``../shared/maps/authors/`` is present, the first
 author's own 330x270 map, with several goals each, at the paper's omega = 1.85 and

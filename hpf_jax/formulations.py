@@ -197,11 +197,17 @@ class ExtendedFormulation(Formulation):
 
     The change between sweeps is the flipped form's relative one, on the values themselves.
     ``Solution.potential`` is u = log(psi), as in "log" (walls and unreached cells -inf), so
-    tracing, stuck-cell counts and pictures are those of the log form.
+    tracing, stuck-cell counts and pictures are those of the log form. A cell whose psi is
+    negative also decodes to -inf: over-relaxation can overshoot below 0 far from the solution
+    (measured only without wall damping at omega 1.99, never with the defaults), and the
+    flipped form would hold the same negative value there.
+
+    ``_normalise`` flushes a result below 2 ** -1022 relative to the largest value its update
+    read to 0; that needs a near-exact cancellation, and the cell is recomputed next sweep.
     """
 
     def encode(self, values):
-        return jnp.stack([values, jnp.where(values == 0, ZERO_EXPONENT, 0.0)])
+        return _normalise(values, jnp.zeros_like(values))
 
     def decode(self, state):
         m, e = state[0], state[1]

@@ -18,7 +18,9 @@ class Solution:
 
     Arrays (pytree children; under a batch every one gains a leading B axis):
 
-    - ``potential``: (H, W) float64 field in the formulation's variable (``formulation``).
+    - ``potential``: (H, W) float64 field in the formulation's variable (``formulation``): phi
+      for "paper", psi = 1 - phi for "flipped", log(psi) for "log" and "extended" (-inf at
+      walls and unreached cells).
     - ``occupied``: (H, W) bool, the fixed walls (input plus the outer border).
     - ``reachable``: (H, W) bool, cells 4-connected to the goal.
     - ``goal``: (2,) int32 (row, col).

@@ -44,7 +44,9 @@ def solve(
         JAX arrays (sharded ones included) are used where they are, without a copy to numpy.
       goal: (row, col), or (B, 2) for a batch (a single (row, col) is used for every map).
       method: "gs", "sor", "2-blsor" or "4-blsor".
-      omega: relaxation factor in (0, 2), one per map, or "auto"; default 1.85 (1 for "gs").
+      omega: relaxation factor in (0, 2), one per map, or "auto" (each map's optimum from its
+        Jacobi spectral radius, ``solvers/omega.py``; at most 1.95 in the relative formulations);
+        default 1.85 (1 for "gs").
       tol: stop when the max-norm change between two sweeps is below this (default 1e-16).
       max_iters: hard limit on sweeps.
       formulation: "paper" (walls 1, goal 0), "flipped" (walls 0, goal 1), "log" (log of
@@ -145,7 +147,7 @@ def _compiled(method, form_name, history, damp_walls):
     run = functools.partial(core.run, method=method, form=form, damp_walls=damp_walls)
     run = jax.vmap(run, in_axes=(0, 0, 0, 0, None, None, None))
     finish = jax.vmap(functools.partial(core.finish, form=form), in_axes=(0, 0, 0, None, None))
-    done = jax.vmap(core.done, in_axes=(0, None, None, None))
+    done = jax.vmap(functools.partial(core.done, form=form), in_axes=(0, None, None, None))
     return dict(init=jax.jit(init), run=jax.jit(run), finish=jax.jit(finish), done=jax.jit(done))
 
 

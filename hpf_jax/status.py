@@ -25,9 +25,9 @@ class Status(enum.IntEnum):
 _MESSAGES = {
     Status.CONVERGED: "Converged: the change between two sweeps fell below `tol`.",
     Status.ROUNDING_FLOOR: (
-        "Converged to rounding level: the change stopped decreasing at rounding level (below "
-        "1e-8; a few units in the last place for the paper's absolute change, more for the "
-        "relative changes of the complete formulations, where omega near 2 amplifies "
+        "Converged to rounding level: the change stopped decreasing at rounding level (a few "
+        "units in the last place for the paper's absolute change, below 1e-10; below 1e-8 for "
+        "the relative changes of the other formulations, where omega near 2 amplifies "
         "rounding) and stayed there for `patience` sweeps, so `tol` cannot be reached in this "
         "precision (typical for omega > 1 and tol = 1e-16). `best_change` says how accurate "
         "the field is; raise `tol` above it to stop earlier."

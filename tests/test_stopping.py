@@ -74,3 +74,19 @@ def test_status_messages_say_what_to_do():
     for s in hpf.Status:
         assert len(s.message) > 30
     assert "max_iters" in hpf.Status.MAX_ITERS.message
+
+
+@pytest.mark.parametrize("formulation", ["flipped", "extended"])
+def test_undamped_corridor_stagnates_and_throws(formulation):
+    # Without wall damping, SOR at 1.85 carries rounding noise down one-cell corridors faster
+    # than the field decays (``methods.wall_damped_omega``): the relative change stays near 2.
+    # That is a real stagnation, far above the rounding level, and must be reported as one.
+    maze = mapgen.perfect_maze(32, 32, corridor=1, wall=1, seed=4)
+    goal = tuple(int(v) for v in np.argwhere(~maze)[0])
+    sol = hpf.solve(maze, goal, method="sor", omega=1.85, formulation=formulation, damp_walls=False, throw=False)
+    assert int(sol.status) == hpf.Status.STAGNATED
+    assert float(sol.best_change) > 1e-3
+    with pytest.raises(hpf.SolveError, match="STAGNATED"):
+        hpf.solve(maze, goal, method="sor", omega=1.85, formulation=formulation, damp_walls=False)
+    damped = hpf.solve(maze, goal, method="sor", omega=1.85, formulation=formulation)
+    assert hpf.Status(int(damped.status)).ok

@@ -12,8 +12,9 @@ __all__ = ["plan", "DEFAULT_FORMULATION", "DEFAULT_METHOD"]
 # The defaults users should get: "extended" has zero stuck cells on every map tried, as "log"
 # has (room1 with a central goal needs psi down to e^-900, and a 512x512 maze with one-cell
 # corridors e^-49,740, far below float64's range, where "flipped" underflows), and it costs
-# no exp or log per update: measured 2-4x faster than "log" to the same complete field
-# (benchmarks/RESULTS.md, section 6). Point SOR is the fastest method measured in it.
+# no exp or log per update: measured 1.6-2.1x faster than "log" to the same complete field,
+# warm, on room1, room2 and the authors' room (benchmarks/RESULTS.md, section 6). Point SOR is
+# the fastest method measured in it.
 DEFAULT_FORMULATION = "extended"
 DEFAULT_METHOD = "sor"
 

@@ -42,8 +42,8 @@ _MESSAGES = {
     PathStatus.REACHED: "Reached the goal.",
     PathStatus.STUCK: (
         "Stuck: no neighbour is strictly better than the current cell: a flat region where the "
-        "field underflowed (the paper formulation far from the goal: use formulation='log' or "
-        "'flipped'), or a local optimum of a field that has not converged (check the solve's "
+        "field underflowed (the paper formulation far from the goal: use the default formulation='extended', "
+        "or 'log'; 'flipped' underflows on long mazes), or a local optimum of a field that has not converged (check the solve's "
         "status and stuck_cells)."
     ),
     PathStatus.UNREACHABLE: (

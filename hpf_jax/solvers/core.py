@@ -6,7 +6,7 @@ without changing the result), and ``finish`` decides the status once, after the 
 measures the field's completeness.
 
 Stopping rule (1) ``change < tol``: CONVERGED. (2) The change has not reached a new minimum
-for ``patience`` sweeps and that minimum is at rounding level (below ``FLOOR_LEVEL``):
+for ``patience`` sweeps and that minimum is at rounding level (below ``floor_level``):
 ROUNDING_FLOOR; above it, STAGNATED once the whole second half of the run brought no new
 minimum (see ``stalled``). Measured (NOTES.md): for omega > 1 the max-norm change
 in float64 never falls below about 1.4e-15; it cycles at a few ulps for ever, so (1) alone
@@ -22,16 +22,22 @@ from ..formulations import Formulation
 from ..status import Status
 from . import lattice, methods
 
-#: A stall counts as "rounding floor" when the smallest change is below this. Linear SOR with
-#: 0 < omega < 2 converges in exact arithmetic, so a stall of the linear forms is rounding:
-#: a few ulps (2.2e-16 each) for the paper's absolute change; in the relative forms rounding
-#: is amplified more the closer omega is to 2, because the field is tiny beside its
-#: neighbours' differences. Measured smallest relative changes (extended form, wall-damped):
-#: the authors' room, SOR, 8e-14 at omega 1.85, 1.5e-12 at 1.9, 1.5e-11 at 1.93, 1.5e-10 at
-#: 1.96; project room1, 4-BLSOR, 6.8e-14 at 1.85, 1.8e-10 at 1.9. With 0 stuck cells in all of
-#: them. A stall above 1e-8 (2e-7 for room1 SOR at 1.95, 0.03-2.0 in an undamped one-cell
-#: corridor) is a real stagnation: the field is not converged.
-FLOOR_LEVEL = 1e-8
+#: A stall counts as "rounding floor" when the smallest change is below this level. Linear SOR
+#: with 0 < omega < 2 converges in exact arithmetic, so a stall of the linear forms is
+#: rounding: a few ulps (2.2e-16 each) for the paper's absolute change (``FLOOR_LEVEL``). In
+#: the relative forms rounding is amplified more the closer omega is to 2, because the field
+#: is tiny beside its neighbours' differences (``RELATIVE_FLOOR_LEVEL``). Measured smallest
+#: relative changes (extended form, wall-damped): the authors' room, SOR, 8e-14 at omega 1.85,
+#: 1.5e-12 at 1.9, 1.5e-11 at 1.93, 1.5e-10 at 1.96; project room1, 4-BLSOR, 6.8e-14 at 1.85,
+#: 1.8e-10 at 1.9. With 0 stuck cells in all of them. A stall above 1e-8 (2e-7 for room1 SOR
+#: at 1.95, 0.03-2.0 in an undamped one-cell corridor) is a real stagnation.
+FLOOR_LEVEL = 1e-10
+RELATIVE_FLOOR_LEVEL = 1e-8
+
+
+def floor_level(form: Formulation) -> float:
+    """The rounding-floor level of a formulation's change (see ``FLOOR_LEVEL``)."""
+    return RELATIVE_FLOOR_LEVEL if form.relative_change else FLOOR_LEVEL
 
 
 def pad_shape(h, w):
@@ -76,7 +82,7 @@ def run(state, occupancy, goal, omega, tol, patience, limit, *, method: str, for
 
     def cond(s):
         _, k, change, best, best_k, _, moving = s
-        floor, stuck = stalled(k, best, best_k, patience)
+        floor, stuck = stalled(k, best, best_k, patience, floor_level(form))
         return (k < limit) & ((change >= tol) | moving) & ~floor & ~stuck & ~jnp.isnan(change)
 
     def body(s):
@@ -97,28 +103,28 @@ def run(state, occupancy, goal, omega, tol, patience, limit, *, method: str, for
     return jax.lax.while_loop(cond, body, state)
 
 
-def done(state, tol, patience, max_iters):
+def done(state, tol, patience, max_iters, *, form: Formulation):
     """Whether ``run`` would stop for a reason other than its chunk limit."""
     _, k, change, best, best_k, _, moving = state
-    floor, stuck = stalled(k, best, best_k, patience)
+    floor, stuck = stalled(k, best, best_k, patience, floor_level(form))
     return (k >= max_iters) | ((change < tol) & ~moving) | floor | stuck | jnp.isnan(change)
 
 
-def stalled(k, best, best_k, patience):
+def stalled(k, best, best_k, patience, level):
     """(at the rounding floor, stagnated). The floor: no new smallest change for `patience`
     sweeps with that change at rounding level. Stagnation, above that level, needs the whole
     second half of the run (and at least `patience` sweeps) without a new smallest change:
     the relative changes of the complete formulations plateau for hundreds of sweeps while
     the front of values fills far rooms, and that is progress, not stagnation."""
     idle = k - best_k
-    floor = (idle >= patience) & (best <= FLOOR_LEVEL)
-    stuck = (idle >= patience) & (idle >= k // 2) & (best > FLOOR_LEVEL)
+    floor = (idle >= patience) & (best <= level)
+    stuck = (idle >= patience) & (idle >= k // 2) & (best > level)
     return floor, stuck
 
 
-def status_of(state, tol, patience):
+def status_of(state, tol, patience, form: Formulation):
     _, k, change, best, best_k, _, moving = state
-    floor, stuck = stalled(k, best, best_k, patience)
+    floor, stuck = stalled(k, best, best_k, patience, floor_level(form))
     return jnp.select(
         [jnp.isnan(change), (change < tol) & ~moving, floor, stuck],
         [Status.NONFINITE, Status.CONVERGED, Status.ROUNDING_FLOOR, Status.STAGNATED],
@@ -179,7 +185,7 @@ def finish(state, occupancy, goal, tol, patience, form: Formulation):
         change=change,
         best_change=best,
         best_iteration=best_k,
-        status=status_of(state, tol, patience),
+        status=status_of(state, tol, patience, form),
         stuck_cells=jnp.sum(stuck).astype(jnp.int32),
         history=hist,
     )

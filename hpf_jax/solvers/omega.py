@@ -43,7 +43,7 @@ Safety rule (what the estimate is of, and the margin):
 3. In the relative formulations ("flipped", "log", "extended") the automatic omega is capped
    at ``RELATIVE_OMEGA_MAX`` (an omega given by number is used as it is). There rounding is
    amplified relative to each cell's tiny value more the closer omega is to 2 (see
-   ``core.FLOOR_LEVEL``), and the sweeps are bounded below by the front of values crossing
+   ``core.RELATIVE_FLOOR_LEVEL``), and the sweeps are bounded below by the front of values crossing
    the map, not by rho. Measured on project room1 (goal (158, 169), extended form, SOR): the
    sweeps to a relative change of 1e-6 are 1,901 at 1.85, 1,584 at 1.9 and 1,418 at 1.95,
    but at 1.95 the change never gets below 2e-7 (STAGNATED), at 1.98 never below 1e-3. On the
