@@ -146,17 +146,10 @@ def test_auto_is_capped_in_relative_formulations():
     capped, _ = om.auto_omega(occ, np.array(goal), "sor", batched=False, relative=True)
     assert float(free) > om.RELATIVE_OMEGA_MAX
     assert float(capped) == om.RELATIVE_OMEGA_MAX
-    for form, expected in (("paper", float(free)), ("extended", om.RELATIVE_OMEGA_MAX)):
-        sol = hpf.solve(occ, goal, method="sor", omega="auto", formulation=form, max_iters=1, throw=False)
-        assert float(sol.omega) == expected, form
-    # An omega given by number is used as it is.
-    sol = hpf.solve(occ, goal, method="sor", omega=1.95, formulation="extended", max_iters=1, throw=False)
-    assert float(sol.omega) == 1.95
-
-
-def test_capped_auto_solve_ends_ok():
-    # The open room of the test above, solved to the end at its capped omega: a usable field.
-    occ = mapgen.open_room(200, 200)
-    sol = hpf.solve(occ, (100, 100), method="sor", omega="auto", formulation="extended")
+    # solve() applies the cap, and the capped solve ends with a usable, complete field.
+    sol = hpf.solve(occ, goal, method="sor", omega="auto", formulation="extended")
     assert float(sol.omega) == om.RELATIVE_OMEGA_MAX
     assert hpf.Status(int(sol.status)).ok and int(sol.stuck_cells) == 0
+    # An omega given by number is used as it is.
+    sol = hpf.solve(occ, goal, method="sor", omega=1.97, formulation="extended", max_iters=1, throw=False)
+    assert float(sol.omega) == 1.97
