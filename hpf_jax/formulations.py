@@ -56,6 +56,8 @@ class Formulation:
     init: float
     descend: bool  # True: the path goes to lower values (paper); False: to higher values.
     relative_change: bool
+    #: False: the field can round to exactly flat far from the goal (``_LogPotential``: True).
+    never_underflows = False
 
     def update(self, olds, rhs_terms, block, omegas):
         """One (block) SOR update of a group of cells, eq. (4), (13), (17).
@@ -104,8 +106,22 @@ class Formulation:
         return a < b if self.descend else a > b
 
 
+class _LogPotential:
+    """For the complete formulations, whose ``Solution.potential`` is u = log(psi) (-inf at
+    walls and unreached cells): a field that never underflows, so a flat cell is one the
+    solve has not reached, never a rounding loss."""
+
+    never_underflows = True
+
+    def to_paper(self, potential):
+        return -jnp.expm1(potential)
+
+    def to_log_flipped(self, potential):
+        return potential
+
+
 @dataclasses.dataclass(frozen=True)
-class LogFormulation(Formulation):
+class LogFormulation(_LogPotential, Formulation):
     """u = log(psi). See the module docstring."""
 
     def update(self, olds, rhs_terms, block, omegas):
@@ -138,11 +154,6 @@ class LogFormulation(Formulation):
         n = jnp.maximum(new, -1e300)
         return jnp.abs(n - o) / jnp.maximum(jnp.maximum(jnp.abs(n), jnp.abs(o)), 1.0)
 
-    def to_paper(self, potential):
-        return -jnp.expm1(potential)
-
-    def to_log_flipped(self, potential):
-        return potential
 
 
 #: The exponent of an exact 0 (walls, cells not reached yet) in the "extended" form: far below
@@ -181,7 +192,7 @@ def _normalise(r, e):
 
 
 @dataclasses.dataclass(frozen=True)
-class ExtendedFormulation(Formulation):
+class ExtendedFormulation(_LogPotential, Formulation):
     """The flipped iteration in a float64 with an unbounded exponent: each cell holds
     psi = m * 2 ** E as two channels, a mantissa |m| in [1, 2) and an integer exponent E (stored
     as float64). ``wall``, ``goal`` and ``init`` are the flipped form's psi values.
@@ -236,11 +247,6 @@ class ExtendedFormulation(Formulation):
     def arrived(self, old, new):
         return (old[0] == 0) != (new[0] == 0)
 
-    def to_paper(self, potential):
-        return -jnp.expm1(potential)
-
-    def to_log_flipped(self, potential):
-        return potential
 
 
 def _sum(terms):

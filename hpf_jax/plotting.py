@@ -172,7 +172,7 @@ def plot_potential(sol, paths=None, starts=None, ax=None, *, title=None, contour
     if flat.any():
         ax.imshow(np.ma.masked_array(np.ones_like(L), mask=~flat), cmap=ListedColormap(["#f4a6c0"]),
                   vmin=0, vmax=1, interpolation="nearest")
-        why = "not reached yet (solve unconverged)" if sol.formulation in ("log", "extended") else "1 - φ underflowed to 0"
+        why = "not reached yet (solve unconverged)" if sol.form.never_underflows else "1 - φ underflowed to 0"
         handles.append(Patch(facecolor="#f4a6c0", edgecolor="none",
                              label=f"flat, {why} ({int(flat.sum())} cells)"))
     if mark_stuck:

@@ -82,7 +82,7 @@ def run(state, occupancy, goal, omega, tol, patience, limit, *, method: str, for
 
     def cond(s):
         _, k, change, best, best_k, _, moving = s
-        floor, stuck = stalled(k, best, best_k, patience, floor_level(form))
+        floor, stuck = stalled(k, best, best_k, patience, form)
         return (k < limit) & ((change >= tol) | moving) & ~floor & ~stuck & ~jnp.isnan(change)
 
     def body(s):
@@ -106,17 +106,18 @@ def run(state, occupancy, goal, omega, tol, patience, limit, *, method: str, for
 def done(state, tol, patience, max_iters, *, form: Formulation):
     """Whether ``run`` would stop for a reason other than its chunk limit."""
     _, k, change, best, best_k, _, moving = state
-    floor, stuck = stalled(k, best, best_k, patience, floor_level(form))
+    floor, stuck = stalled(k, best, best_k, patience, form)
     return (k >= max_iters) | ((change < tol) & ~moving) | floor | stuck | jnp.isnan(change)
 
 
-def stalled(k, best, best_k, patience, level):
+def stalled(k, best, best_k, patience, form: Formulation):
     """(at the rounding floor, stagnated). The floor: no new smallest change for `patience`
     sweeps with that change at rounding level. Stagnation, above that level, needs the whole
     second half of the run (and at least `patience` sweeps) without a new smallest change:
     the relative changes of the complete formulations plateau for hundreds of sweeps while
     the front of values fills far rooms, and that is progress, not stagnation."""
     idle = k - best_k
+    level = floor_level(form)
     floor = (idle >= patience) & (best <= level)
     stuck = (idle >= patience) & (idle >= k // 2) & (best > level)
     return floor, stuck
@@ -124,7 +125,7 @@ def stalled(k, best, best_k, patience, level):
 
 def status_of(state, tol, patience, form: Formulation):
     _, k, change, best, best_k, _, moving = state
-    floor, stuck = stalled(k, best, best_k, patience, floor_level(form))
+    floor, stuck = stalled(k, best, best_k, patience, form)
     return jnp.select(
         [jnp.isnan(change), (change < tol) & ~moving, floor, stuck],
         [Status.NONFINITE, Status.CONVERGED, Status.ROUNDING_FLOOR, Status.STAGNATED],
