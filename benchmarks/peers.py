@@ -103,12 +103,7 @@ def make_cg(occ, goal, wall, goal_value):
 
 def psi_of(field, form):
     """The flipped variable (walls 0, goal 1) of a field in formulation ``form``."""
-    f = np.asarray(field, np.float64)
-    if form == "paper":
-        return 1.0 - f
-    if form in ("log", "extended"):  # both hold log(psi)
-        return np.exp(f)
-    return f
+    return np.asarray(hpf.get_formulation(form).to_psi(np.asarray(field, np.float64)))
 
 
 def errors(field_psi, ref_psi, mask, rel_ref=None):

@@ -95,6 +95,11 @@ class Formulation:
         """The same field in the paper's convention (walls 1, goal 0), as precisely as float64 can."""
         return potential if self.descend else 1.0 - potential
 
+    def to_psi(self, potential):
+        """psi = 1 - phi (walls 0, goal 1), the flipped form's variable, in float64: exact for
+        "flipped", rounded below 1e-16 for "paper", 0 below 1e-308 for the log forms."""
+        return 1.0 - potential if self.descend else potential
+
     def to_log_flipped(self, potential):
         """log(1 - phi): the log formulation's variable, -inf where the field is flat."""
         if self.descend:
@@ -115,6 +120,9 @@ class _LogPotential:
 
     def to_paper(self, potential):
         return -jnp.expm1(potential)
+
+    def to_psi(self, potential):
+        return jnp.exp(potential)
 
     def to_log_flipped(self, potential):
         return potential

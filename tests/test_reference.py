@@ -53,6 +53,8 @@ def test_complete_formulations_match_direct_solve(batches, method, formulation):
     rel = np.abs(psi - flipped)[reach] / flipped[reach]
     # At omega = 1.85, far above these small maps' optimum, rounding is amplified: ~1e-11 measured.
     assert np.max(rel) < 1e-10
+    # The formulation's own conversion to psi gives the same values.
+    np.testing.assert_allclose(np.asarray(sol.form.to_psi(sol.potential))[reach], psi[reach], rtol=1e-13)
 
 
 def test_maximum_principle(batches):
