@@ -84,3 +84,15 @@ def test_paths_movingai(tmp_path, shared_maps):
     data = _check(tmp_path, "paths_movingai", payload,
                   {"map", "formulation", "connectivity", "reached_pct", "ratio_median"})
     assert data["rows"][0]["problems"] == 4
+
+
+def test_omega_cost(tmp_path):
+    from benchmarks import omega_cost
+
+    payload = omega_cost.main(["--quick", "--formulations", "paper", "--methods", "sor", "--out", str(tmp_path)])
+    data = _check(tmp_path, "omega_cost", payload,
+                  {"map", "method", "omega_auto", "products", "estimate_s", "sweeps_185", "sweeps_auto",
+                   "estimate_per_saved"})
+    row = data["rows"][0]
+    assert row["products"] > 0 and 1.0 < row["omega_auto"] < 2.0
+    assert row["status_185"] in ("CONVERGED", "ROUNDING_FLOOR") and row["status_auto"] in ("CONVERGED", "ROUNDING_FLOOR")
