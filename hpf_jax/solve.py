@@ -45,7 +45,7 @@ def solve(
       goal: (row, col), or (B, 2) for a batch (a single (row, col) is used for every map).
       method: "gs", "sor", "2-blsor" or "4-blsor".
       omega: relaxation factor in (0, 2), one per map, or "auto" (each map's optimum from its
-        Jacobi spectral radius, ``solvers/omega.py``; at most 1.95 in the relative formulations);
+        Jacobi spectral radius, ``solvers/omega.py``; within [1.85, 1.95] in the relative formulations);
         default 1.85 (1 for "gs").
       tol: stop when the max-norm change between two sweeps is below this (default 1e-16).
       max_iters: hard limit on sweeps.

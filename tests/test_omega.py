@@ -137,6 +137,24 @@ def test_omega_formula_and_clip():
     assert abs(float(om.omega_from_rho(rho)) - 2 / (1 + np.sqrt(1 - rho**2))) < 1e-15
 
 
+def test_auto_in_relative_formulations_is_at_least_the_default():
+    # Rule 4: below 1.85 the relative forms only got slower (omega_opt on a structured 48 x 48
+    # room is 1.62: 421 sweeps to 1e-10 against 394 at 1.85); above it auto is left alone.
+    rooms = {"structured": ROOMS[0], "open": ROOMS[1]}
+    for name, occ in rooms.items():
+        goal = _goal(occ)
+        linear, _ = om.auto_omega(occ, np.array(goal), "sor", batched=False)
+        auto = hpf.solve(occ, goal, method="sor", omega="auto", formulation="extended", tol=1e-10)
+        fixed = hpf.solve(occ, goal, method="sor", omega=1.85, formulation="extended", tol=1e-10)
+        assert int(auto.status) == int(fixed.status) == hpf.Status.CONVERGED
+        assert float(auto.omega) == max(float(linear), om.RELATIVE_OMEGA_MIN), name
+        assert int(auto.iterations) <= int(fixed.iterations), (name, float(auto.omega))
+        if name == "structured":
+            assert float(linear) < 1.7  # the floor is what acts here
+        else:
+            assert float(auto.omega) > 1.85 and int(auto.iterations) < int(fixed.iterations)
+
+
 def test_auto_is_capped_in_relative_formulations():
     # An open 200 x 200 room: omega_opt ~ 2 / (1 + sin(pi / 199)) ~ 1.969, above the cap of
     # the relative forms, where omega near 2 amplifies rounding beside the cells' tiny values.

@@ -51,6 +51,17 @@ Safety rule (what the estimate is of, and the margin):
    both complete fields. The cap keeps the measured safe range of the open rooms; on room1
    auto gives 1.88 (SOR) and 1.84 (4-BLSOR), below it. It is a guard for maps like these, not
    a bound proven for all.
+4. In the relative formulations the automatic omega is also at least ``RELATIVE_OMEGA_MIN``
+   (the default 1.85). omega_opt is the asymptotic optimum of the undamped linear iteration;
+   these forms relax cells near walls with omega = 1 (``methods.wall_damped_omega``) and most
+   of their sweeps carry the front of values across the map, which a larger omega shortens.
+   Measured (extended form, goal at a third of the free cells, sweeps until the relative change
+   first falls below 1e-10; ``benchmarks/RESULTS.md``, section 1): on 6 small rooms and mazes x
+   SOR and 4-BLSOR, the best omega of 1.6, 1.65, ..., 1.95 was never below omega_opt; omega_opt
+   (1.46-1.82 there) needed more sweeps than 1.85 in 9 of the 12 cases (up to 1.35x), as many
+   in the 2 mazes (their 2-cell corridors are damped throughout), and fewer only where it was
+   above 1.85 (an open room, SOR, 1.866). In the paper form omega_opt was the best, or
+   within 0.02 of the best, in all 12.
 """
 
 from __future__ import annotations
@@ -65,8 +76,8 @@ from .lattice import CELLS, T
 
 #: Omega is clipped to this range.
 OMEGA_MIN, OMEGA_MAX = 1.0, 1.999
-#: The largest automatic omega in the relative formulations (rule 3 of the module docstring).
-RELATIVE_OMEGA_MAX = 1.95
+#: The automatic omega's range in the relative formulations (rules 3 and 4 of the module docstring).
+RELATIVE_OMEGA_MIN, RELATIVE_OMEGA_MAX = 1.85, 1.95
 #: Lanczos steps per restart cycle.
 CYCLE = 48
 #: Stop when the largest Ritz value changes by less than this (relative) between cycles.
@@ -287,8 +298,9 @@ def auto_omega(occ, goals, method, *, batched, relative=False):
     """Each map's optimal omega for ``method``: (omega, iterations), shapes () or (B,).
 
     ``occ``: (H, W) or (B, H, W) bool; ``goals``: (2,) or (B, 2) int. omega is float64 in
-    [1, 1.999], or [1, ``RELATIVE_OMEGA_MAX``] when ``relative`` (a formulation with a
-    relative change); iterations (int32) counts the products with the Jacobi operator spent.
+    [1, 1.999], or [``RELATIVE_OMEGA_MIN``, ``RELATIVE_OMEGA_MAX``] when ``relative`` (a
+    formulation with a relative change); iterations (int32) counts the products with the
+    Jacobi operator spent.
     """
     omega, steps = _compiled(method, bool(batched))(jnp.asarray(occ, bool), jnp.asarray(goals, jnp.int32))
     # Quantise to 2**-32: the Lanczos dot products round differently with the batch size (last
@@ -296,7 +308,7 @@ def auto_omega(occ, goals, method, *, batched, relative=False):
     # Rounded, a map solved alone and inside a batch gets the same omega and the same sweeps.
     omega = jnp.round(omega.astype(jnp.float64) * 2.0**32) / 2.0**32
     if relative:
-        omega = jnp.minimum(omega, RELATIVE_OMEGA_MAX)
+        omega = jnp.clip(omega, RELATIVE_OMEGA_MIN, RELATIVE_OMEGA_MAX)
     return omega, steps.astype(jnp.int32)
 
 
