@@ -49,7 +49,7 @@ Safety rule (what the estimate is of, and the margin):
    but at 1.95 the change never gets below 2e-7 (STAGNATED), at 1.98 never below 1e-3. On the
    authors' room (goal (60, 60)) SOR at 1.95 stalls at 2e-11 and at its auto 1.96 at 1.5e-10,
    both complete fields. The cap keeps the measured safe range of the open rooms; on room1
-   auto gives 1.88 (SOR) and 1.84 (4-BLSOR), below it. It is a guard for maps like these, not
+   omega_opt is 1.88 (SOR) and 1.84 (4-BLSOR), below it. It is a guard for maps like these, not
    a bound proven for all.
 4. In the relative formulations the automatic omega is also at least ``RELATIVE_OMEGA_MIN``
    (the default 1.85). omega_opt is the asymptotic optimum of the undamped linear iteration;
