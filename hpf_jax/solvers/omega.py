@@ -73,11 +73,12 @@ import jax.numpy as jnp
 
 from . import blocks, core, lattice
 from .lattice import CELLS, T
+from .settings import DEFAULT_OMEGA
 
 #: Omega is clipped to this range.
 OMEGA_MIN, OMEGA_MAX = 1.0, 1.999
 #: The automatic omega's range in the relative formulations (rules 3 and 4 of the module docstring).
-RELATIVE_OMEGA_MIN, RELATIVE_OMEGA_MAX = 1.85, 1.95
+RELATIVE_OMEGA_MIN, RELATIVE_OMEGA_MAX = DEFAULT_OMEGA, 1.95
 #: Lanczos steps per restart cycle.
 CYCLE = 48
 #: Stop when the largest Ritz value changes by less than this (relative) between cycles.
