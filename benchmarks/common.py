@@ -321,11 +321,10 @@ def require_x64() -> None:
 
 
 def reachable_from(free: np.ndarray, goal) -> np.ndarray:
-    """Free cells 4-connected to the goal (the outer border counts as occupied)."""
+    """Free cells 4-connected to the goal (the map's edge cells are ordinary cells)."""
     from hpf_jax import mapgen
 
     free = np.array(free, bool)
-    free[0, :] = free[-1, :] = free[:, 0] = free[:, -1] = False
     d = mapgen.bfs_distances(free, tuple(int(v) for v in goal))
     return np.asarray(d) >= 0
 

@@ -30,7 +30,7 @@ def maps(quick):
             "movingai/8room_000.map", "movingai/32room_000.map", "movingai/maze512-16-0.map",
             "ros/tb3_sandbox.yaml", "ros/depot.yaml", "ros/willow-full.pgm"]
         for f in files:
-            out.append((f, common.with_border(np.asarray(hpf.load_map(SHARED / f)))))
+            out.append((f, np.asarray(hpf.load_map(SHARED / f))))
     sizes = [64] if quick else [256, 512]
     for n in sizes:
         for corridor in (1, 2, 4):
@@ -39,7 +39,7 @@ def maps(quick):
 
 
 def spread_goals(grid, k, seed=0):
-    free = np.argwhere(~common.with_border(grid))
+    free = np.argwhere(~grid)
     rng = np.random.default_rng(seed)
     return [tuple(int(v) for v in free[i]) for i in rng.choice(len(free), size=min(k, len(free)), replace=False)]
 

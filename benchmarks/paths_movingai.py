@@ -8,8 +8,8 @@ evenly spread over the file (which is sorted by bucket, so over the buckets). Pr
 grouped by goal, each goal is solved once (batches of ``--batch`` goals on the same map), and
 every start of that goal is traced on the field with ``hpf.trace``, 8-connected (closest to
 the .scen optimum, which is octile: diagonal steps cost sqrt 2, no corner cutting) and
-4-connected. The map gets a one-cell occupied frame first (the solver counts the outer border
-as occupied, and Moving AI maps have free border cells), with coordinates shifted to match.
+4-connected. Moving AI maps have free cells on their edges; the solver treats those as
+ordinary cells, so the map and the problems are used as they are.
 
 Reported per map, formulation and connectivity: the share of problems reached, the path
 length over the optimal length (median, 90th percentile, max over the reached ones), the
@@ -78,15 +78,15 @@ def main(argv=None) -> dict:
         if not (mp.is_file() and sp.is_file()):
             print(f"{name}: map or .scen missing, skipped")
             continue
-        grid = np.pad(read_movingai_map(mp).grid, 1, constant_values=True)
+        grid = read_movingai_map(mp).grid
         scens = load_scenarios(sp)
         picked = [scens[i] for i in pick_problems(scens, n_prob)]
         by_goal = {}
         for s in picked:
-            by_goal.setdefault(tuple(int(v) + 1 for v in s.goal), []).append(s)
+            by_goal.setdefault(tuple(int(v) for v in s.goal), []).append(s)
         goals = list(by_goal)
         buckets = Counter(s.bucket for s in picked)
-        print(f"{name}: {grid.shape[0] - 2}x{grid.shape[1] - 2}, {len(picked)} problems over {len(buckets)} buckets "
+        print(f"{name}: {grid.shape[0]}x{grid.shape[1]}, {len(picked)} problems over {len(buckets)} buckets "
               f"({min(buckets)}-{max(buckets)}), {len(goals)} distinct goals")
         for form in forms:
             kw = dict(method=args.method, omega=omega, formulation=form, max_iters=args.max_iters, throw=False)
@@ -114,7 +114,7 @@ def main(argv=None) -> dict:
                 statuses.update(common.status_name(c) for c in np.asarray(sol.status)[:n])
                 for i, g in enumerate(chunk):
                     si = sol[i]
-                    starts = np.asarray([[v + 1 for v in s.start] for s in by_goal[g]], np.int64)
+                    starts = np.asarray([list(s.start) for s in by_goal[g]], np.int64)
                     for c in conns:
                         path = trace(si, starts=starts, connectivity=c)
                         lengths = np.atleast_1d(path.length_cells)

@@ -21,7 +21,7 @@ class Solution:
     - ``potential``: (H, W) float64 field in the formulation's variable (``formulation``): phi
       for "paper", psi = 1 - phi for "flipped", log(psi) for "log" and "extended" (-inf at
       walls and unreached cells).
-    - ``occupied``: (H, W) bool, the fixed walls (input plus the outer border).
+    - ``occupied``: (H, W) bool, the map's occupied cells (its own shape and coordinates).
     - ``reachable``: (H, W) bool, cells 4-connected to the goal.
     - ``goal``: (2,) int32 (row, col).
     - ``iterations``: sweeps done. ``change``: the last sweep's max-norm change.

@@ -40,7 +40,8 @@ def solve(
     Args:
       occupancy: (H, W) bool array (True = occupied), a 0/1 integer array, an
         ``hpf_jax.io.OccupancyMap``, or a (B, H, W) batch (one shape for the whole batch;
-        pad smaller maps with occupied cells). The outer border always counts as occupied.
+        pad smaller maps with occupied cells). Cells on the map's edge are ordinary cells:
+        the solver puts its own frame of walls around the map and removes it from the result.
         JAX arrays (sharded ones included) are used where they are, without a copy to numpy.
       goal: (row, col), or (B, 2) for a batch (a single (row, col) is used for every map).
       method: "gs", "sor", "2-blsor" or "4-blsor".
@@ -207,8 +208,6 @@ def as_occupancy(occupancy):
         raise ValueError(f"occupancy must be a 2-D grid (H, W) or a 3-D batch (B, H, W), got shape {tuple(x.shape)}")
     if x.size == 0:
         raise ValueError(f"occupancy grid is empty (shape {tuple(x.shape)})")
-    if min(x.shape[-2:]) < 3:
-        raise ValueError(f"occupancy grid {tuple(x.shape[-2:])} is too small: with its border occupied it has no free cell")
     if kind == "b":
         return jnp.asarray(x)
     if kind in "iu":
@@ -249,13 +248,6 @@ def as_goals(goal, occ):
         i = int(np.argmax(np.atleast_1d(outside)))
         gi = np.atleast_2d(g)[i]
         raise ValueError(f"goal {tuple(int(v) for v in gi)}{_which(batched, i)} lies outside the {h}x{w} grid")
-    on_border = (rows == 0) | (rows == h - 1) | (cols == 0) | (cols == w - 1)
-    if np.any(on_border):
-        i = int(np.argmax(np.atleast_1d(on_border)))
-        gi = np.atleast_2d(g)[i]
-        raise ValueError(
-            f"goal {tuple(int(v) for v in gi)}{_which(batched, i)} lies on the grid's outer border, which counts as occupied"
-        )
     gj = jnp.asarray(g, jnp.int32)
     if batched:
         hit = occ[jnp.arange(occ.shape[0]), gj[:, 0], gj[:, 1]]
@@ -271,8 +263,7 @@ def as_goals(goal, occ):
 
 def check_free(occ):
     """Every map needs at least one free cell (the goal is one)."""
-    interior = ~occ[..., 1:-1, 1:-1]
-    has_free = np.atleast_1d(np.asarray(jnp.any(interior, axis=(-2, -1))))
+    has_free = np.atleast_1d(np.asarray(jnp.any(~occ, axis=(-2, -1))))
     if not np.all(has_free):
         i = int(np.argmin(has_free))
         raise ValueError(f"occupancy grid{_which(occ.ndim == 3, i)} has no free cell")

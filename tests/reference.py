@@ -1,7 +1,8 @@
 """Reference solutions the solvers are checked against (test-only code, numpy + scipy).
 
 * ``direct``: scipy.sparse.linalg.spsolve of the 5-point system (eq. 2) on the free cells,
-  with the same Dirichlet values as the solver (walls 1, goal 0, border occupied).
+  with the same Dirichlet values as the solver (walls 1, goal 0, and walls all around the map:
+  cells on the map's edge are ordinary cells).
 * ``lexicographic``: a plain row-by-row loop of each method (point SOR, eq. 4; 2-BLSOR,
   eq. 13; 4-BLSOR, eq. 17, ungrouped cells afterwards by eq. 4), returning its sweep count.
 """
@@ -12,9 +13,16 @@ import numpy as np
 
 
 def with_border(occ):
+    """The map with its own edge cells occupied (for maps drawn with walls all around)."""
     occ = np.array(occ, bool)
     occ[0, :] = occ[-1, :] = occ[:, 0] = occ[:, -1] = True
     return occ
+
+
+def framed(occ, goal):
+    """The map inside a one-cell frame of walls, and the goal in the framed coordinates."""
+    occ = np.pad(np.array(occ, bool), 1, constant_values=True)
+    return occ, (int(goal[0]) + 1, int(goal[1]) + 1)
 
 
 def direct(occ, goal, wall=1.0, goal_value=0.0):
@@ -23,7 +31,7 @@ def direct(occ, goal, wall=1.0, goal_value=0.0):
     import scipy.sparse as sp
     import scipy.sparse.linalg as spla
 
-    occ = with_border(occ)
+    occ, goal = framed(occ, goal)
     h, w = occ.shape
     fixed = occ.copy()
     fixed[goal] = True
@@ -45,12 +53,12 @@ def direct(occ, goal, wall=1.0, goal_value=0.0):
     out = values.copy()
     if len(free):
         out[tuple(free.T)] = spla.spsolve(a.tocsc(), rhs)
-    return out
+    return out[1:-1, 1:-1]
 
 
 def lexicographic(occ, goal, method, omega, tol, max_iters=200_000, wall=1.0):
     """Sweeps of a lexicographic loop of ``method`` until the max change is below tol."""
-    occ = with_border(occ)
+    occ, goal = framed(occ, goal)
     h, w = occ.shape
     fixed = occ.copy()
     fixed[goal] = True
@@ -62,8 +70,9 @@ def lexicographic(occ, goal, method, omega, tol, max_iters=200_000, wall=1.0):
     else:
         size = (1, 2) if method == "2-blsor" else (2, 2)
         groups, grouped = [], np.zeros_like(free)
-        for r in range(0, h - size[0] + 1, size[0]):
-            for c in range(0, w - size[1] + 1, size[1]):
+        # the solver's groups have even top-left corners in the map's own coordinates
+        for r in range(1, h - size[0] + 1, size[0]):
+            for c in range(1, w - size[1] + 1, size[1]):
                 if free[r:r + size[0], c:c + size[1]].all():
                     groups.append((r, c))
                     grouped[r:r + size[0], c:c + size[1]] = True
@@ -88,17 +97,19 @@ def lexicographic(occ, goal, method, omega, tol, max_iters=200_000, wall=1.0):
             gs = 0.25 * (phi[r - 1, c] + phi[r + 1, c] + phi[r, c - 1] + phi[r, c + 1])
             phi[r, c] += omega * (gs - phi[r, c])
         if np.max(np.abs(phi - old)) < tol:
-            return k, phi
-    return max_iters, phi
+            return k, phi[1:-1, 1:-1]
+    return max_iters, phi[1:-1, 1:-1]
 
 
-def random_map(rng, h, w, density=0.25):
-    """Random obstacles (blobs and single cells), a goal on a free cell."""
+def random_map(rng, h, w, density=0.25, free_edges=False):
+    """Random obstacles (blobs and single cells), a goal on a free cell; the map's edge cells
+    occupied, or (``free_edges``) as random as the rest."""
     occ = rng.random((h, w)) < density * 0.5
     for _ in range(rng.integers(1, 4)):
         r, c = rng.integers(1, h - 1), rng.integers(1, w - 1)
         occ[r:r + rng.integers(1, 4), c:c + rng.integers(1, 6)] = True
-    occ = with_border(occ)
+    if not free_edges:
+        occ = with_border(occ)
     free = np.argwhere(~occ)
     goal = tuple(int(v) for v in free[rng.integers(len(free))])
     return occ, goal

@@ -16,7 +16,6 @@ GRID = np.zeros((10, 12), bool)
     [
         (dict(goal=(20, 3)), r"goal \(20, 3\) lies outside the 10x12 grid"),
         (dict(goal=(-1, 3)), "outside"),
-        (dict(goal=(0, 3)), "outer border"),
         (dict(goal=(4, 4), occupancy="wall"), r"goal \(4, 4\) lies on an occupied cell"),
         (dict(goal=(4.5, 3)), "integer"),
         (dict(goal=(4, 3, 1)), "one \\(row, col\\) pair"),

@@ -159,7 +159,7 @@ def test_batched_triples_equal_one_by_one():
     ((30, 3), ["(30, 3)", "outside"]),
     ((-1, 3), ["(-1, 3)", "outside"]),
     ((10, 15), ["(10, 15)", "occupied"]),
-    ((0, 5), ["(0, 5)", "border"]),
+    ((0, 5), ["(0, 5)", "occupied"]),
     ((2.5, 3), ["integer"]),
 ])
 def test_bad_starts_raise(room_log, start, words):

@@ -8,12 +8,12 @@ import pytest
 import hpf_jax as hpf
 import reference as ref
 
-SHAPES = {"odd": (13, 17), "even": (14, 16)}
+SHAPES = {"odd": (13, 17), "even": (14, 16), "edges": (12, 15)}
 
 
-def random_batch(shape, n, seed):
+def random_batch(shape, n, seed, free_edges=False):
     rng = np.random.default_rng(seed)
-    maps = [ref.random_map(rng, *shape) for _ in range(n)]
+    maps = [ref.random_map(rng, *shape, free_edges=free_edges) for _ in range(n)]
     occ = np.stack([m for m, _ in maps])
     goals = np.array([g for _, g in maps])
     return occ, goals
@@ -23,7 +23,8 @@ def random_batch(shape, n, seed):
 def batches():
     out = {}
     for i, (name, shape) in enumerate(SHAPES.items()):
-        occ, goals = random_batch(shape, 8, seed=10 + i)
+        # "edges": free cells on the map's own edge (the solver adds the walls around it)
+        occ, goals = random_batch(shape, 8, seed=10 + i, free_edges=name == "edges")
         exact = np.stack([ref.direct(o, tuple(g)) for o, g in zip(occ, goals)])
         flipped = np.stack([ref.direct(o, tuple(g), wall=0.0, goal_value=1.0) for o, g in zip(occ, goals)])
         out[name] = (occ, goals, exact, flipped)
@@ -41,8 +42,9 @@ def test_paper_formulation_matches_direct_solve(batches, method, shape):
 
 @pytest.mark.parametrize("method", hpf.METHODS)
 @pytest.mark.parametrize("formulation", ["flipped", "log", "extended"])
-def test_complete_formulations_match_direct_solve(batches, method, formulation):
-    occ, goals, exact, flipped = batches["odd"]
+@pytest.mark.parametrize("shape", ["odd", "edges"])
+def test_complete_formulations_match_direct_solve(batches, method, formulation, shape):
+    occ, goals, exact, flipped = batches[shape]
     sol = hpf.solve(occ, goals, method=method, formulation=formulation)
     assert np.all(sol.ok)
     assert not np.any(np.isnan(np.asarray(sol.potential)))

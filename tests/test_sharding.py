@@ -76,8 +76,9 @@ CODE = textwrap.dedent(
     state = wrapped["init"](occ_s, g_s)
     hlo = wrapped["run"].lower(state, occ_s, g_s, om_s, 1e-16, np.int32(200), np.int32(10)).compile().as_text()
     out["hlo_collectives"] = sorted(set(re.findall(r"all-reduce|all-gather|all-to-all|collective-permute", hlo)))
-    # the 16 sub-lattices phi[a::4, b::4] of a 16x20 map are 4x5: 2 maps of them per device
-    out["hlo_has_local_batch"] = "f64[2,4,5]" in hlo and "f64[8,4,5]" not in hlo
+    # a 16x20 map is padded to 20x24 (at least one wall row and column), whose 16 sub-lattices
+    # phi[a::4, b::4] are 5x6: 2 maps of them per device
+    out["hlo_has_local_batch"] = "f64[2,5,6]" in hlo and "f64[8,5,6]" not in hlo
     out["hlo_has_while"] = "while(" in hlo
     # chunked run (progress) gives the same result
     seen = []

@@ -268,8 +268,6 @@ def validate_starts(starts, occupied, *, name="start", batched=False):
         if not (0 <= r < h and 0 <= c < w):
             raise ValueError(f"{name} ({r}, {c}){where} lies outside the {h}x{w} grid")
         grid = occ[m] if batched else occ
-        if r in (0, h - 1) or c in (0, w - 1):
-            raise ValueError(f"{name} ({r}, {c}){where} lies on the grid's outer border, which counts as occupied")
         if grid[r, c]:
             raise ValueError(f"{name} ({r}, {c}){where} lies on an occupied cell")
     return s.astype(np.int64)

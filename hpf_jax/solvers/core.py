@@ -41,19 +41,25 @@ def floor_level(form: Formulation) -> float:
 
 
 def pad_shape(h, w):
-    return -(-h // lattice.T) * lattice.T, -(-w // lattice.T) * lattice.T
+    """The solver's grid: at least one row and one column more than the map, rounded up to a
+    multiple of the 4 x 4 tile (``lattice.py``)."""
+    return -(-(h + 1) // lattice.T) * lattice.T, -(-(w + 1) // lattice.T) * lattice.T
 
 
 def fixed_cells(occupancy, goal):
-    """Occupied cells with the outer border forced occupied, padded to a multiple of 4 with
-    occupied cells; and the goal mask on the padded grid."""
+    """The occupied cells on the solver's padded grid, and the goal mask there.
+
+    The map keeps its own coordinates: cell (r, c) of the map is cell (r, c) of the padded grid,
+    and the padding (at least one row below and one column to the right) is occupied. That
+    padding is the Dirichlet frame of all four sides: the sub-lattice shifts of ``lattice.at``
+    wrap around, so the row above row 0 is the last padded row, and the column left of column
+    0 the last padded column, both walls. Cells on the map's own edge are therefore ordinary
+    cells, free when the map says so, and a map whose edge is already occupied solves exactly
+    as before (same cells, same groups, same arithmetic).
+    """
     h, w = occupancy.shape
-    rows = jax.lax.broadcasted_iota(jnp.int32, (h, w), 0)
-    cols = jax.lax.broadcasted_iota(jnp.int32, (h, w), 1)
-    border = (rows == 0) | (rows == h - 1) | (cols == 0) | (cols == w - 1)
-    occ = occupancy | border
     hp, wp = pad_shape(h, w)
-    occ = jnp.pad(occ, ((0, hp - h), (0, wp - w)), constant_values=True)
+    occ = jnp.pad(occupancy, ((0, hp - h), (0, wp - w)), constant_values=True)
     rows = jax.lax.broadcasted_iota(jnp.int32, (hp, wp), 0)
     cols = jax.lax.broadcasted_iota(jnp.int32, (hp, wp), 1)
     goal_mask = (rows == goal[0]) & (cols == goal[1])

@@ -6,10 +6,10 @@ red / black points (a + b even / odd), the 2 x 2 groups of 4-BLSOR by the group 
 the horizontal pairs of 2-BLSOR by the pair checkerboard - so each pass is dense arithmetic
 on quarter-by-quarter arrays, with a mask only for cells that are fixed or ungrouped, and no
 scatter. A neighbour of a sub-lattice is another sub-lattice, shifted by one row or column
-when the offset leaves the 4 x 4 tile. The shift wraps (``jnp.roll``); the wrapped values only
-reach cells of the outer border or of the padding, which are fixed, so they never matter.
-
-The grid is padded to a multiple of 4 with occupied cells before it is split.
+when the offset leaves the 4 x 4 tile. The shift wraps (``jnp.roll``), and that is what frames
+the map: the grid is padded with occupied cells to a multiple of 4 with at least one padded row
+at the bottom and one padded column at the right (``core.pad_shape``), so the neighbour above
+row 0 (left of column 0) wraps to a padded, occupied row (column).
 """
 
 from __future__ import annotations
