@@ -64,7 +64,7 @@ def _positive_int(text):
 
 def build_parser():
     from .formulations import FORMULATIONS
-    from .paths.plan import DEFAULT_FORMULATION, DEFAULT_METHOD
+    from .paths.plan import DEFAULT_FORMULATION
     from .solvers import METHODS
 
     p = _Parser(prog=PROG, description="Harmonic potential field path planning (JAX).")
@@ -73,7 +73,8 @@ def build_parser():
     def solver_options(sp):
         sp.add_argument("map", metavar="MAP", help="a map file (png, pgm, yaml, map, npy) or a project map name (room1, ...)")
         sp.add_argument("--goal", type=_cell, required=True, metavar="R,C", help="goal cell (row, col)")
-        sp.add_argument("--method", default=DEFAULT_METHOD, choices=list(METHODS))
+        sp.add_argument("--method", default=None, choices=list(METHODS),
+                        help="solver method (default: direct on the CPU, sor on an accelerator)")
         sp.add_argument("--omega", type=_omega, default=None, help="relaxation factor in (0, 2) or 'auto'")
         sp.add_argument("--formulation", default=DEFAULT_FORMULATION, choices=list(FORMULATIONS))
         sp.add_argument("--tol", type=float, default=1e-16, help="stop when the change is below this")
@@ -96,7 +97,8 @@ def build_parser():
     sd = sub.add_parser("demo", help="plan the project's start/goal pairs and draw them")
     sd.add_argument("--out", default="hpf_demo", metavar="DIR", help="folder for the pictures (default ./hpf_demo)")
     sd.add_argument("--map", default="room1", help="project map whose pairs to plan (default room1)")
-    sd.add_argument("--method", default=DEFAULT_METHOD, choices=list(METHODS))
+    sd.add_argument("--method", default=None, choices=list(METHODS),
+                    help="solver method (default: direct on the CPU, sor on an accelerator)")
     sd.add_argument("--formulation", default=DEFAULT_FORMULATION, choices=list(FORMULATIONS))
     sd.add_argument("--omega", type=_omega, default=None)
     sd.add_argument("--tol", type=float, default=1e-16)
@@ -163,7 +165,7 @@ def _solve_record(args, m, sol, seconds, status):
         "goal": [int(v) for v in np.asarray(sol.goal)],
         "method": sol.method,
         "formulation": sol.formulation,
-        "omega": float(sol.omega),
+        "omega": _num(sol.omega),
         "tol": float(sol.tol),
         "iterations": int(sol.iterations),
         "status": status.name,
@@ -302,7 +304,7 @@ def cmd_demo(args):
     k = max(len(g) for g in groups)
     # one solve per distinct goal, all in one batch (same map, so the same shape)
     starts = np.array([[grp[min(i, len(grp) - 1)]["start"] for i in range(k)] for grp in groups])
-    history = min(args.max_iters, 20_000)
+    history = 0 if args.method == "direct" else min(args.max_iters, 20_000)
     print(f"demo: {args.map} {m.shape[0]}x{m.shape[1]}, {len(pairs)} start/goal pairs, "
           f"{len(goals)} distinct goals solved as one batch with {args.method} ({args.formulation})",
           file=sys.stderr, flush=True)
@@ -327,7 +329,8 @@ def cmd_demo(args):
                              stuck=int(np.asarray(sol.stuck_cells)[gi])))
     order = {p["name"]: i for i, p in enumerate(pairs)}
     rows.sort(key=lambda r: order[r["name"]])
-    header = ["pair", "start", "goal", "sweeps", "solve status", "path", "length", "stuck cells"]
+    steps = "factorizations" if sol.method == "direct" else "sweeps"
+    header = ["pair", "start", "goal", steps, "solve status", "path", "length", "stuck cells"]
     table = [[r["name"], f"({r['start'][0]}, {r['start'][1]})", f"({r['goal'][0]}, {r['goal'][1]})",
               str(r["sweeps"]), r["status"], r["path"].status.name,
               f"{r['path'].length_cells:.0f}" if r["path"].reached else "-", str(r["stuck"])]
@@ -338,8 +341,9 @@ def cmd_demo(args):
     def fmt(cells):
         return "  ".join(c.rjust(w) if j in right else c.ljust(w) for j, (c, w) in enumerate(zip(cells, widths)))
 
+    omega = "" if sol.method == "direct" else f"omega {float(np.asarray(sol.omega)[0]):.4g}, "
     print(f"{args.map} ({m.shape[0]}x{m.shape[1]}), {args.method}, {args.formulation} formulation, "
-          f"omega {float(np.asarray(sol.omega)[0]):.4g}, {len(goals)} solves in {seconds:.1f} s")
+          f"{omega}{len(goals)} solves in {seconds:.1f} s")
     print(fmt(header))
     print(fmt(["-" * w for w in widths]))
     for t in table:
@@ -363,13 +367,16 @@ def cmd_demo(args):
                    goal=np.array([r["goal"] for r in rows]),
                    title=f"{args.map}: {len(rows)} planned paths (4-connected descent)")
     fig.savefig(paths_png, dpi=110)
-    conv_png = os.path.join(args.out, "hpf_demo_convergence.png")
-    hist = np.asarray(sol.history)
-    fig = plot_convergence({f"goal {g}": hist[i] for i, g in enumerate(goals)},
-                           title=f"{args.map}: {args.method} ({args.formulation}), change per sweep",
-                           tol=args.tol)
-    fig.savefig(conv_png, dpi=110)
-    print(f"pictures: {field_png}, {paths_png}, {conv_png}")
+    pictures = [field_png, paths_png]
+    if sol.method != "direct":  # the direct method has no sweeps to draw
+        conv_png = os.path.join(args.out, "hpf_demo_convergence.png")
+        hist = np.asarray(sol.history)
+        fig = plot_convergence({f"goal {g}": hist[i] for i, g in enumerate(goals)},
+                               title=f"{args.map}: {args.method} ({args.formulation}), change per sweep",
+                               tol=args.tol)
+        fig.savefig(conv_png, dpi=110)
+        pictures.append(conv_png)
+    print(f"pictures: {', '.join(pictures)}")
     # The demo's job is the table and the pictures: failures are reported, not fatal.
     failed = sorted({r["gi"] for r in rows if not Status[r["status"]].ok})
     if failed:
@@ -396,6 +403,10 @@ def main(argv=None) -> int:
         if args.command is None:
             parser.print_help(sys.stderr)
             return 2
+        if getattr(args, "method", "") is None:
+            from .paths.plan import default_method
+
+            args.method = default_method()
         return {"plan": cmd_plan, "solve": cmd_solve, "demo": cmd_demo}[args.command](args)
     except UsageError as e:
         _error(e)

@@ -44,7 +44,9 @@ def solve(
         the solver puts its own frame of walls around the map and removes it from the result.
         JAX arrays (sharded ones included) are used where they are, without a copy to numpy.
       goal: (row, col), or (B, 2) for a batch (a single (row, col) is used for every map).
-      method: "gs", "sor", "2-blsor" or "4-blsor".
+      method: "gs", "sor", "2-blsor", "4-blsor" (the paper's sweeps) or "direct" (sparse LU
+        factorizations on the CPU, ``hpf_jax.solvers.direct``: one solve for "paper" and
+        "flipped", a few rescaled ones for "log" and "extended"; ``iterations`` counts them).
       omega: relaxation factor in (0, 2), one per map, or "auto" (each map's optimum from its
         Jacobi spectral radius, ``solvers/omega.py``; within [1.85, 1.95] in the relative formulations);
         default 1.85 (1 for "gs").
@@ -85,6 +87,16 @@ def solve(
     goals = as_goals(goal, occ)
     form = get_formulation(settings.formulation)
 
+    if settings.method == "direct":
+        if devices is not None:
+            raise ValueError("method='direct' runs on the CPU (klujax); devices= splits the iterative methods' batches")
+        if not batched:
+            occ, goals = occ[None], goals[None]
+        sol = _solve_direct(settings, form, occ, goals, batched)
+        if throw:
+            _raise_on_failure(sol)
+        return sol
+
     # A single map runs as a batch of one: one code path, so a map solved alone and the same
     # map inside a batch give bit-identical results (separately compiled unbatched code
     # differed in the last ulp, and so in where the rounding floor was met).
@@ -120,6 +132,35 @@ def solve(
     if throw:
         _raise_on_failure(sol)
     return sol
+
+
+def _solve_direct(settings, form, occ, goals, batched) -> Solution:
+    """The direct method (``solvers/direct.py``) on a (B, H, W) batch, on the CPU device."""
+    from .solvers import direct
+
+    cpu = jax.devices("cpu")[0]
+    occ_np = np.asarray(occ)
+    # one sparsity pattern for the batch: the cells free in any of its maps
+    system = direct.system_for(~np.all(occ_np, axis=0))
+    rounds = min(settings.max_iters, direct.MAX_ROUNDS)
+    fn = _compiled_direct(form.name, rounds)
+    with jax.default_device(cpu):
+        out = fn(jax.device_put(occ, cpu), jax.device_put(goals, cpu), jax.device_put(system, cpu))
+    b = occ_np.shape[0]
+    out.update(goal=goals, omega=jnp.full((b,), jnp.nan), omega_iterations=jnp.zeros((b,), jnp.int32),
+               history=jnp.full((b, settings.history), jnp.nan))
+    if not batched:
+        out = {k: v[0] for k, v in out.items()}
+    return Solution(method="direct", formulation=form.name, tol=settings.tol, max_iters=rounds,
+                    patience=settings.patience, **out)
+
+
+@functools.lru_cache(maxsize=None)
+def _compiled_direct(form_name, rounds):
+    from .solvers import direct
+
+    fn = functools.partial(direct.solve_one, form=get_formulation(form_name), max_rounds=rounds)
+    return jax.jit(jax.vmap(fn, in_axes=(0, 0, None)))
 
 
 def _omega(settings, occ, goals, batched):

@@ -6,17 +6,22 @@ import numpy as np
 
 from .trace import trace, validate_starts
 
-__all__ = ["plan", "DEFAULT_FORMULATION", "DEFAULT_METHOD"]
+__all__ = ["plan", "DEFAULT_FORMULATION", "default_method"]
 
 #: The formulation ``plan`` solves in when none is given (read at call time).
-# The defaults users should get: "extended" has zero stuck cells on every map tried, as "log"
-# has (room1 with a central goal needs psi down to e^-900, and a 512x512 maze with one-cell
-# corridors e^-49,740, far below float64's range, where "flipped" underflows), and it costs
-# no exp or log per update: measured 1.6-2.1x faster than "log" to the same complete field,
-# warm, on room1, room2 and the authors' room (benchmarks/RESULTS.md, section 6). Point SOR is
-# the fastest method measured in it.
+# "extended" (as "log") has zero stuck cells on every map tried: room1 with a central goal
+# needs psi down to e^-900 and a 512x512 maze with one-cell corridors e^-49,740, far below
+# float64's range, where "flipped" underflows. Both "direct" and the sweeps support it.
 DEFAULT_FORMULATION = "extended"
-DEFAULT_METHOD = "sor"
+
+
+def default_method() -> str:
+    """The fastest complete method for the JAX backend in use: "direct" (sparse LU, CPU only)
+    when the default backend is the CPU, point "sor" otherwise, the fastest sweep measured in
+    the "extended" form (figures in ``benchmarks/RESULTS.md``)."""
+    import jax
+
+    return "direct" if jax.default_backend() == "cpu" else "sor"
 
 
 def _to_cells(m, points, what):
@@ -30,7 +35,7 @@ def _to_cells(m, points, what):
     return np.stack([np.asarray(r), np.asarray(c)], axis=-1).astype(np.int64)
 
 
-def plan(grid_or_map, start, goal, method: str = DEFAULT_METHOD, *, formulation: str | None = None,
+def plan(grid_or_map, start, goal, method: str | None = None, *, formulation: str | None = None,
          connectivity: int = 4, max_steps: int | None = None, units: str = "cells",
          resolution: float | None = None, **solve_kwargs):
     """Solve the harmonic potential of a map for ``goal`` and trace a path from ``start``.
@@ -39,14 +44,15 @@ def plan(grid_or_map, start, goal, method: str = DEFAULT_METHOD, *, formulation:
       grid_or_map: (H, W) occupancy (True = occupied), an ``OccupancyMap`` or a (B, H, W) batch.
       start: (row, col), or (K, 2) starts (batch: (B, 2) or (B, K, 2)).
       goal: (row, col) (batch: (B, 2) or one for all).
-      method: the solver ("gs", "sor", "2-blsor", "4-blsor").
+      method: the solver ("gs", "sor", "2-blsor", "4-blsor", "direct"); default
+        ``default_method()``: "direct" on the CPU, "sor" on an accelerator.
       formulation: default ``DEFAULT_FORMULATION`` ("extended").
       connectivity: 4 or 8 for the trace; ``max_steps``: the trace's step limit.
       units: "cells" (default) or "m": start and goal as world (x, y) metres, converted with
         the map's ``world_to_cell`` (needs an OccupancyMap with a resolution).
       resolution: metres per cell for ``Path.length_m`` (default: the map's resolution).
       **solve_kwargs: passed to ``hpf_jax.solve`` (omega, tol, max_iters, patience, progress,
-        throw, history).
+        throw, history); omega only for the iterative methods.
 
     Returns:
       ``(solution, path)``.
@@ -55,6 +61,8 @@ def plan(grid_or_map, start, goal, method: str = DEFAULT_METHOD, *, formulation:
 
     if formulation is None:
         formulation = DEFAULT_FORMULATION
+    if method is None:
+        method = default_method()
     m = grid_or_map if hasattr(grid_or_map, "grid") and hasattr(grid_or_map, "resolution") else None
     if units in ("m", "metres", "meters"):
         start = _to_cells(m, start, "start")

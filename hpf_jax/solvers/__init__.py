@@ -1,7 +1,8 @@
-"""Iterative solvers of the harmonic potential: one sweep per method (``methods.py``) on the
-sub-lattices of ``lattice.py``, driven by the ``lax.while_loop`` of ``core.py``."""
+"""Solvers of the harmonic potential. ``table.py`` lists the methods. The iterative ones: one
+sweep per method (``methods.py``) on the sub-lattices of ``lattice.py``, driven by the
+``lax.while_loop`` of ``core.py``; the direct one: sparse LU factorizations (``direct.py``)."""
 
-from .methods import METHODS
+from .table import ITERATIVE_METHODS, METHODS, Method, get_method
 from .settings import DEFAULT_OMEGA, SolverSettings
 
-__all__ = ["METHODS", "DEFAULT_OMEGA", "SolverSettings"]
+__all__ = ["METHODS", "ITERATIVE_METHODS", "Method", "get_method", "DEFAULT_OMEGA", "SolverSettings"]

@@ -33,10 +33,11 @@ field. Each round factorizes the rescaled matrix, solves, and corrects ``u <- u 
 3. Converged: every reachable cell known and the last correction ``|log phi|`` below
    ``DIRECT_LEVEL`` at every reachable cell. Cells not connected to the goal (enclosed
    pockets) are identity rows with psi = 0: log(psi) = -inf, as the iterative forms give.
-4. The sparsity pattern is the full 5-point grid of the map's shape, the same for every map
-   and goal of that shape (walls and the goal are identity rows whose off-diagonal entries
-   are explicit zeros), so KLU's symbolic analysis (its fill-reducing ordering) is computed
-   once per shape and reused by every round and every map of a batch.
+4. The unknowns are the free cells of the map (of any map of a batch: one pattern serves the
+   batch, a cell occupied in one map is an identity row there). KLU's symbolic analysis (its
+   fill-reducing ordering) depends on the pattern only, so it is computed once per pattern on
+   the host (``system_for``) and reused by every round and every map and goal of the batch;
+   the numeric factorization depends on ``u`` and so on the goal, one per round and map.
 
 klujax runs on the CPU only: the solve is placed on the CPU device whatever the default
 backend is. Importing klujax sets JAX's default platform to the CPU; that setting is restored.
@@ -58,10 +59,13 @@ from ..status import Status
 #: phi outside [PHI_MIN, PHI_MAX] is not trusted (kept clear of float64's underflow and
 #: overflow, where the triangular solves lose their relative accuracy).
 PHI_MIN, PHI_MAX = 1e-280, 1e280
-#: Converged when every reachable cell's last correction |log phi| is below this. One LU solve
-#: of the rescaled system is accurate to a few ulps per cell, so a confirmed field changes by
-#: about 1e-13 in a further round.
-DIRECT_LEVEL = 1e-10
+#: Converged when every reachable cell's last correction |log phi| is below this: the last
+#: factorization was of a scaling within this of the answer, where one LU solve is accurate to
+#: rounding (a further round changes the field by about 1e-13; measured in
+#: ``benchmarks/RESULTS.md``). A correction of tens of log units still leaves errors of 1e-9.
+DIRECT_LEVEL = 1e-6
+#: At most this many factorizations per map (``max_iters`` can only lower it).
+MAX_ROUNDS = 32
 #: How far (in log units) the first extrapolated guess may reach beyond the known cells.
 FIRST_DEPTH = 4000.0
 #: The extrapolation reaches at most this far: the range phi can absorb is about 1290 log
@@ -89,43 +93,81 @@ def _klujax():
     return klujax
 
 
-class Pattern(NamedTuple):
-    """The 5-point sparsity pattern of an (h, w) grid, rows in row-major cell order and each
-    row's entries in column order (up, left, centre, right, down), so (rows, cols) is sorted."""
+class System(NamedTuple):
+    """The sparsity pattern of the 5-point system on a set of cells (the unknowns), as jit
+    arguments. Unknown i is grid cell ``cells[i]`` (row-major flat index); its row holds its
+    diagonal and its neighbours among the unknowns, in column order, so (rows, cols) is sorted."""
 
-    rows: np.ndarray   # (nnz,) int32
-    cols: np.ndarray   # (nnz,) int32
-    take: np.ndarray   # (nnz,) int32: index into the (h * w * 5) stack of coefficient planes
-    symbolic: object   # klujax.KLUSymbolic, kept alive here
+    rows: jax.Array     # (nnz,) int32
+    cols: jax.Array     # (nnz,) int32
+    take: jax.Array     # (nnz,) int32: index into the (h * w * 5) stack of coefficient planes
+    cells: jax.Array    # (n,) int32
+    handle: jax.Array   # () uint64: KLU's symbolic analysis of the pattern
 
 
-@functools.lru_cache(maxsize=64)
-def pattern(h: int, w: int) -> Pattern:
-    r, c = np.meshgrid(np.arange(h), np.arange(w), indexing="ij")
+_SYMBOLIC = {}  # pattern key -> (System, klujax.KLUSymbolic): the analyses, kept alive here
+_SYMBOLIC_LIMIT = 16
+
+
+def system_for(unknown: np.ndarray) -> System:
+    """The pattern (and its symbolic analysis, computed once and cached) for the (h, w) bool
+    mask of unknown cells: every cell that is free in some map of a batch.
+
+    Why not the full grid of the map's shape (which would serve every map of that shape):
+    walls cut a structured map into rooms joined by narrow doors, small separators that the
+    fill-reducing ordering finds only when the walls are not in the pattern. Measured
+    (``benchmarks/RESULTS.md``), the free-cell pattern factorizes several times faster.
+    """
+    unknown = np.ascontiguousarray(np.asarray(unknown, bool))
+    key = (unknown.shape, hash(unknown.tobytes()))
+    hit = _SYMBOLIC.get(key)
+    if hit is not None and np.array_equal(hit[2], unknown):
+        return hit[0]
+    h, w = unknown.shape
+    index = np.full((h, w), -1, np.int64)
+    cells = np.flatnonzero(unknown)
+    index.reshape(-1)[cells] = np.arange(len(cells))
+    r, c = np.divmod(cells, w)
     rows, cols, take = [], [], []
     for k, (dr, dc) in enumerate(_OFFSETS):
         rr, cc = r + dr, c + dc
         inside = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
-        cell = (r * w + c)[inside]
-        rows.append(cell)
-        cols.append((rr * w + cc)[inside])
-        take.append(cell * len(_OFFSETS) + k)
+        nb = np.full(len(cells), -1, np.int64)
+        nb[inside] = index[rr[inside], cc[inside]]
+        ok = nb >= 0
+        rows.append(np.flatnonzero(ok))
+        cols.append(nb[ok])
+        take.append(cells[ok] * len(_OFFSETS) + k)
     rows, cols, take = (np.concatenate(x) for x in (rows, cols, take))
     order = np.lexsort((cols, rows))
-    rows, cols, take = rows[order].astype(np.int32), cols[order].astype(np.int32), take[order].astype(np.int32)
-    symbolic = _klujax().analyze(rows, cols, h * w)
-    return Pattern(rows, cols, take, symbolic)
-
-
-def _lu_solve(planes, rhs, pat: Pattern):
-    """Solve the 5-point system with coefficient planes (5, h, w) (entry towards each offset
-    of ``_OFFSETS``; entries that leave the grid are ignored) and right-hand side (h, w)."""
-    h, w = rhs.shape
-    values = jnp.moveaxis(planes, 0, -1).reshape(-1)[pat.take]
+    rows, cols, take = (x[order].astype(np.int32) for x in (rows, cols, take))
     klu = _klujax()
-    x = klu.solve_with_symbol(jnp.asarray(pat.rows), jnp.asarray(pat.cols), values,
-                              rhs.reshape(-1), pat.symbolic)
-    return x.reshape(h, w)
+    with jax.ensure_compile_time_eval():  # a real handle even when first asked for inside jit
+        symbolic = klu.analyze(rows, cols, len(cells))
+    system = System(jnp.asarray(rows), jnp.asarray(cols), jnp.asarray(take),
+                    jnp.asarray(cells.astype(np.int32)), jnp.asarray(symbolic.raw, jnp.uint64))
+    if len(_SYMBOLIC) >= _SYMBOLIC_LIMIT:
+        _SYMBOLIC.pop(next(iter(_SYMBOLIC)))
+    _SYMBOLIC[key] = (system, symbolic, unknown)
+    return system
+
+
+def _lu_solve(planes, rhs, system: System):
+    """Solve the 5-point system with coefficient planes (5, h, w) (entry towards each offset
+    of ``_OFFSETS``) and right-hand side (h, w) on the unknowns of ``system``: one numeric
+    factorization with the system's symbolic analysis, and the triangular solves. Cells that
+    are not unknowns come back 0."""
+    h, w = rhs.shape
+    n = system.cells.shape[0]
+    values = jnp.moveaxis(planes, 0, -1).reshape(-1)[system.take]
+    b = rhs.reshape(-1)[system.cells]
+    # The primitive itself, not klujax.solve_with_symbol: that wrapper sorts the pattern on
+    # every call (constant-folded at compile time for seconds on a large map); ``system_for``
+    # sorts it once. Shapes: values (1, nnz), right-hand side (1, n, 1); under vmap klujax's
+    # batching rule stacks the maps.
+    x = _klujax().solve_with_symbol_f64.bind(system.rows, system.cols, values[None, :],
+                                              b.reshape(1, n, 1), system.handle)
+    return jnp.zeros(h * w, x.dtype).at[system.cells].set(x.reshape(n)).reshape(h, w)
 
 
 def _neighbour(x, dr, dc, fill):
@@ -167,7 +209,7 @@ def geodesic_distance(free, goal):
 # ---------------------------------------------------------------- the solves
 
 
-def _linear(occ, goal_mask, form: Formulation):
+def _linear(occ, goal_mask, form: Formulation, system: System):
     """One solve of the linear system in the formulation's own values ("paper", "flipped")."""
     free = ~(occ | goal_mask)
     fixed_value = jnp.where(goal_mask, form.goal, form.wall)
@@ -182,7 +224,7 @@ def _linear(occ, goal_mask, form: Formulation):
         nb_value = _neighbour(fixed_value, dr, dc, form.wall)
         rhs = rhs + jnp.where(free & ~nb_free, nb_value, 0.0)
     rhs = jnp.where(free, rhs, fixed_value)
-    return _lu_solve(jnp.stack(planes), rhs, pattern(*occ.shape))
+    return _lu_solve(jnp.stack(planes), rhs, system)
 
 
 class _Round(NamedTuple):
@@ -213,7 +255,7 @@ def _guess(s: _Round, dist, cells):
     return jnp.where(known, s.u, jnp.where(cells, ext, 0.0))
 
 
-def _rescaled_round(s: _Round, cells, goal_mask, dist, pat: Pattern) -> _Round:
+def _rescaled_round(s: _Round, cells, goal_mask, dist, system: System) -> _Round:
     u = _guess(s, dist, cells)
     planes = []
     for dr, dc in _OFFSETS:
@@ -229,7 +271,7 @@ def _rescaled_round(s: _Round, cells, goal_mask, dist, pat: Pattern) -> _Round:
                   for dr, dc in _OFFSETS if (dr, dc) != (0, 0))
     rhs = jnp.where(cells, goal_nb * jnp.exp(-jnp.maximum(u, -700.0)), jnp.where(goal_mask, 1.0, 0.0))
     # exp(-u) overflows for u < -709: but a cell next to the goal has u >= log(1/4)
-    phi = _lu_solve(jnp.stack(planes), rhs, pat)
+    phi = _lu_solve(jnp.stack(planes), rhs, system)
     finite = jnp.isfinite(phi)
     trusted = cells & finite & (phi >= PHI_MIN) & (phi <= PHI_MAX)
     low = cells & ~trusted & ~jnp.isnan(phi) & (phi < PHI_MIN)
@@ -247,13 +289,12 @@ def _rescaled_round(s: _Round, cells, goal_mask, dist, pat: Pattern) -> _Round:
     return _Round(new_u, known, s.k + 1, correction, depth, ceiling, floor, ~jnp.any(trusted))
 
 
-def _complete(occ, goal_mask, goal, max_rounds):
+def _complete(occ, goal_mask, goal, system, max_rounds):
     """log(psi) by rescaled solves (module docstring); returns (u, reachable, rounds, status)."""
     free = ~occ
     dist = geodesic_distance(free, goal)
     reach = dist >= 0
     cells = reach & ~goal_mask
-    pat = pattern(*occ.shape)
     h, w = occ.shape
     inf = jnp.full((h, w), jnp.inf)
     s0 = _Round(jnp.zeros((h, w)), goal_mask, jnp.int32(0), jnp.float64(jnp.inf),
@@ -262,7 +303,7 @@ def _complete(occ, goal_mask, goal, max_rounds):
     def cond(s):
         return (s.k < max_rounds) & ~(s.correction < DIRECT_LEVEL) & ~s.failed
 
-    s = jax.lax.while_loop(cond, lambda s: _rescaled_round(s, cells, goal_mask, dist, pat), s0)
+    s = jax.lax.while_loop(cond, lambda s: _rescaled_round(s, cells, goal_mask, dist, system), s0)
     u = jnp.where(cells, s.u, jnp.where(goal_mask, 0.0, -jnp.inf))
     status = jnp.select([s.correction < DIRECT_LEVEL, s.failed], [Status.CONVERGED, Status.NONFINITE],
                         Status.MAX_ITERS).astype(jnp.int32)
@@ -271,7 +312,7 @@ def _complete(occ, goal_mask, goal, max_rounds):
     return u, reach, s.k, s.correction, status
 
 
-def solve_one(occupancy, goal, *, form: Formulation, max_rounds: int):
+def solve_one(occupancy, goal, system: System, *, form: Formulation, max_rounds: int):
     """The direct solve of one (h, w) map: a dict of the per-map fields of a ``Solution``
     (``potential`` in the formulation's variable; ``iterations`` counts factorizations)."""
     from .core import stuck_mask
@@ -283,9 +324,9 @@ def solve_one(occupancy, goal, *, form: Formulation, max_rounds: int):
     occ = occupancy & ~goal_mask
     if form.never_underflows:
         # "log" and "extended" both hold log(psi) in Solution.potential
-        potential, reach, k, correction, status = _complete(occ, goal_mask, goal, max_rounds)
+        potential, reach, k, correction, status = _complete(occ, goal_mask, goal, system, max_rounds)
     else:
-        field = _linear(occ, goal_mask, form)
+        field = _linear(occ, goal_mask, form, system)
         reach = geodesic_distance(~occ, goal) >= 0
         potential = jnp.where(occ, form.wall, field)
         k, correction = jnp.int32(1), jnp.float64(0.0)

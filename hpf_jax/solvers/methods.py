@@ -25,7 +25,6 @@ import jax.numpy as jnp
 from . import blocks
 from .lattice import CELLS, T, at, replace
 
-METHODS = ("gs", "sor", "2-blsor", "4-blsor")
 
 RED = tuple(c for c in CELLS if sum(c) % 2 == 0)
 BLACK = tuple(c for c in CELLS if sum(c) % 2 == 1)

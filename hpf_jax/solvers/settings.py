@@ -8,7 +8,7 @@ import numbers
 import numpy as np
 
 from ..formulations import get_formulation
-from .methods import METHODS
+from .table import get_method
 
 DEFAULT_OMEGA = 1.85  # the paper's choice (section 6)
 
@@ -17,11 +17,12 @@ DEFAULT_OMEGA = 1.85  # the paper's choice (section 6)
 class SolverSettings:
     """Settings of one solve. Build it directly or let ``hpf_jax.solve`` build it.
 
-    - ``method``: "gs", "sor", "2-blsor" or "4-blsor".
+    - ``method``: "gs", "sor", "2-blsor", "4-blsor" or "direct" (``solvers/table.py``).
     - ``omega``: relaxation factor in (0, 2), an array of one per map, or "auto"; None gives
       1.85 (the paper's), and "gs" is always omega = 1.
     - ``tol``: stop when the max-norm change between sweeps is below it (default 1e-16).
-    - ``max_iters``: hard limit on sweeps. ``patience``: sweeps without a new smallest change
+    - ``max_iters``: hard limit on sweeps (for "direct": on factorizations, at most
+      ``direct.MAX_ROUNDS``). ``patience``: sweeps without a new smallest change
       after which the solve stops at the rounding floor (or reports stagnation).
     - ``formulation``: "paper", "flipped", "log" or "extended" (see ``hpf_jax.formulations``).
     - ``history``: record the change of the first ``history`` sweeps (0: none).
@@ -39,9 +40,7 @@ class SolverSettings:
     damp_walls: object = None
 
     def __post_init__(self):
-        method = str(self.method).lower()
-        if method not in METHODS:
-            raise ValueError(f"unknown method {self.method!r}: choose one of {', '.join(map(repr, METHODS))}")
+        method = get_method(self.method).name
         object.__setattr__(self, "method", method)
         form = get_formulation(self.formulation)
         object.__setattr__(self, "formulation", form.name)
@@ -71,6 +70,10 @@ def _number(x, name):
 
 
 def _check_omega(omega, method):
+    if method == "direct":
+        if omega is not None:
+            raise ValueError(f"method 'direct' takes no omega (it factorizes, it does not relax), got {omega!r}")
+        return float("nan")
     if isinstance(omega, str):
         if omega.lower() != "auto":
             raise ValueError(f"omega must be a number in (0, 2) or 'auto', got {omega!r}")
