@@ -11,7 +11,7 @@ from .io import load_map
 from .paths import Path, PathStatus, Streamline, plan, streamline, trace
 from .solution import Solution, SolveError
 from .solve import solve
-from .solvers import DEFAULT_OMEGA, METHODS, SolverSettings
+from .solvers import DEFAULT_OMEGA, ITERATIVE_METHODS, METHODS, SolverSettings
 from .status import Status
 
 __all__ = [
@@ -30,6 +30,7 @@ __all__ = [
     "Status",
     "SolverSettings",
     "METHODS",
+    "ITERATIVE_METHODS",
     "DEFAULT_OMEGA",
     "FORMULATIONS",
     "get_formulation",

@@ -1,0 +1,160 @@
+"""The direct method (sparse LU, ``hpf_jax.solvers.direct``): against scipy's spsolve where the
+linear field is representable, against the iterative complete forms where it is not, batches
+against maps alone, fields far deeper than float64's range, and its bad input."""
+
+import numpy as np
+import pytest
+
+import hpf_jax as hpf
+import reference as ref
+from hpf_jax import mapgen
+from hpf_jax.solvers import direct
+
+
+def random_maps(n, shape, seed, free_edges):
+    rng = np.random.default_rng(seed)
+    maps = [ref.random_map(rng, *shape, free_edges=free_edges) for _ in range(n)]
+    return np.stack([m for m, _ in maps]), np.array([g for _, g in maps])
+
+
+def log_units(u, v):
+    """|u - v| relative to max(1, |u|): the log form's own measure of a change."""
+    return np.max(np.abs(u - v) / np.maximum(1.0, np.abs(u)))
+
+
+@pytest.mark.parametrize("free_edges", [False, True])
+def test_linear_forms_equal_spsolve(free_edges):
+    occ, goals = random_maps(8, (13, 17), seed=21, free_edges=free_edges)
+    paper = hpf.solve(occ, goals, method="direct", formulation="paper")
+    flipped = hpf.solve(occ, goals, method="direct", formulation="flipped")
+    assert np.all(np.asarray(paper.iterations) == 1) and np.all(paper.ok) and np.all(flipped.ok)
+    for i, (o, g) in enumerate(zip(occ, goals)):
+        np.testing.assert_allclose(np.asarray(paper.potential[i]), ref.direct(o, tuple(g)), rtol=0, atol=1e-13)
+        exact = ref.direct(o, tuple(g), wall=0.0, goal_value=1.0)
+        np.testing.assert_allclose(np.asarray(flipped.potential[i]), exact, rtol=0, atol=1e-13)
+
+
+@pytest.mark.parametrize("formulation", ["extended", "log"])
+def test_complete_forms_equal_spsolve_where_representable(formulation):
+    occ, goals = random_maps(8, (14, 16), seed=22, free_edges=True)
+    sol = hpf.solve(occ, goals, method="direct", formulation=formulation)
+    assert np.all(np.asarray(sol.status) == hpf.Status.CONVERGED)
+    for i, (o, g) in enumerate(zip(occ, goals)):
+        exact = ref.direct(o, tuple(g), wall=0.0, goal_value=1.0)
+        reach = np.asarray(sol.reachable[i])
+        psi = np.exp(np.asarray(sol.potential[i]))
+        assert np.max(np.abs(psi[reach] - exact[reach]) / exact[reach]) < 1e-12
+        assert np.all(np.asarray(sol.potential[i])[~reach] == -np.inf)  # walls and pockets
+    assert np.all(np.asarray(sol.stuck_cells) == 0)
+
+
+@pytest.mark.parametrize("corridor", [1, 2])
+def test_complete_field_equals_the_iterative_one_on_mazes(corridor):
+    """Mazes whose field falls below float64's range: the same log(psi) as the extended form's
+    SOR sweeps, to 1e-10 in log units, and no stuck cell."""
+    grid = mapgen.perfect_maze(64, 64, corridor=corridor, seed=4)
+    goal = tuple(int(v) for v in np.argwhere(~grid)[0])
+    d = hpf.solve(grid, goal, method="direct", formulation="extended")
+    it = hpf.solve(grid, goal, method="sor", formulation="extended")
+    reach = np.asarray(d.reachable)
+    u, v = np.asarray(d.potential)[reach], np.asarray(it.potential)[reach]
+    assert np.min(u) < (np.log(1e-308) if corridor == 1 else np.log(1e-100))
+    assert log_units(u, v) < 1e-10
+    assert int(d.stuck_cells) == 0 and d.status == hpf.Status.CONVERGED
+
+
+def test_room_field_equals_the_iterative_one():
+    room = mapgen.structured_room(40, 48, seed=2)
+    goal = tuple(int(v) for v in np.argwhere(~room)[60])
+    d = hpf.solve(room, goal, method="direct", formulation="log")
+    it = hpf.solve(room, goal, method="4-blsor", formulation="log")
+    reach = np.asarray(d.reachable)
+    assert log_units(np.asarray(d.potential)[reach], np.asarray(it.potential)[reach]) < 1e-10
+
+
+def test_field_far_below_float64_range():
+    """A 600-cell serpentine one-cell corridor: log(psi) near -800 at its end, so the flipped
+    field underflows; the direct field is complete, in a few factorizations."""
+    g = np.ones((41, 32), bool)
+    for r in range(1, 40, 2):
+        g[r, 1:31] = False
+        if r + 2 < 40:
+            g[r + 1, 30 if (r // 2) % 2 == 0 else 1] = False
+    sol = hpf.solve(g, (1, 1), method="direct", formulation="extended")
+    reach = np.asarray(sol.reachable)
+    u = np.asarray(sol.potential)
+    assert reach.sum() > 600 and np.min(u[reach]) < -750
+    assert sol.status == hpf.Status.CONVERGED and int(sol.iterations) <= 6
+    assert int(sol.stuck_cells) == 0
+    sol, path = hpf.plan(g, start=tuple(np.argwhere(reach)[np.argmin(u[reach])]), goal=(1, 1),
+                         method="direct")
+    assert path.reached
+
+
+def test_deep_maze_needs_few_factorizations():
+    """A 128x128 maze of one-cell corridors (log psi below -2,000): the extrapolated guess
+    keeps the factorizations few."""
+    grid = mapgen.perfect_maze(128, 128, corridor=1, seed=1)
+    goal = tuple(int(v) for v in np.argwhere(~grid)[0])
+    sol = hpf.solve(grid, goal, method="direct", formulation="extended")
+    reach = np.asarray(sol.reachable)
+    assert np.min(np.asarray(sol.potential)[reach]) < -2000
+    assert sol.status == hpf.Status.CONVERGED and int(sol.iterations) <= 6
+    assert int(sol.stuck_cells) == 0
+
+
+def test_batch_equals_maps_alone():
+    occ, goals = random_maps(4, (13, 17), seed=23, free_edges=False)
+    batch = hpf.solve(occ, goals, method="direct", formulation="extended")
+    for i in range(4):
+        one = hpf.solve(occ[i], tuple(goals[i]), method="direct", formulation="extended")
+        reach = np.asarray(one.reachable)
+        # one pattern for the batch (its maps' free cells together) orders the LU differently
+        # from a map's own pattern: equal to rounding
+        assert log_units(np.asarray(one.potential)[reach], np.asarray(batch.potential[i])[reach]) < 1e-13
+        assert int(one.iterations) == int(batch.iterations[i])
+        assert int(one.status) == int(batch.status[i])
+    # many goals on one map share one pattern: bit for bit
+    room = mapgen.structured_room(40, 48, seed=2)
+    free = np.argwhere(~room)
+    goals = free[[10, 200, 400]]
+    many = hpf.solve(np.stack([room] * 3), goals, method="direct", formulation="extended")
+    for i, g in enumerate(goals):
+        one = hpf.solve(room, tuple(g), method="direct", formulation="extended")
+        np.testing.assert_array_equal(np.asarray(one.potential), np.asarray(many.potential[i]))
+
+
+def test_max_iters_limits_factorizations():
+    grid = mapgen.perfect_maze(64, 64, corridor=1, seed=2)
+    goal = tuple(int(v) for v in np.argwhere(~grid)[0])
+    sol = hpf.solve(grid, goal, method="direct", formulation="extended", max_iters=1, throw=False)
+    assert sol.status == hpf.Status.MAX_ITERS and int(sol.iterations) == 1
+    # the cells the single solve could not reach are marked, never passed on as values
+    assert np.isnan(np.asarray(sol.potential)).any()
+    with pytest.raises(hpf.SolveError, match="MAX_ITERS"):
+        hpf.solve(grid, goal, method="direct", formulation="extended", max_iters=1)
+
+
+def test_bad_input():
+    grid = np.zeros((8, 9), bool)
+    with pytest.raises(ValueError, match="takes no omega"):
+        hpf.solve(grid, (2, 2), method="direct", omega=1.5)
+    with pytest.raises(ValueError, match="devices"):
+        hpf.solve(np.stack([grid] * 2), (2, 2), method="direct", devices="all")
+    with pytest.raises(ValueError, match="unknown method 'lu'.*'direct'"):
+        hpf.solve(grid, (2, 2), method="lu")
+    with pytest.raises(ValueError, match="no free cell"):
+        hpf.solve(np.ones((8, 9), bool), (2, 2), method="direct")
+    walled = grid.copy()
+    walled[2, 2] = True
+    with pytest.raises(ValueError, match=r"goal \(2, 2\) lies on an occupied cell"):
+        hpf.solve(walled, (2, 2), method="direct")
+
+
+def test_system_is_cached_per_pattern():
+    free = ~mapgen.structured_room(40, 48, seed=2)
+    a = direct.system_for(free)
+    assert direct.system_for(free.copy()) is a
+    other = free.copy()
+    other[free.nonzero()[0][0], free.nonzero()[1][0]] = False
+    assert direct.system_for(other) is not a
