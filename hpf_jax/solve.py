@@ -201,8 +201,8 @@ def _run_in_chunks(fns, state, occ, goals, omega, tol, patience, settings, repor
         state = fns["run"](state, occ, goals, omega, tol, patience, jnp.int32(limit))
         finished = np.asarray(fns["done"](state, tol, patience, settings.max_iters))
         dt = time.perf_counter() - t0
-        k = int(np.max(np.asarray(state[1])))
-        change = np.asarray(state[2])
+        k = int(np.max(np.asarray(state.k)))
+        change = np.asarray(state.change)
         live = ~finished
         shown = float(np.max(change[live])) if np.any(live) else float(np.max(change))
         report(k, shown)

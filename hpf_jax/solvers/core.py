@@ -15,12 +15,15 @@ would never end. (3) ``max_iters`` sweeps: MAX_ITERS. (4) A NaN change: NONFINIT
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 
 from ..formulations import Formulation
 from ..status import Status
 from . import lattice, methods
+from .table import get_method
 
 #: A stall counts as "rounding floor" when the smallest change is below this level. Linear SOR
 #: with 0 < omega < 2 converges in exact arithmetic, so a stall of the linear forms is
@@ -66,54 +69,78 @@ def fixed_cells(occupancy, goal):
     return occ, goal_mask
 
 
-def init(occupancy, goal, form: Formulation, history: int):
-    """Loop carry: (phi sub-lattices, sweeps, last change, best change, sweep of best, history,
-    moving: whether the last sweep had arrivals, see ``formulations``)."""
+class Carry(NamedTuple):
+    """The ``lax.while_loop`` state of one map."""
+
+    phi: tuple            # the 16 sub-lattices of the formulation's state
+    k: jax.Array          # sweeps done
+    change: jax.Array     # the last sweep's max-norm change
+    best: jax.Array       # the smallest change so far ...
+    best_k: jax.Array     # ... and the sweep that first reached it
+    history: jax.Array    # the change of the first len(history) sweeps (NaN after the end)
+    moving: jax.Array     # the last sweep had arrivals (``formulations``)
+
+
+#: ``stop_reason`` of a loop that has not stopped yet.
+RUNNING = -1
+
+
+def init(occupancy, goal, form: Formulation, history: int) -> Carry:
+    """The Dirichlet problem's starting field and the loop carry."""
     occ, goal_mask = fixed_cells(occupancy, goal)
     values = jnp.where(occ, form.wall, jnp.where(goal_mask, form.goal, form.init)).astype(jnp.float64)
     inf = jnp.array(jnp.inf, jnp.float64)
     hist = jnp.full((history,), jnp.nan, jnp.float64)
-    return (lattice.split(form.encode(values)), jnp.int32(0), inf, inf, jnp.int32(0), hist, jnp.array(True))
+    return Carry(lattice.split(form.encode(values)), jnp.int32(0), inf, inf, jnp.int32(0), hist, jnp.array(True))
 
 
-def run(state, occupancy, goal, omega, tol, patience, limit, *, method: str, form: Formulation, damp_walls: bool):
+def stop_reason(c: Carry, tol, patience, max_iters, form: Formulation):
+    """Why the loop stops: a ``Status`` code, or ``RUNNING``. The one statement of the stopping
+    rule (module docstring), read by the loop's condition, by ``done`` and by the final status."""
+    floor, stuck = stalled(c.k, c.best, c.best_k, patience, form)
+    return jnp.select(
+        [jnp.isnan(c.change), (c.change < tol) & ~c.moving, floor, stuck, c.k >= max_iters],
+        [Status.NONFINITE, Status.CONVERGED, Status.ROUNDING_FLOOR, Status.STAGNATED, Status.MAX_ITERS],
+        RUNNING,
+    ).astype(jnp.int32)
+
+
+def run(state: Carry, occupancy, goal, omega, tol, patience, limit, *, method: str, form: Formulation,
+        damp_walls: bool) -> Carry:
     """Sweep until a stop condition holds or ``limit`` sweeps are done in all."""
+    meth = get_method(method)
     occ, goal_mask = fixed_cells(occupancy, goal)
-    masks = methods.make_masks(lattice.split(~(occ | goal_mask)), method)
+    masks = methods.make_masks(lattice.split(~(occ | goal_mask)), meth)
     omega = jnp.asarray(omega, jnp.float64)
     if damp_walls:
         omega = methods.wall_damped_omega(masks.free, omega)
     else:
         omega = (omega,) * len(lattice.CELLS)
 
-    def cond(s):
-        _, k, change, best, best_k, _, moving = s
-        floor, stuck = stalled(k, best, best_k, patience, form)
-        return (k < limit) & ((change >= tol) | moving) & ~floor & ~stuck & ~jnp.isnan(change)
+    def cond(c):
+        return stop_reason(c, tol, patience, limit, form) == RUNNING
 
-    def body(s):
-        phi, k, _, best, best_k, hist, _ = s
-        new = methods.sweep(phi, masks, method, form, omega)
-        change = jnp.max(jnp.stack([jnp.max(form.change(o, n)) for o, n in zip(phi, new)]))
+    def body(c):
+        new = methods.sweep(c.phi, masks, meth, form, omega)
+        change = jnp.max(jnp.stack([jnp.max(form.change(o, n)) for o, n in zip(c.phi, new)]))
         if form.relative_change:
-            moving = jnp.any(jnp.stack([jnp.any(form.arrived(o, n)) for o, n in zip(phi, new)]))
+            moving = jnp.any(jnp.stack([jnp.any(form.arrived(o, n)) for o, n in zip(c.phi, new)]))
         else:
             moving = jnp.array(False)
-        improved = (change < best) | moving
-        best = jnp.where(improved, change, best)
-        best_k = jnp.where(improved, k + 1, best_k)
+        improved = (change < c.best) | moving
+        best = jnp.where(improved, change, c.best)
+        best_k = jnp.where(improved, c.k + 1, c.best_k)
+        hist = c.history
         if hist.shape[0]:
-            hist = hist.at[k].set(change, mode="drop")
-        return (new, k + 1, change, best, best_k, hist, moving)
+            hist = hist.at[c.k].set(change, mode="drop")
+        return Carry(new, c.k + 1, change, best, best_k, hist, moving)
 
     return jax.lax.while_loop(cond, body, state)
 
 
-def done(state, tol, patience, max_iters, *, form: Formulation):
+def done(state: Carry, tol, patience, max_iters, *, form: Formulation):
     """Whether ``run`` would stop for a reason other than its chunk limit."""
-    _, k, change, best, best_k, _, moving = state
-    floor, stuck = stalled(k, best, best_k, patience, form)
-    return (k >= max_iters) | ((change < tol) & ~moving) | floor | stuck | jnp.isnan(change)
+    return stop_reason(state, tol, patience, max_iters, form) != RUNNING
 
 
 def stalled(k, best, best_k, patience, form: Formulation):
@@ -129,14 +156,10 @@ def stalled(k, best, best_k, patience, form: Formulation):
     return floor, stuck
 
 
-def status_of(state, tol, patience, form: Formulation):
-    _, k, change, best, best_k, _, moving = state
-    floor, stuck = stalled(k, best, best_k, patience, form)
-    return jnp.select(
-        [jnp.isnan(change), (change < tol) & ~moving, floor, stuck],
-        [Status.NONFINITE, Status.CONVERGED, Status.ROUNDING_FLOOR, Status.STAGNATED],
-        Status.MAX_ITERS,
-    ).astype(jnp.int32)
+def status_of(state: Carry, tol, patience, form: Formulation):
+    """The final status: the stop reason, MAX_ITERS for a loop cut off by its sweep limit."""
+    reason = stop_reason(state, tol, patience, jnp.iinfo(jnp.int32).max, form)
+    return jnp.where(reason == RUNNING, Status.MAX_ITERS, reason).astype(jnp.int32)
 
 
 def _shift(x, dr, dc, fill):
@@ -179,8 +202,7 @@ def finish(state, occupancy, goal, tol, patience, form: Formulation):
     """Crop the field, decide the status, count stuck cells."""
     h, w = occupancy.shape
     occ, goal_mask = fixed_cells(occupancy, goal)
-    phi, k, change, best, best_k, hist, _ = state
-    full = form.decode(lattice.merge(phi))
+    full = form.decode(lattice.merge(state.phi))
     passable = ~occ
     reach = reachable(passable, goal_mask)
     stuck = stuck_mask(full, passable, reach, goal_mask, form)
@@ -188,11 +210,11 @@ def finish(state, occupancy, goal, tol, patience, form: Formulation):
         potential=full[:h, :w],
         occupied=occ[:h, :w],
         reachable=reach[:h, :w],
-        iterations=k,
-        change=change,
-        best_change=best,
-        best_iteration=best_k,
+        iterations=state.k,
+        change=state.change,
+        best_change=state.best,
+        best_iteration=state.best_k,
         status=status_of(state, tol, patience, form),
         stuck_cells=jnp.sum(stuck).astype(jnp.int32),
-        history=hist,
+        history=state.history,
     )

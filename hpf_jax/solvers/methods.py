@@ -4,11 +4,13 @@ Each pass updates a set of cells that do not touch each other, all from the curr
 (so the pass is exact Gauss-Seidel order, not Jacobi), then writes them:
 
 * ``"gs"`` / ``"sor"``, eq. (3) / (4): red points (a + b even), then black points.
-* ``"2-blsor"``, eq. (13): horizontal pairs (r, c), (r, c + 1) with c even, in a checkerboard
-  of pairs (colour (r + c / 2) mod 2: the pairs above, below, left and right have the other
-  colour), colour 0 then colour 1; then the ungrouped free cells by point SOR, red then black.
-* ``"4-blsor"``, eq. (17): 2 x 2 groups with an even top-left corner, in a checkerboard of
-  groups, colour 0 then 1; then the ungrouped free cells, red then black.
+* block methods (``table.Method.group``, its cell shape): the groups of that shape with top-left
+  corners on multiples of the shape, in a checkerboard of groups (``group_corners``), colour 0
+  then colour 1, each solving its block system exactly (``Method.block``); then the ungrouped
+  free cells by point SOR, red then black. ``"2-blsor"``, eq. (13): horizontal pairs (r, c),
+  (r, c + 1) with c even, colour (r + c / 2) mod 2. ``"4-blsor"``, eq. (17): 2 x 2 groups
+  with an even top-left corner, colour (r / 2 + c / 2) mod 2. One ``_group_pass`` serves
+  every shape.
 
 A pair or group is used only where all its cells are free (not occupied, not the goal); the
 free cells of the others are "ungrouped" and get point SOR after the groups, as in the
@@ -24,16 +26,37 @@ import jax.numpy as jnp
 
 from . import blocks
 from .lattice import CELLS, T, at, replace
+from .table import Method
 
 
 RED = tuple(c for c in CELLS if sum(c) % 2 == 0)
 BLACK = tuple(c for c in CELLS if sum(c) % 2 == 1)
 _STEPS = ((-1, 0), (1, 0), (0, -1), (0, 1))
 
-# Top-left corners of the 2 x 2 groups in a tile, by group colour (a/2 + b/2) mod 2.
-QUADS = {0: ((0, 0), (2, 2)), 1: ((0, 2), (2, 0))}
-# Left cells of the horizontal pairs in a tile, by pair colour (a + b/2) mod 2.
-PAIRS = {k: tuple((a, b) for a in range(T) for b in (0, 2) if (a + b // 2) % 2 == k) for k in (0, 1)}
+
+def group_cells(corner, shape):
+    """The cells of the group with top-left ``corner`` (a, b) and cell shape (rows, cols), in
+    block order (row-major: the order of the paper's eq. (10) and (14))."""
+    (a, b), (gh, gw) = corner, shape
+    return tuple((a + i, b + j) for i in range(gh) for j in range(gw))
+
+
+def group_corners(shape, colour=None):
+    """Top-left corners (a, b) of the groups of cell shape (rows, cols) inside one 4 x 4 tile
+    (the shape divides the tile), in the checkerboard of groups: colour
+    (a / rows + b / cols) mod 2, so the groups above, below, left and right of a group have
+    the other colour. ``colour=None``: all corners."""
+    gh, gw = shape
+    if T % gh or T % gw:
+        raise ValueError(f"a block of {gh}x{gw} cells does not tile the {T}x{T} sub-lattice tile")
+    return tuple((a, b) for a in range(0, T, gh) for b in range(0, T, gw)
+                 if colour is None or (a // gh + b // gw) % 2 == colour)
+
+
+def outside_neighbours(cell, cells):
+    """The offsets of ``cell``'s neighbours that lie outside its group ``cells``, in the
+    order up, down, left, right (the order of the sums of eq. (11) and (16))."""
+    return [(dr, dc) for dr, dc in _STEPS if (cell[0] + dr, cell[1] + dc) not in cells]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,27 +65,22 @@ class Masks:
 
     free: tuple      # free cells (not occupied, not the goal)
     point: tuple     # cells updated by the point passes: all free cells, or the ungrouped ones
-    group: dict      # top-left corner (a, b) -> bool array: the group/pair there is all free
+    group: dict      # top-left corner (a, b) -> bool array: the group there is all free
 
 
-def make_masks(free, method):
-    """Build the update masks of ``method`` from the free sub-lattices."""
-    if method in ("gs", "sor"):
+def make_masks(free, method: Method):
+    """Build the update masks of ``method`` (a ``table.Method``) from the free sub-lattices."""
+    if not method.blocks:
         return Masks(free=free, point=free, group={})
-    if method == "2-blsor":
-        corners = [c for k in (0, 1) for c in PAIRS[k]]
-        cells = lambda a, b: ((a, b), (a, b + 1))  # noqa: E731
-    else:
-        corners = [c for k in (0, 1) for c in QUADS[k]]
-        cells = lambda a, b: ((a, b), (a, b + 1), (a + 1, b), (a + 1, b + 1))  # noqa: E731
     group = {}
     grouped = [jnp.zeros_like(free[0]) for _ in CELLS]
-    for a, b in corners:
-        ok = free[a * T + b]
-        for ca, cb in cells(a, b)[1:]:
+    for corner in group_corners(method.group):
+        cells = group_cells(corner, method.group)
+        ok = free[cells[0][0] * T + cells[0][1]]
+        for ca, cb in cells[1:]:
             ok = ok & free[ca * T + cb]
-        group[(a, b)] = ok
-        for ca, cb in cells(a, b):
+        group[corner] = ok
+        for ca, cb in cells:
             grouped[ca * T + cb] = grouped[ca * T + cb] | ok
     point = tuple(f & ~g for f, g in zip(free, grouped))
     return Masks(free=free, point=point, group=group)
@@ -78,46 +96,29 @@ def _point_pass(phi, mask, cells, form, omega):
     return replace(phi, updates)
 
 
-def _pair_pass(phi, masks, corners, form, omega):
+def _group_pass(phi, masks, method: Method, colour, form, omega):
+    """One colour of the groups of ``method``: every group of that colour solves its block
+    system (``method.block``) from the current values, over-relaxed cell by cell, where all its
+    cells are free. Eq. (13) for pairs, (17) for 2 x 2 groups."""
     updates = {}
-    for a, b in corners:
-        left = [at(phi, a, b, -1, 0), at(phi, a, b, 1, 0), at(phi, a, b, 0, -1)]
-        right = [at(phi, a, b + 1, -1, 0), at(phi, a, b + 1, 1, 0), at(phi, a, b + 1, 0, 1)]
-        olds = (phi[a * T + b], phi[a * T + b + 1])
-        new = form.update(olds, [left, right], blocks.two_point_block, (omega[a * T + b], omega[a * T + b + 1]))
-        ok = masks.group[(a, b)]
-        updates[(a, b)] = jnp.where(ok, new[0], olds[0])
-        updates[(a, b + 1)] = jnp.where(ok, new[1], olds[1])
-    return replace(phi, updates)
-
-
-def _quad_pass(phi, masks, corners, form, omega):
-    updates = {}
-    for a, b in corners:
-        cells = ((a, b), (a, b + 1), (a + 1, b), (a + 1, b + 1))
-        outside = [
-            [at(phi, a, b, -1, 0), at(phi, a, b, 0, -1)],  # cell 1: up, left
-            [at(phi, a, b + 1, -1, 0), at(phi, a, b + 1, 0, 1)],  # cell 2: up, right
-            [at(phi, a + 1, b, 1, 0), at(phi, a + 1, b, 0, -1)],  # cell 3: down, left
-            [at(phi, a + 1, b + 1, 1, 0), at(phi, a + 1, b + 1, 0, 1)],  # cell 4: down, right
-        ]
+    for corner in group_corners(method.group, colour):
+        cells = group_cells(corner, method.group)
+        outside = [[at(phi, ca, cb, dr, dc) for dr, dc in outside_neighbours((ca, cb), cells)]
+                   for ca, cb in cells]
         olds = tuple(phi[ca * T + cb] for ca, cb in cells)
-        new = form.update(olds, outside, blocks.four_point_block, tuple(omega[ca * T + cb] for ca, cb in cells))
-        ok = masks.group[(a, b)]
+        new = form.update(olds, outside, method.block, tuple(omega[ca * T + cb] for ca, cb in cells))
+        ok = masks.group[corner]
         for cell, o, n in zip(cells, olds, new):
             updates[cell] = jnp.where(ok, n, o)
     return replace(phi, updates)
 
 
-def sweep(phi, masks, method, form, omega):
-    """One full sweep of ``method``; phi and omega are tuples of 16 sub-lattices (omega's
-    entries may be scalars)."""
-    if method == "2-blsor":
-        phi = _pair_pass(phi, masks, PAIRS[0], form, omega)
-        phi = _pair_pass(phi, masks, PAIRS[1], form, omega)
-    elif method == "4-blsor":
-        phi = _quad_pass(phi, masks, QUADS[0], form, omega)
-        phi = _quad_pass(phi, masks, QUADS[1], form, omega)
+def sweep(phi, masks, method: Method, form, omega):
+    """One full sweep of ``method`` (a ``table.Method``); phi and omega are tuples of 16
+    sub-lattices (omega's entries may be scalars)."""
+    if method.blocks:
+        phi = _group_pass(phi, masks, method, 0, form, omega)
+        phi = _group_pass(phi, masks, method, 1, form, omega)
     phi = _point_pass(phi, masks.point, RED, form, omega)
     phi = _point_pass(phi, masks.point, BLACK, form, omega)
     return phi

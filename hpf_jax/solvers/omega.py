@@ -71,9 +71,10 @@ import functools
 import jax
 import jax.numpy as jnp
 
-from . import blocks, core, lattice
+from . import core, lattice, methods
 from .lattice import CELLS, T
 from .settings import DEFAULT_OMEGA
+from .table import get_method
 
 #: Omega is clipped to this range.
 OMEGA_MIN, OMEGA_MAX = 1.0, 1.999
@@ -101,12 +102,12 @@ _STEPS = ((-1, 0), (1, 0), (0, -1), (0, 1))
 
 
 def _groups(method):
-    """Per group kind: the group's cells (sub-lattice (a, b) of the 4 x 4 tile) in block order."""
-    if method == "2-blsor":
-        return [((a, b), (a, b + 1)) for a in range(T) for b in (0, 2)]
-    if method == "4-blsor":
-        return [((a, b), (a, b + 1), (a + 1, b), (a + 1, b + 1)) for a in (0, 2) for b in (0, 2)]
-    return []
+    """Per group: the group's cells (sub-lattice (a, b) of the 4 x 4 tile) in block order, the
+    groups of ``methods.make_masks``; none for a point method."""
+    m = get_method(method)
+    if not m.blocks:
+        return []
+    return [methods.group_cells(corner, m.group) for corner in methods.group_corners(m.group)]
 
 
 class Operator:
@@ -153,7 +154,7 @@ class Operator:
         if not self.groups:
             return 0.25 * y
         out = [0.25 * y[i] for i in range(len(CELLS))]
-        solve = blocks.two_point_block if self.method == "2-blsor" else blocks.four_point_block
+        solve = get_method(self.method).block
         for cells, ok in self.groups:
             xs = solve(*[y[_i(c)] for c in cells])
             for c, v in zip(cells, xs):
@@ -273,7 +274,7 @@ def safe_rho(theta, resid, converged):
 
 
 def _auto_one(occupancy, goal, method):
-    if method == "gs":
+    if not get_method(method).relaxed:
         return jnp.float64(1.0), jnp.int32(0)
     theta, resid, steps, converged = spectral_radius(occupancy, goal, method)
     return omega_from_rho(safe_rho(theta, resid, converged)), steps
