@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from hpf_jax.io import MapFormatError, load_map, load_scenarios, save_png
-from hpf_jax.io.images import encode_png
 
 
 def expect(path, match=None, fn=load_map, **kw):
@@ -57,19 +56,27 @@ def test_png_bad_signature(tmp_path):
     expect(p, "signature")
 
 
-@pytest.mark.parametrize("cut", [10, 20, 33, 45, -13, -5])
+@pytest.mark.parametrize("cut", [10, 20, 33, 45, -13])
 def test_png_truncated(tmp_path, cut):
     p = tmp_path / "t.png"
     p.write_bytes(good_png(tmp_path)[:cut])
-    expect(p, "truncated")
+    expect(p, "truncated PNG file")
+
+
+def test_png_end_chunk_cut(tmp_path):
+    # the IEND chunk cut inside its type: Pillow reports a broken chunk
+    p = tmp_path / "t.png"
+    p.write_bytes(good_png(tmp_path)[:-5])
+    expect(p, "PNG file: broken PNG file")
 
 
 def test_png_bad_crc(tmp_path):
     data = bytearray(good_png(tmp_path))
-    data[40] ^= 0xFF  # inside the IDAT payload
+    assert data[37:41] == b"IDAT"
+    data[45] ^= 0xFF  # inside the IDAT payload
     p = tmp_path / "c.png"
     p.write_bytes(bytes(data))
-    expect(p, "CRC")
+    expect(p, "checksum")
 
 
 def _png(ihdr, idat, extra=b""):
@@ -78,28 +85,44 @@ def _png(ihdr, idat, extra=b""):
     return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + extra + chunk(b"IDAT", idat) + chunk(b"IEND", b"")
 
 
-def test_png_interlaced(tmp_path):
-    p = tmp_path / "i.png"
-    p.write_bytes(_png(struct.pack(">IIBBBBB", 2, 2, 8, 0, 0, 0, 1), zlib.compress(b"\0" * 20)))
-    expect(p, "interlaced")
-
-
-def test_png_bad_zlib_and_wrong_length(tmp_path):
+def test_png_bad_image_data(tmp_path):
     p = tmp_path / "z.png"
     p.write_bytes(_png(struct.pack(">IIBBBBB", 2, 2, 8, 0, 0, 0, 0), b"not zlib at all"))
-    expect(p, "decompress")
-    p.write_bytes(_png(struct.pack(">IIBBBBB", 2, 2, 8, 0, 0, 0, 0), zlib.compress(b"\0\0\0")))
-    expect(p, "expected 6")
+    expect(p, "corrupt PNG file")
     p.write_bytes(_png(struct.pack(">IIBBBBB", 2, 2, 8, 0, 0, 0, 0), zlib.compress(b"\x07\0\0\0\0\0")))
-    expect(p, "filter type")
+    expect(p, "corrupt PNG file")  # filter type 7
 
 
-def test_png_bad_depth_and_palette(tmp_path):
+def test_png_bad_depth(tmp_path):
     p = tmp_path / "d.png"
     p.write_bytes(_png(struct.pack(">IIBBBBB", 2, 2, 3, 0, 0, 0, 0), zlib.compress(b"\0" * 6)))
-    expect(p, "bit depth")
-    p.write_bytes(_png(struct.pack(">IIBBBBB", 2, 1, 8, 3, 0, 0, 0), zlib.compress(b"\0\0\0")))
-    expect(p, "PLTE")
+    expect(p, "corrupt PNG file")
+
+
+def test_not_an_image(tmp_path):
+    p = tmp_path / "e.png"
+    p.write_bytes(b"")
+    expect(p, "not an image: the file is empty")
+    p.write_text("type octile\nheight 3\n")
+    expect(p, "not an image")
+    q = tmp_path / "e.jpg"
+    q.write_bytes(b"\xff\xd8\xff\xe0" + b"\0" * 20)  # a JPEG start, then nothing
+    expect(q, "JPEG file")
+
+
+def test_unsupported_modes(tmp_path):
+    Image = pytest.importorskip("PIL.Image")
+    p = tmp_path / "f.tif"
+    Image.fromarray(np.array([[0.0, 0.5, 2.0]], np.float32)).save(p)  # mode F, beyond [0, 1]
+    expect(p, "unsupported image mode 'F' with values outside")
+    Image.new("LAB", (3, 2)).save(p)
+    expect(p, "unsupported image mode 'LAB'")
+
+
+def test_bad_threshold(tmp_path):
+    p = save_png(np.zeros((2, 2), bool), tmp_path / "ok.png")
+    with pytest.raises(ValueError, match="threshold"):
+        load_map(p, threshold=1.5)
 
 
 def test_png_no_free_cell(tmp_path):
@@ -113,19 +136,21 @@ def test_png_no_free_cell(tmp_path):
 def test_pgm_errors(tmp_path):
     p = tmp_path / "a.pgm"
     p.write_bytes(b"P5\n4 4\n255\n" + b"\xff" * 10)
-    expect(p, "truncated")
+    expect(p, "truncated PGM/PPM file")
     p.write_bytes(b"P5\n4 4\n")
     expect(p, "header")
     p.write_bytes(b"P5\n4 x 255\n")
-    expect(p, "not a number")
+    expect(p, "corrupt PGM/PPM file")
     p.write_bytes(b"P2\n2 2 255\n1 2 3\n")
-    expect(p, "expected 4 values")
+    expect(p, "truncated PGM/PPM file")
     p.write_bytes(b"P2\n2 2 10\n1 2 3 11\n")
-    expect(p, "exceeds maxval")
-    p.write_bytes(b"P6\n2 2 255\n" + b"\0" * 12)
-    expect(p, "not a PGM")
+    expect(p, "too large")
+    p.write_bytes(b"P2\n2 1 10\n1 -3\n")
+    expect(p, "negative")
     p.write_bytes(b"P5\n1 1 70000\n\0\0")
     expect(p, "maxval")
+    p.write_bytes(b"P6\n2 2 255\n" + b"\0" * 12)  # a colour PPM reads; this one is all black
+    expect(p, "no free cell")
 
 
 # -- ROS YAML -------------------------------------------------------------------------

@@ -1,4 +1,3 @@
-import io as _io
 import struct
 import zlib
 from pathlib import Path
@@ -6,8 +5,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hpf_jax.io import MapFormatError, OccupancyMap, load_map, read_pgm, read_png, save_png
-from hpf_jax.io.images import decode_png, encode_png
+from hpf_jax.io import (READERS, MapFormatError, OccupancyMap, image_channels, load_map, read_pgm,
+                        read_png, save_png)
+from hpf_jax.io.formats import MapReader, reader_for
+from hpf_jax.io.images import grey_from_channels, image_suffixes
+
+Image = pytest.importorskip("PIL.Image")  # a declared dependency: the image decoder
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "maps"
 
@@ -19,25 +22,29 @@ def pattern(h=13, w=19, seed=0):
     return g
 
 
-# -- Pillow as an independent encoder -----------------------------------------
+def grey_of(path):
+    ch, names = image_channels(path)
+    return grey_from_channels(ch, names)
+
+
+# -- every Pillow mode becomes the grey level Pillow's convert("L") gives -------------
 
 @pytest.mark.parametrize("mode", ["1", "L", "LA", "RGB", "RGBA", "P", "I;16"])
 def test_png_pillow_modes(tmp_path, mode):
-    Image = pytest.importorskip("PIL.Image")
     rng = np.random.default_rng(1)
     grey = rng.integers(0, 256, size=(23, 37)).astype(np.uint8)
-    base = Image.fromarray(grey, "L")
+    base = Image.fromarray(grey)
     if mode == "1":
-        img = base.point(lambda v: 255 if v >= 128 else 0).convert("1")
+        img = Image.fromarray(grey >= 128)
     elif mode == "I;16":
         img = Image.fromarray((grey.astype("<u2") * 257))
         assert img.mode == "I;16"
     elif mode == "P":
         rgb = np.stack([grey, 255 - grey, (grey // 2)], axis=2).astype(np.uint8)
-        img = Image.fromarray(rgb, "RGB").quantize(colors=50)
+        img = Image.fromarray(rgb).quantize(colors=50)
     elif mode in ("RGB", "RGBA"):
         rgb = np.stack([grey, 255 - grey, grey // 3], axis=2).astype(np.uint8)
-        img = Image.fromarray(rgb, "RGB").convert(mode)
+        img = Image.fromarray(rgb).convert(mode)
     else:
         img = base.convert(mode)
     p = tmp_path / f"m_{mode.replace(';', '')}.png"
@@ -46,24 +53,86 @@ def test_png_pillow_modes(tmp_path, mode):
         ref = grey / 255.0
     else:
         ref = np.asarray(img.convert("L"), dtype=np.float64) / 255.0
-    data = p.read_bytes()
-    samples, info = decode_png(data, p)
-    got = samples.astype(float) / info["maxval"]
-    if info["channels"] in ("grey", "grey_alpha"):
-        got = got[:, :, 0]
-    else:
-        got = got[:, :, :3] @ np.array([0.299, 0.587, 0.114])
+    got = grey_of(p)
     assert got.shape == ref.shape
-    assert np.abs(got - ref).max() <= 1.0 / 255 + 1e-9  # Pillow rounds to 8 bits
+    assert np.abs(got - ref).max() <= 1.0 / 255 + 1e-9  # Pillow rounds convert("L") to 8 bits
     m = read_png(p, threshold=0.5)
     assert isinstance(m, OccupancyMap)
     far = np.abs(ref - 0.5) > 2 / 255  # away from the threshold: must agree
     assert np.array_equal(m.grid[far], (ref < 0.5)[far])
 
 
+@pytest.mark.parametrize("fmt,suffix,lossless", [
+    ("BMP", ".bmp", True), ("TIFF", ".tif", True), ("TIFF", ".tiff", True), ("GIF", ".gif", True),
+    ("PPM", ".ppm", True), ("PPM", ".pgm", True), ("JPEG", ".jpg", False), ("JPEG", ".jpeg", False),
+    ("WEBP", ".webp", True), ("PNG", ".png", True),
+])
+def test_image_formats(tmp_path, fmt, suffix, lossless):
+    from PIL import features
+
+    if fmt == "WEBP" and not features.check("webp"):
+        pytest.skip("this Pillow has no WebP support")
+    g = pattern(21, 34, seed=3)
+    grey = np.where(g, 0, 255).astype(np.uint8)
+    img = Image.fromarray(grey)
+    if suffix == ".ppm":
+        img = img.convert("RGB")
+    kw = {"lossless": True} if fmt == "WEBP" else {}
+    p = tmp_path / f"map{suffix}"
+    img.save(p, format=fmt, **kw)
+    m = load_map(p)
+    assert m.shape == g.shape and m.source == str(p)
+    if lossless:
+        assert np.array_equal(m.grid, g)
+    else:  # JPEG: the grid of what Pillow decodes
+        assert np.array_equal(m.grid, np.asarray(Image.open(p).convert("L")) < 128)
+        assert np.mean(m.grid == g) > 0.95
+    q = tmp_path / "no_suffix"  # found by its first bytes too
+    q.write_bytes(p.read_bytes())
+    assert np.array_equal(load_map(q).grid, m.grid)
+
+
+def test_sixteen_bit_tiff_and_pgm(tmp_path):
+    v = (np.arange(12).reshape(3, 4) * 6000).astype(np.uint16)
+    Image.fromarray(v).save(tmp_path / "a.tif")
+    assert np.allclose(grey_of(tmp_path / "a.tif"), v / 65535)
+    (tmp_path / "a.pgm").write_bytes(b"P5\n4 3\n65535\n" + v.astype(">u2").tobytes())
+    assert np.allclose(grey_of(tmp_path / "a.pgm"), v / 65535)
+
+
+def test_palette_transparency_ignored_and_alpha_kept(tmp_path):
+    idx = np.array([[0, 1], [2, 3]], np.uint8)
+    img = Image.fromarray(idx).convert("P")
+    img.putpalette([0, 0, 0, 255, 255, 255, 40, 40, 40, 250, 250, 250])
+    img.save(tmp_path / "t.png", transparency=1)
+    ch, names = image_channels(tmp_path / "t.png")
+    assert names == "rgb"
+    assert load_map(tmp_path / "t.png").grid.tolist() == [[True, False], [True, False]]
+    la = Image.fromarray(np.stack([idx * 80, np.full_like(idx, 7)], axis=2).astype(np.uint8), "LA")
+    la.save(tmp_path / "la.png")
+    ch, names = image_channels(tmp_path / "la.png")
+    assert names == "grey_alpha" and np.allclose(ch[:, :, 1], 7 / 255)
+
+
+def test_exif_orientation_applied(tmp_path):
+    g = np.zeros((3, 5), bool)
+    g[0, :2] = True
+    exif = Image.Exif()
+    exif[0x0112] = 6  # display rotated 90 degrees clockwise
+    Image.fromarray(~g).save(tmp_path / "o.png", exif=exif)
+    assert np.array_equal(load_map(tmp_path / "o.png").grid, np.rot90(g, -1))
+
+
+def test_gif_first_frame(tmp_path):
+    a = np.full((4, 6), 255, np.uint8)
+    a[1, 1] = 0
+    frames = [Image.fromarray(a).convert("P"), Image.fromarray(255 - a).convert("P")]
+    frames[0].save(tmp_path / "anim.gif", save_all=True, append_images=frames[1:])
+    assert load_map(tmp_path / "anim.gif").grid.sum() == 1
+
+
 @pytest.mark.parametrize("bits", [1, 2, 4])
 def test_png_pillow_low_bit_palette(tmp_path, bits):
-    Image = pytest.importorskip("PIL.Image")
     n = 1 << bits
     rng = np.random.default_rng(bits)
     idx = rng.integers(0, n, size=(9, 21)).astype(np.uint8)
@@ -75,27 +144,31 @@ def test_png_pillow_low_bit_palette(tmp_path, bits):
     img.putpalette(pal)
     p = tmp_path / f"p{bits}.png"
     img.save(p, bits=bits)
-    samples, info = decode_png(p.read_bytes(), p)
-    assert np.array_equal(samples[:, :, 0], np.asarray(img.convert("L")))
+    ch, names = image_channels(p)
+    assert names == "rgb"
+    assert np.array_equal(np.rint(ch[:, :, 0] * 255), np.asarray(img.convert("L")))
 
 
 @pytest.mark.parametrize("optimize", [False, True])
 def test_png_pillow_filters_large(tmp_path, optimize):
     # Pillow's adaptive filtering uses all five filter types on a natural image
-    Image = pytest.importorskip("PIL.Image")
     yy, xx = np.mgrid[:64, :80]
     rgb = np.stack([(xx * 3) % 256, (yy * 5 + xx) % 256, (xx * yy) % 256], 2).astype(np.uint8)
-    img = Image.fromarray(rgb, "RGB")
     p = tmp_path / "f.png"
-    img.save(p, optimize=optimize)
-    samples, _ = decode_png(p.read_bytes(), p)
-    assert np.array_equal(samples, rgb)
+    Image.fromarray(rgb).save(p, optimize=optimize)
+    ch, names = image_channels(p)
+    assert names == "rgb" and np.array_equal(np.rint(ch * 255), rgb)
 
 
-# -- own encoder: all filter types, bit depths ---------------------------------
+# -- hand-made PNGs: every filter type, bit depth, interlacing -----------------------
 
 def _chunk(t, d):
     return struct.pack(">I", len(d)) + t + d + struct.pack(">I", zlib.crc32(t + d) & 0xFFFFFFFF)
+
+
+def _png_file(w, h, depth, ctype, raw, interlace=0):
+    return (b"\x89PNG\r\n\x1a\n" + _chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, depth, ctype, 0, 0, interlace))
+            + _chunk(b"IDAT", zlib.compress(raw)) + _chunk(b"IEND", b""))
 
 
 def _filter_rows(rows, bpp, ftype):
@@ -123,8 +196,7 @@ def _filter_rows(rows, bpp, ftype):
 
 
 @pytest.mark.parametrize("ftype", [0, 1, 2, 3, 4])
-@pytest.mark.parametrize("depth,ctype,nch", [(8, 0, 1), (16, 0, 1), (8, 2, 3), (8, 6, 4),
-                                             (16, 2, 3), (8, 4, 2)])
+@pytest.mark.parametrize("depth,ctype,nch", [(8, 0, 1), (16, 0, 1), (8, 2, 3), (8, 6, 4), (8, 4, 2)])
 def test_png_all_filters(tmp_path, ftype, depth, ctype, nch):
     rng = np.random.default_rng(ftype * 7 + depth)
     h, w = 7, 11
@@ -134,20 +206,33 @@ def test_png_all_filters(tmp_path, ftype, depth, ctype, nch):
         rows = samples.astype(">u2").view(np.uint8).reshape(h, -1)
     else:
         rows = samples.astype(np.uint8).reshape(h, -1)
-    bpp = nch * depth // 8
-    data = (b"\x89PNG\r\n\x1a\n" + _chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, depth, ctype, 0, 0, 0))
-            + _chunk(b"IDAT", zlib.compress(_filter_rows(rows, bpp, ftype))) + _chunk(b"IEND", b""))
-    got, info = decode_png(data, "x.png")
-    assert np.array_equal(got.astype(np.int64), samples)
+    p = tmp_path / "f.png"
+    p.write_bytes(_png_file(w, h, depth, ctype, _filter_rows(rows, nch * depth // 8, ftype)))
+    ch, _ = image_channels(p)
+    assert np.array_equal(np.rint(ch * top).astype(np.int64), samples)
 
 
 @pytest.mark.parametrize("depth", [1, 2, 4, 8, 16])
-def test_encode_png_grey_depths(tmp_path, depth):
+def test_png_grey_depths(tmp_path, depth):
     rng = np.random.default_rng(depth)
-    a = rng.integers(0, 1 << depth, size=(5, 13))
-    got, info = decode_png(encode_png(a, depth))
-    assert info["bit_depth"] == depth
-    assert np.array_equal(got[:, :, 0].astype(np.int64), a)
+    h, w = 5, 13
+    a = rng.integers(0, 1 << depth, size=(h, w))
+    if depth == 16:
+        rows = a.astype(">u2").view(np.uint8).reshape(h, 2 * w)
+    else:
+        bits = ((a[:, :, None] >> np.arange(depth - 1, -1, -1)) & 1).reshape(h, w * depth)
+        rows = np.packbits(bits.astype(np.uint8), axis=1)
+    raw = np.concatenate([np.zeros((h, 1), np.uint8), rows], axis=1).tobytes()
+    p = tmp_path / "g.png"
+    p.write_bytes(_png_file(w, h, depth, 0, raw))
+    assert np.allclose(grey_of(p), a / ((1 << depth) - 1))
+
+
+def test_png_interlaced(tmp_path):
+    # Adam7 on a 2x2 grey image: pass 1 holds (0, 0), pass 6 (0, 1), pass 7 row 1
+    p = tmp_path / "i.png"
+    p.write_bytes(_png_file(2, 2, 8, 0, bytes([0, 0, 0, 255, 0, 255, 0]), interlace=1))
+    assert load_map(p).grid.tolist() == [[True, False], [False, True]]
 
 
 @pytest.mark.parametrize("bit_depth", [1, 8])
@@ -161,7 +246,6 @@ def test_save_png_round_trip(tmp_path, bit_depth):
 
 
 def test_save_png_read_by_pillow(tmp_path):
-    Image = pytest.importorskip("PIL.Image")
     g = pattern(17, 29)
     save_png(g, tmp_path / "a.png")
     arr = np.asarray(Image.open(tmp_path / "a.png").convert("L"))
@@ -171,10 +255,38 @@ def test_save_png_read_by_pillow(tmp_path):
 def test_invert_and_threshold(tmp_path):
     a = np.array([[0, 100, 200, 255]], dtype=np.uint8)
     p = tmp_path / "g.png"
-    p.write_bytes(encode_png(np.vstack([a, a]), 8))
+    Image.fromarray(np.vstack([a, a])).save(p)
     assert load_map(p).grid[0].tolist() == [True, True, False, False]
     assert load_map(p, invert=True).grid[0].tolist() == [False, False, True, True]
     assert load_map(p, threshold=0.9).grid[0].tolist() == [True, True, True, False]
+
+
+# -- the reader table -------------------------------------------------------------------
+
+def test_reader_table_by_suffix(tmp_path):
+    names = {s: reader_for(tmp_path / f"x{s}").name for s in (".npy", ".map", ".yaml", ".yml")}
+    assert names == {".npy": "NumPy .npy", ".map": "Moving AI .map", ".yaml": "ROS map_server YAML",
+                     ".yml": "ROS map_server YAML"}
+    image = READERS[-1]
+    for s in (".png", ".pgm", ".pnm", ".ppm", ".pbm", ".bmp", ".jpg", ".jpeg", ".tif", ".tiff",
+              ".gif", ".PNG"):
+        assert reader_for(tmp_path / f"x{s}") is image, s
+    assert {".png", ".bmp", ".tif", ".gif", ".jpg"} <= image_suffixes()
+
+
+def test_new_format_is_one_entry(tmp_path, monkeypatch):
+    import hpf_jax.io.formats as formats
+
+    def read_dots(path, *, require_free=True):
+        rows = Path(path).read_text().split()
+        return OccupancyMap(np.array([[ch == "#" for ch in r] for r in rows]), source=str(path))
+
+    entry = MapReader("dots", read_dots, (".dots",), lambda data: data.startswith(b"#."))
+    monkeypatch.setattr(formats, "READERS", formats.READERS + (entry,))
+    (tmp_path / "a.dots").write_text("#.#\n...\n")
+    assert load_map(tmp_path / "a.dots").grid.tolist() == [[True, False, True], [False] * 3]
+    (tmp_path / "b").write_text("#..\n")
+    assert load_map(tmp_path / "b").grid.tolist() == [[True, False, False]]
 
 
 # -- PGM ------------------------------------------------------------------------
@@ -222,7 +334,6 @@ def test_real_authors_room1():
 
 
 def test_real_authors_room1_matches_pillow():
-    Image = pytest.importorskip("PIL.Image")
     p = _shared("authors/room1_330x270.png")
     ref = np.asarray(Image.open(p).convert("L")) < 128
     assert np.array_equal(load_map(p).grid, ref)

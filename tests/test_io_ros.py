@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from hpf_jax.io import MapFormatError, load_map, read_ros_yaml
-from hpf_jax.io.images import pgm_channels
+from hpf_jax.io.images import image_channels
 from hpf_jax.io.ros import parse_simple_yaml, ros_occupancy
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "maps"
@@ -121,7 +121,7 @@ def test_real_depot():
 
 
 def test_real_willow_with_ros_semantics():
-    ch, names = pgm_channels(_shared("ros/willow-full.pgm"))
+    ch, names = image_channels(_shared("ros/willow-full.pgm"))
     assert ch.shape[:2] == (526, 584)
     occ, unknown = ros_occupancy(ch, names)  # default thresholds 0.65 / 0.196
     assert int((~(occ | unknown)).sum()) == 134715

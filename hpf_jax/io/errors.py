@@ -65,3 +65,13 @@ def read_text(path) -> str:
 def check_has_free(grid: np.ndarray, path) -> None:
     if not (~grid).any():
         raise MapFormatError(path, f"map has no free cell (all {grid.size} cells occupied)")
+
+
+def text_head(data: bytes, size: int = 4096) -> str | None:
+    """The first ``size`` bytes as text (UTF-8, BOM dropped), or None when they are not text."""
+    try:
+        return data[:size].decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        if exc.start >= size - 3:  # a character cut at the end of the window
+            return data[:exc.start].decode("utf-8-sig")
+        return None

@@ -17,13 +17,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import MapFormatError, check_has_free, read_bytes, read_text
+from .errors import MapFormatError, check_has_free, read_bytes, read_text, text_head
 from .map_value import OccupancyMap
 
-__all__ = ["read_movingai_map", "load_scenarios", "Scenario", "PASSABLE", "BLOCKED"]
+__all__ = ["read_movingai_map", "load_scenarios", "sniff_movingai", "Scenario", "PASSABLE", "BLOCKED"]
 
 PASSABLE = ".GS"
 BLOCKED = "@OTW"
+
+
+def sniff_movingai(data: bytes) -> bool:
+    """Whether ``data`` starts like a Moving AI ``.map`` (a ``type`` or ``height`` line)."""
+    text = text_head(data)
+    if text is None:
+        return False
+    first = text.lstrip().split("\n", 1)[0].strip().lower()
+    return first.startswith("type ") or first.startswith("height ")
 
 
 def read_movingai_map(path, *, require_free: bool = True) -> OccupancyMap:

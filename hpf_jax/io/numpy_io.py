@@ -11,9 +11,14 @@ import numpy as np
 from .errors import MapFormatError, check_has_free, read_bytes
 from .map_value import OccupancyMap
 
-__all__ = ["read_npy", "save_npy", "save_potential", "NPY_MAGIC"]
+__all__ = ["read_npy", "save_npy", "save_potential", "sniff_npy", "NPY_MAGIC"]
 
 NPY_MAGIC = b"\x93NUMPY"
+
+
+def sniff_npy(data: bytes) -> bool:
+    """Whether ``data`` starts like a ``.npy`` file."""
+    return data.startswith(NPY_MAGIC)
 
 
 def read_npy(path, *, require_free: bool = True) -> OccupancyMap:

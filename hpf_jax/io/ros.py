@@ -28,15 +28,21 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import MapFormatError, check_has_free, read_bytes, read_text
+from .errors import MapFormatError, check_has_free, read_text, text_head
 from .images import image_channels
 from .map_value import OccupancyMap
 
-__all__ = ["parse_simple_yaml", "read_ros_yaml", "ros_occupancy"]
+__all__ = ["parse_simple_yaml", "read_ros_yaml", "ros_occupancy", "sniff_ros_yaml"]
 
 DEFAULT_OCCUPIED_THRESH = 0.65
 DEFAULT_FREE_THRESH = 0.196
 MODES = ("trinary", "scale", "raw")
+
+
+def sniff_ros_yaml(data: bytes) -> bool:
+    """Whether ``data`` looks like a map_server YAML (text with an ``image:`` line)."""
+    text = text_head(data)
+    return text is not None and any(ln.strip().startswith("image:") for ln in text.splitlines())
 
 
 # ---------------------------------------------------------------------------

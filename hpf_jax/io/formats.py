@@ -1,0 +1,110 @@
+"""The map readers, one table: :data:`READERS`, and :func:`load_map`, which reads it.
+
+A format is a :class:`MapReader`: its reader function, the file suffixes it owns and a test
+of a file's first bytes for files whose suffix no reader owns. Adding a format is one
+module with those functions and one entry in :data:`READERS`; ``load_map`` has no
+per-format code.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
+from typing import Callable, Iterable
+
+from .errors import MapFormatError, read_bytes
+from .images import image_suffixes, read_image, sniff_image
+from .map_value import OccupancyMap
+from .movingai import read_movingai_map, sniff_movingai
+from .numpy_io import read_npy, sniff_npy
+from .ros import read_ros_yaml, sniff_ros_yaml
+
+__all__ = ["MapReader", "READERS", "load_map", "reader_for"]
+
+@dataclass(frozen=True)
+class MapReader:
+    """One map format.
+
+    - ``name``: what the format is called in messages.
+    - ``read``: ``read(path, **options) -> OccupancyMap``; raises ``MapFormatError``.
+    - ``suffixes``: the lower-case suffixes (with the dot) it owns, or a function giving them
+      (called once, when ``load_map`` first needs the table).
+    - ``sniff``: ``sniff(data) -> bool`` on the whole file, for a file whose suffix no reader
+      owns; tried in table order.
+    - ``options``: which of ``load_map``'s options (``threshold``, ``invert``,
+      ``unknown``) the reader takes; the others are not passed to it.
+    """
+
+    name: str
+    read: Callable[..., OccupancyMap]
+    suffixes: tuple[str, ...] | Callable[[], Iterable[str]]
+    sniff: Callable[[bytes], bool]
+    options: tuple[str, ...] = ()
+
+    def suffix_list(self) -> tuple[str, ...]:
+        s = self.suffixes() if callable(self.suffixes) else self.suffixes
+        return tuple(sorted(x.lower() for x in s))
+
+
+# Table order is the order of the content tests: exact magic bytes and text first, then
+# Pillow (whose weakest header checks would otherwise claim text files).
+READERS: tuple[MapReader, ...] = (
+    MapReader("NumPy .npy", read_npy, (".npy",), sniff_npy),
+    MapReader("Moving AI .map", read_movingai_map, (".map",), sniff_movingai),
+    MapReader("ROS map_server YAML", read_ros_yaml, (".yaml", ".yml"), sniff_ros_yaml,
+              ("unknown",)),
+    MapReader("image (Pillow: PNG, PGM, BMP, JPEG, TIFF, GIF, ...)", read_image, image_suffixes,
+              sniff_image, ("threshold", "invert")),
+)
+
+
+@cache
+def _by_suffix(readers: tuple[MapReader, ...]) -> dict[str, MapReader]:
+    table: dict[str, MapReader] = {}
+    for r in readers:
+        for s in r.suffix_list():
+            table.setdefault(s, r)  # the first reader listing a suffix owns it
+    return table
+
+
+def reader_for(path, data: bytes | None = None) -> MapReader | None:
+    """The reader of ``path``: by its suffix, else by its content (``data``, read if None)."""
+    r = _by_suffix(READERS).get(Path(path).suffix.lower())
+    if r is not None:
+        return r
+    if data is None:
+        data = read_bytes(path)
+    return next((r for r in READERS if r.sniff(data)), None)
+
+
+def load_map(path, *, threshold: float = 0.5, invert: bool = False,
+             unknown: str = "occupied", **kw) -> OccupancyMap:
+    """Read any supported map file into an :class:`OccupancyMap`.
+
+    The reader is chosen by the file's suffix, else by its first bytes (see
+    :data:`READERS`). ``threshold`` and ``invert`` apply to images: a cell is occupied
+    when its grey level in [0, 1] is below ``threshold``, or not below it with
+    ``invert=True``. ``unknown`` ("occupied" or "free") applies to ROS YAML maps. Other
+    keyword arguments go to the reader (e.g. ``require_free=False`` to allow a map
+    without free cells).
+    """
+    if unknown not in ("occupied", "free"):
+        raise ValueError(f"unknown must be 'occupied' or 'free', got {unknown!r}")
+    if not 0.0 <= float(threshold) <= 1.0:
+        raise ValueError(f"threshold must be in [0, 1], got {threshold!r}")
+    p = Path(path)
+    if p.suffix.lower() == ".scen":
+        raise MapFormatError(path, "a .scen file is a scenario list, not a map: "
+                             "use hpf_jax.io.load_scenarios")
+    reader = _by_suffix(READERS).get(p.suffix.lower())
+    if reader is None:
+        reader = reader_for(path, read_bytes(path))  # also FileNotFoundError for a missing file
+        if reader is None:
+            names = ", ".join(r.name for r in READERS)
+            raise MapFormatError(path, f"unknown map format (expected one of: {names})")
+    elif not p.exists():
+        raise FileNotFoundError(2, f"map file not found: {os.fspath(path)}", os.fspath(path))
+    given = {"threshold": threshold, "invert": invert, "unknown": unknown}
+    return reader.read(path, **{k: given[k] for k in reader.options}, **kw)
