@@ -1,4 +1,4 @@
-"""What ``omega="auto"`` costs beside the sweeps it saves (issue 6).
+"""What ``omega="auto"`` costs beside the sweeps it saves.
 
     python -m benchmarks.omega_cost [--quick] [--formulations extended,paper] [--methods sor,2-blsor,4-blsor]
 

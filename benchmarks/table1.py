@@ -8,7 +8,7 @@ author's own 330x270 map, with several goals each, at the paper's omega = 1.85 a
 tol = 1e-16 in the paper's formulation; then the same at ``omega="auto"`` and in every
 formulation. Per solve it reports the sweeps to the stop (``iterations``), to the smallest
 change (``best_iteration``), to the first change below 1e-14 (from ``Solution.history``:
-NOTES.md finds that the paper's counts match a stop near 1e-14), the median seconds of the
+docs/paper-notes.md: the paper's counts match a stop near 1e-14), the median seconds of the
 whole solve at tol (warm; compile time apart), the seconds scaled to the 1e-14 stop
 (median seconds x sweeps@1e-14 / iterations), and the stuck cells (reachable free cells
 without a strictly better neighbour).
@@ -43,7 +43,7 @@ PAPER = {
 }
 AUTHORS_MAP = common.SHARED / "maps" / "authors" / "room1_330x270.png"
 #: Goals on the authors' map (row, col), picked on the PNG: the two large left-hand rooms
-#: (where NOTES.md matches the paper within 3 %) and two small right-hand rooms.
+#: (where a stop near 1e-14 matches the paper within 3 %) and two small right-hand rooms.
 AUTHORS_GOALS = [
     ("left_top_room", (60, 60)),
     ("left_bottom_room", (200, 60)),

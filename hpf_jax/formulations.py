@@ -3,7 +3,7 @@ computed for it. The sweeps (``solvers/methods.py``) are written once against th
 
 * ``"paper"``: phi with walls 1, goal 0, free cells starting at 1 (the paper's section 6);
   the trace descends. Far from the goal phi = 1 - eps with eps below float64's resolution,
-  so the field goes flat there (NOTES.md): kept to reproduce Table I.
+  so the field goes flat there (``docs/paper-notes.md``): kept to reproduce Table I.
 * ``"flipped"``: psi = 1 - phi, walls 0, goal 1, free cells starting at 0; the trace ascends.
   Exactly the same iteration in exact arithmetic, but psi keeps relative precision down to
   about 1e-308 instead of losing it below 1e-16.

@@ -1,4 +1,4 @@
-"""Spread a batch of maps over several devices (issue 9).
+"""Spread a batch of maps over several devices.
 
 A batch is split along its leading axis (the maps) over a one-axis (or flattened) device
 mesh, with JAX's own machinery: ``jax.sharding.Mesh``, ``NamedSharding``, ``PartitionSpec``

@@ -31,7 +31,7 @@ def test_four_point_matrix_is_the_5_point_stencil_of_a_2x2_block():
             if abs(r - r2) + abs(c - c2) == 1:
                 a[i, j] = -1
     np.testing.assert_array_equal(a, blocks.FOUR_POINT_MATRIX)
-    # The corrected inverse of NOTES.md (the paper's eq. 15 has a wrong last row).
+    # The corrected inverse of docs/paper-notes.md (the paper's eq. 15 has a wrong last row).
     inv = np.array([[7, 2, 2, 1], [2, 7, 1, 2], [2, 1, 7, 2], [1, 2, 2, 7]]) / 24
     np.testing.assert_allclose(np.linalg.inv(a), inv, atol=1e-15)
 

@@ -1,4 +1,4 @@
-"""Every notebook in notebooks/ runs top to bottom without a cell error (issue 8).
+"""Every notebook in notebooks/ runs top to bottom without a cell error.
 
 Each notebook is executed in a fresh ``python3`` kernel with nbclient, from the notebooks/
 folder, headless (MPLBACKEND=Agg) and in float64 (JAX_ENABLE_X64=1). The four together take

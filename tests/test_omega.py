@@ -1,4 +1,4 @@
-"""omega="auto" (issue 6): the spectral-radius estimate and the omega it gives."""
+"""omega="auto": the spectral-radius estimate and the omega it gives."""
 
 import numpy as np
 import pytest

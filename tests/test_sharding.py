@@ -1,4 +1,4 @@
-"""Batches split over several (simulated) devices equal the unsharded solve (issue 9).
+"""Batches split over several (simulated) devices equal the unsharded solve.
 
 The device count is fixed when JAX starts, so the checks run in one subprocess started with
 ``XLA_FLAGS=--xla_force_host_platform_device_count=4``; it prints a JSON report that the

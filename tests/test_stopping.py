@@ -25,7 +25,7 @@ def test_sor_stops_at_rounding_floor_by_itself(room64):
     # Well before max_iters: the floor is reached and then `patience` sweeps without progress.
     assert int(sol.iterations) == int(sol.best_iteration) + sol.patience
     assert int(sol.iterations) < 10_000
-    # The floor is a few ulps of 1.0 (NOTES.md: 1.4e-15 to 2.9e-15 on a 330x270 room).
+    # The floor is a few ulps of 1.0 (docs/paper-notes.md).
     assert 1e-16 <= float(sol.best_change) < 1e-14
 
 

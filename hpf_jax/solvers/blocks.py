@@ -1,5 +1,5 @@
 """The explicit block formulas of the paper: eq. (11)-(12) and (15)-(16), with the errata of
-NOTES.md applied.
+``docs/paper-notes.md`` applied.
 
 Each function maps the right-hand sides of one block system to its exact solution. They are
 linear with positive weights, so they work unchanged on numpy or JAX arrays, on the linear
@@ -20,7 +20,7 @@ import numpy as np
 #: The two-point block system of eq. (10): 4 x1 - x2 = b1, -x1 + 4 x2 = b2.
 TWO_POINT_MATRIX = np.array([[4.0, -1.0], [-1.0, 4.0]])
 
-#: The four-point block system of eq. (14), last row corrected to [0, -1, -1, 4] (NOTES.md).
+#: The four-point block system of eq. (14), last row corrected to [0, -1, -1, 4] (``docs/paper-notes.md``).
 FOUR_POINT_MATRIX = np.array(
     [
         [4.0, -1.0, -1.0, 0.0],
@@ -44,7 +44,7 @@ def four_point_block(b1, b2, b3, b4):
 
     x1 = (6 b1 + c1)/24, x2 = (6 b2 + c2)/24, x3 = (6 b3 + c2)/24, x4 = (6 b4 + c1)/24 with
     c1 = 2 (b2 + b3) + b1 + b4 and c2 = 2 (b1 + b4) + b2 + b3; this is the corrected inverse
-    (1/24) [[7,2,2,1],[2,7,1,2],[2,1,7,2],[1,2,2,7]] of NOTES.md.
+    (1/24) [[7,2,2,1],[2,7,1,2],[2,1,7,2],[1,2,2,7]] (``docs/paper-notes.md``).
     """
     # 6 b + c1 = 8 b - b + c1 written as 4 b + 2 b + c1: exact scalings only.
     c1 = 2.0 * (b2 + b3) + (b1 + b4)

@@ -8,7 +8,7 @@ measures the field's completeness.
 Stopping rule (1) ``change < tol``: CONVERGED. (2) The change has not reached a new minimum
 for ``patience`` sweeps and that minimum is at rounding level (below ``floor_level``):
 ROUNDING_FLOOR; above it, STAGNATED once the whole second half of the run brought no new
-minimum (see ``stalled``). Measured (NOTES.md): for omega > 1 the max-norm change
+minimum (see ``stalled``). For omega > 1 the max-norm change
 in float64 never falls below about 1.4e-15; it cycles at a few ulps for ever, so (1) alone
 would never end. (3) ``max_iters`` sweeps: MAX_ITERS. (4) A NaN change: NONFINITE.
 """
@@ -29,11 +29,10 @@ from .table import get_method
 #: with 0 < omega < 2 converges in exact arithmetic, so a stall of the linear forms is
 #: rounding: a few ulps (2.2e-16 each) for the paper's absolute change (``FLOOR_LEVEL``). In
 #: the relative forms rounding is amplified more the closer omega is to 2, because the field
-#: is tiny beside its neighbours' differences (``RELATIVE_FLOOR_LEVEL``). Measured smallest
-#: relative changes (extended form, wall-damped): the authors' room, SOR, 8e-14 at omega 1.85,
-#: 1.5e-12 at 1.9, 1.5e-11 at 1.93, 1.5e-10 at 1.96; project room1, 4-BLSOR, 6.8e-14 at 1.85,
-#: 1.8e-10 at 1.9. With 0 stuck cells in all of them. A stall above 1e-8 (2e-7 for room1 SOR
-#: at 1.95, 0.03-2.0 in an undamped one-cell corridor) is a real stagnation.
+#: is tiny beside its neighbours' differences (``RELATIVE_FLOOR_LEVEL``): the smallest relative
+#: changes measured on complete fields (0 stuck cells) lie between about 1e-13 and 2e-10 for
+#: omega from 1.85 to 1.96, while a real stagnation (omega too close to 2, or an undamped
+#: one-cell corridor) stalls at 1e-7 or above (``benchmarks/RESULTS.md``).
 FLOOR_LEVEL = 1e-10
 RELATIVE_FLOOR_LEVEL = 1e-8
 

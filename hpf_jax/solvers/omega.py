@@ -1,4 +1,4 @@
-"""``omega="auto"``: each map's own optimal relaxation factor (issue 6).
+"""``omega="auto"``: each map's own optimal relaxation factor.
 
 For a consistently ordered (block) SOR, the best omega is
 
@@ -43,25 +43,17 @@ Safety rule (what the estimate is of, and the margin):
 3. In the relative formulations ("flipped", "log", "extended") the automatic omega is capped
    at ``RELATIVE_OMEGA_MAX`` (an omega given by number is used as it is). There rounding is
    amplified relative to each cell's tiny value more the closer omega is to 2 (see
-   ``core.RELATIVE_FLOOR_LEVEL``), and the sweeps are bounded below by the front of values crossing
-   the map, not by rho. Measured on project room1 (goal (158, 169), extended form, SOR): the
-   sweeps to a relative change of 1e-6 are 1,901 at 1.85, 1,584 at 1.9 and 1,418 at 1.95,
-   but at 1.95 the change never gets below 2e-7 (STAGNATED), at 1.98 never below 1e-3. On the
-   authors' room (goal (60, 60)) SOR at 1.95 stalls at 2e-11 and at its auto 1.96 at 1.5e-10,
-   both complete fields. The cap keeps the measured safe range of the open rooms; on room1
-   omega_opt is 1.88 (SOR) and 1.84 (4-BLSOR), below it. It is a guard for maps like these, not
-   a bound proven for all.
+   ``core.RELATIVE_FLOOR_LEVEL``), and the sweeps are bounded below by the front of values
+   crossing the map, not by rho. Measured on the project's rooms, above the cap the relative
+   change stalls far above rounding (STAGNATED) while the sweeps saved below it are few. It is
+   a guard for maps like these, not a bound proven for all.
 4. In the relative formulations the automatic omega is also at least ``RELATIVE_OMEGA_MIN``
    (the default 1.85). omega_opt is the asymptotic optimum of the undamped linear iteration;
    these forms relax cells near walls with omega = 1 (``methods.wall_damped_omega``) and most
    of their sweeps carry the front of values across the map, which a larger omega shortens.
-   Measured (extended form, goal at a third of the free cells, sweeps until the relative change
-   first falls below 1e-10; ``benchmarks/RESULTS.md``, section 1): on 6 small rooms and mazes x
-   SOR and 4-BLSOR, the best omega of 1.6, 1.65, ..., 1.95 was never below omega_opt; omega_opt
-   (1.46-1.82 there) needed more sweeps than 1.85 in 9 of the 12 cases (up to 1.35x), as many
-   in the 2 mazes (their 2-cell corridors are damped throughout), and fewer only where it was
-   above 1.85 (an open room, SOR, 1.866). In the paper form omega_opt was the best, or
-   within 0.02 of the best, in all 12.
+   In a scan of omega on small rooms and mazes the best omega was never below omega_opt, and
+   omega_opt below 1.85 mostly needed more sweeps than 1.85; in the paper form omega_opt was
+   the best or close to it. The scan and its figures: ``benchmarks/RESULTS.md``.
 """
 
 from __future__ import annotations
