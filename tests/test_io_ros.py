@@ -5,7 +5,7 @@ import pytest
 
 from hpf_jax.io import MapFormatError, load_map, read_ros_yaml
 from hpf_jax.io.images import image_channels
-from hpf_jax.io.ros import parse_simple_yaml, ros_occupancy
+from hpf_jax.io.ros import parse_map_yaml, ros_occupancy
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "maps"
 
@@ -26,13 +26,35 @@ def write_yaml(tmp_path, body, image="m.pgm", rows=(ROW, ROW)):
     return y
 
 
-def test_parse_simple_yaml():
-    d = parse_simple_yaml(
+def test_parse_map_yaml():
+    d = parse_map_yaml(
         "# header\nimage: 'my map.pgm'  # trailing\nresolution: 0.050000\n"
         "origin: [-10.0, -10.5, 0.0]\nnegate: 0\nmode: \"scale\"\nflag: true\n"
         "block:\n  - 1\n  - 2.5\nempty:\n")
     assert d == {"image": "my map.pgm", "resolution": 0.05, "origin": [-10.0, -10.5, 0.0],
                  "negate": 0, "mode": "scale", "flag": True, "block": [1, 2.5], "empty": None}
+    assert parse_map_yaml("") == {} and parse_map_yaml("# nothing\n") == {}
+    with pytest.raises(MapFormatError, match="m.yaml: expected a YAML mapping"):
+        parse_map_yaml("- 1\n- 2\n", "m.yaml")
+    with pytest.raises(MapFormatError, match="m.yaml: line 2: column 5: invalid YAML: mapping values"):
+        parse_map_yaml("image: m.pgm\na: b: c\n", "m.yaml")
+
+
+def test_yaml_forms_pyyaml_reads(tmp_path):
+    # block lists, a quoted file name, YAML 1.1 '5e-2' (text to PyYAML), a document marker
+    write_pgm(tmp_path / "my map.pgm", (ROW, ROW))
+    y = tmp_path / "m.yaml"
+    y.write_text("---\nimage: \"my map.pgm\"\nresolution: 5e-2\norigin:\n  - -1.5\n  - 2\n"
+                 "  - 0.0\nnegate: no\nfree_thresh: 0.196\noccupied_thresh: 0.65\n...\n")
+    m = load_map(y)
+    assert m.resolution == 0.05 and m.origin == (-1.5, 2.0, 0.0)
+    assert m.grid[0].tolist() == [True, True, True, False, False, True]
+
+
+def test_yaml_unsafe_tag_refused(tmp_path):
+    y = write_yaml(tmp_path, "image: !!python/object/apply:os.getcwd []\nresolution: 0.1\n")
+    with pytest.raises(MapFormatError, match="invalid YAML"):
+        load_map(y)
 
 
 def test_trinary_default(tmp_path):
@@ -88,6 +110,28 @@ def test_png_image_in_yaml(tmp_path):
     y = tmp_path / "m.yaml"
     y.write_text("image: m.png\nresolution: 0.05\norigin: [0.0, 0.0, 0.0]\n")
     assert np.array_equal(load_map(y).grid, g)
+
+
+@pytest.mark.parametrize("suffix", [".bmp", ".jpg", ".tif", ".gif"])
+def test_yaml_with_other_image_formats(tmp_path, suffix):
+    Image = pytest.importorskip("PIL.Image")
+    # 8x8 blocks of 0 (occupied), 254 (free) and 128 (unknown): JPEG keeps them apart
+    levels = np.array([[0, 254, 128], [254, 254, 0]], np.uint8)
+    img = np.kron(levels, np.ones((8, 8), np.uint8))
+    Image.fromarray(img).save(tmp_path / f"m{suffix}")
+    y = tmp_path / "m.yaml"
+    y.write_text(f"image: m{suffix}\nresolution: 0.05\norigin: [-1.0, -2.0, 0.0]\nnegate: 0\n"
+                 "occupied_thresh: 0.65\nfree_thresh: 0.196\n")
+    m = load_map(y)
+    assert m.shape == img.shape and m.resolution == 0.05 and m.origin == (-1.0, -2.0, 0.0)
+    want = np.kron(levels != 254, np.ones((8, 8), bool))
+    if suffix == ".jpg":  # lossy: block interiors must agree
+        inner = np.kron(np.ones(levels.shape, bool), np.pad(np.ones((6, 6), bool), 1))
+        assert np.array_equal(m.grid[inner], want[inner])
+    else:
+        assert np.array_equal(m.grid, want)
+    free = load_map(y, unknown="free")
+    assert free.free_cells > m.free_cells
 
 
 # -- real maps ----------------------------------------------------------------------

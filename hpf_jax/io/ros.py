@@ -1,8 +1,10 @@
-"""ROS map_server maps: a YAML description beside a PGM/PNG image.
+"""ROS map_server maps: a YAML description beside an image (PGM, PNG, BMP, JPEG, ... any
+format Pillow reads).
 
-The YAML is parsed by a small reader of flat ``key: value`` documents (what
-map_server writes): comments, quoted strings, numbers, booleans, flow lists
-``[x, y, yaw]`` and block lists (``- x`` lines) are understood; nesting is not.
+The YAML is parsed by PyYAML (``yaml.safe_load``); the keys map_server reads are checked:
+``image`` (relative to the YAML's folder), ``resolution``, ``origin`` ``[x, y, yaw]``,
+``negate``, ``occupied_thresh``, ``free_thresh``, ``mode``. Numbers written in a form YAML
+1.1 reads as text (``5e-2``) are accepted as numbers, as map_server accepts them.
 
 Occupancy follows ROS 1 map_server (``map_server/src/image_loader.cpp``):
 
@@ -32,7 +34,7 @@ from .errors import MapFormatError, check_has_free, read_text, text_head
 from .images import image_channels
 from .map_value import OccupancyMap
 
-__all__ = ["parse_simple_yaml", "read_ros_yaml", "ros_occupancy", "sniff_ros_yaml"]
+__all__ = ["parse_map_yaml", "read_ros_yaml", "ros_occupancy", "sniff_ros_yaml"]
 
 DEFAULT_OCCUPIED_THRESH = 0.65
 DEFAULT_FREE_THRESH = 0.196
@@ -46,106 +48,66 @@ def sniff_ros_yaml(data: bytes) -> bool:
 
 
 # ---------------------------------------------------------------------------
-# Minimal YAML
+# YAML
 # ---------------------------------------------------------------------------
 
-def _strip_comment(line: str) -> str:
-    quote = None
-    for i, ch in enumerate(line):
-        if quote:
-            if ch == quote:
-                quote = None
-        elif ch in "'\"":
-            quote = ch
-        elif ch == "#" and (i == 0 or line[i - 1] in " \t"):
-            return line[:i]
-    return line
-
-
-def _scalar(text: str, name, lineno):
-    t = text.strip()
-    if not t:
-        return None
-    if t[0] in "'\"":
-        if len(t) < 2 or t[-1] != t[0]:
-            raise MapFormatError(name, f"unterminated quoted string {t!r}", line=lineno)
-        inner = t[1:-1]
-        if t[0] == "'":
-            return inner.replace("''", "'")
-        return inner.replace('\\"', '"').replace("\\\\", "\\")
-    low = t.lower()
-    if low in ("true", "yes", "on"):
-        return True
-    if low in ("false", "no", "off"):
-        return False
-    if low in ("null", "~"):
-        return None
+def _yaml_module():
     try:
-        return int(t)
-    except ValueError:
-        pass
+        import yaml
+    except ImportError as exc:  # a declared dependency; say what to do if it is missing
+        raise ImportError("reading ROS map YAML needs PyYAML: pip install pyyaml") from exc
+    return yaml
+
+
+def parse_map_yaml(text: str, name="<yaml>") -> dict:
+    """The map_server YAML document ``text`` as a dict (``yaml.safe_load``).
+
+    A syntax error is a :class:`MapFormatError` naming ``name`` and the line and column;
+    an empty document is ``{}``; a document that is not a mapping is an error.
+    """
+    yaml = _yaml_module()
     try:
-        return float(t)
-    except ValueError:
-        return t
-
-
-def _flow_list(text: str, name, lineno):
-    t = text.strip()
-    if not t.endswith("]"):
-        raise MapFormatError(name, f"unterminated list {t!r}", line=lineno)
-    inner = t[1:-1].strip()
-    if not inner:
-        return []
-    return [_scalar(p, name, lineno) for p in inner.split(",")]
-
-
-def parse_simple_yaml(text: str, name="<yaml>") -> dict:
-    """Parse a flat ``key: value`` YAML document into a dict."""
-    out: dict = {}
-    pending = None  # key awaiting a block list
-    for lineno, raw in enumerate(text.splitlines(), start=1):
-        line = _strip_comment(raw).rstrip()
-        if not line.strip() or line.strip() in ("---", "..."):
-            continue
-        stripped = line.strip()
-        if stripped.startswith("- "):
-            if pending is None:
-                raise MapFormatError(name, f"list item without a key: {stripped!r}", line=lineno)
-            out[pending].append(_scalar(stripped[2:], name, lineno))
-            continue
-        if line[0] in " \t" and pending is None:
-            raise MapFormatError(name, f"nested YAML is not supported: {stripped!r}", line=lineno)
-        if pending is not None and out[pending] == []:
-            out[pending] = None
-        key, sep, value = stripped.partition(":")
-        if not sep or not key.strip():
-            raise MapFormatError(name, f"expected 'key: value', got {stripped!r}", line=lineno)
-        key = key.strip().strip("'\"")
-        value = value.strip()
-        if value.startswith("["):
-            out[key] = _flow_list(value, name, lineno)
-            pending = None
-        elif value == "":
-            out[key] = []
-            pending = key
-        else:
-            out[key] = _scalar(value, name, lineno)
-            pending = None
-    if pending is not None and out[pending] == []:
-        out[pending] = None  # a key with nothing after it is null
-    return out
+        d = yaml.safe_load(text)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.context_mark or exc.problem_mark  # where the broken construct starts
+        what = "; ".join(str(t) for t in (exc.context, exc.problem) if t)
+        raise MapFormatError(name, f"invalid YAML: {what}",
+                             line=None if mark is None else mark.line + 1,
+                             column=None if mark is None else mark.column + 1) from exc
+    except yaml.YAMLError as exc:
+        raise MapFormatError(name, f"invalid YAML: {exc}") from exc
+    if d is None:
+        return {}
+    if not isinstance(d, dict):
+        raise MapFormatError(
+            name, f"expected a YAML mapping of map_server keys (image, resolution, ...), "
+            f"got a {type(d).__name__}")
+    return d
 
 
 # ---------------------------------------------------------------------------
 # Occupancy
 # ---------------------------------------------------------------------------
 
+def _as_number(v):
+    """``v`` as a float, or None when it is not a number (booleans are not numbers)."""
+    if isinstance(v, bool):
+        return None
+    if isinstance(v, (int, float)):
+        return float(v)
+    if isinstance(v, str):  # YAML 1.1 reads 5e-2 (no dot) as text; map_server reads a number
+        try:
+            return float(v)
+        except ValueError:
+            return None
+    return None
+
+
 def _number(d, key, default, name):
-    v = d.get(key, default)
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise MapFormatError(name, f"{key} must be a number, got {v!r}")
-    v = float(v)
+    raw = d.get(key, default)
+    v = _as_number(raw)
+    if v is None:
+        raise MapFormatError(name, f"{key} must be a number, got {raw!r}")
     if not math.isfinite(v):
         raise MapFormatError(name, f"{key} must be finite, got {v!r}")
     return v
@@ -180,7 +142,7 @@ def read_ros_yaml(path, *, unknown: str = "occupied", require_free: bool = True)
     if unknown not in ("occupied", "free"):
         raise ValueError(f"unknown must be 'occupied' or 'free', got {unknown!r}")
     text = read_text(path)
-    d = parse_simple_yaml(text, path)
+    d = parse_map_yaml(text, path)
     if not d:
         raise MapFormatError(path, "empty YAML (expected map_server keys such as 'image')")
     image = d.get("image")
@@ -194,10 +156,10 @@ def read_ros_yaml(path, *, unknown: str = "occupied", require_free: bool = True)
     if resolution <= 0:
         raise MapFormatError(path, f"resolution must be positive, got {resolution}")
     origin = d.get("origin", [0.0, 0.0, 0.0])
-    if (not isinstance(origin, list) or len(origin) not in (2, 3)
-            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in origin)):
+    values = [_as_number(v) for v in origin] if isinstance(origin, list) else []
+    if (len(values) not in (2, 3) or any(v is None or not math.isfinite(v) for v in values)):
         raise MapFormatError(path, f"origin must be a list [x, y, yaw] of numbers, got {origin!r}")
-    origin = tuple(float(v) for v in origin) + ((0.0,) if len(origin) == 2 else ())
+    origin = tuple(values) + ((0.0,) if len(values) == 2 else ())
     negate = d.get("negate", 0)
     if negate not in (0, 1, True, False):
         raise MapFormatError(path, f"negate must be 0 or 1, got {negate!r}")
