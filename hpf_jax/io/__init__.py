@@ -26,15 +26,16 @@ from __future__ import annotations
 from .errors import MapFormatError
 from .formats import READERS, MapReader, load_map, reader_for
 from .images import image_channels, read_image, read_pgm, read_png, save_pgm, save_png
-from .map_value import OccupancyMap
+from .map_value import OccupancyMap, path_to_world
 from .movingai import Scenario, load_scenarios, read_movingai_map
 from .numpy_io import read_npy, save_npy, save_potential
 from .project import project_map, project_map_names, project_pairs
-from .ros import read_ros_yaml
+from .ros import from_ros_grid, read_ros_yaml
 
 __all__ = [
     "OccupancyMap", "MapFormatError", "load_map", "load_scenarios", "Scenario", "save_png",
     "save_potential", "project_map", "project_pairs", "read_png", "read_pgm", "read_ros_yaml",
     "read_movingai_map", "read_npy", "save_npy", "save_pgm", "project_map_names",
-    "read_image", "image_channels", "READERS", "MapReader", "reader_for",
+    "read_image", "image_channels", "READERS", "MapReader", "reader_for", "from_ros_grid",
+    "path_to_world",
 ]

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["OccupancyMap"]
+__all__ = ["OccupancyMap", "path_to_world"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -146,6 +146,19 @@ class OccupancyMap:
             return float(x), float(y)
         return x, y
 
+    def cells_to_world(self, cells) -> np.ndarray:
+        """World ``(x, y)`` of the centres of ``cells``, an ``(..., 2)`` array of ``(row, col)``.
+
+        Returns a float ``(..., 2)`` array of ``(x, y)`` metres: a path's cells as the
+        positions of a ``nav_msgs/Path``. Cells outside the grid raise ValueError.
+        """
+        a = np.asarray(cells)
+        if a.shape[-1:] != (2,) or not (np.issubdtype(a.dtype, np.integer) or a.size == 0):
+            raise ValueError(f"cells must be an (..., 2) integer array of (row, col), "
+                             f"got {a.dtype} of shape {a.shape}")
+        x, y = self.cell_to_world(a[..., 0].astype(np.int64), a[..., 1].astype(np.int64))
+        return np.stack([np.asarray(x, np.float64), np.asarray(y, np.float64)], axis=-1)
+
     def world_to_cell(self, x, y):
         """Cell ``(r, c)`` containing world point ``(x, y)``.
 
@@ -187,3 +200,22 @@ class OccupancyMap:
         h, w = self.grid.shape
         return (f"OccupancyMap(shape={h}x{w}, free_cells={self.free_cells}, "
                 f"resolution={self.resolution}, origin={self.origin}, source={self.source!r})")
+
+
+def path_to_world(path_or_cells, occupancy_map: OccupancyMap):
+    """The cells of a path as world ``(x, y)`` metres of ``occupancy_map``.
+
+    ``path_or_cells`` is a traced ``hpf_jax.Path`` (its ``cells``) or an ``(n, 2)`` array of
+    ``(row, col)``. One path gives an ``(n, 2)`` float array (start first, ready for the
+    poses of a ``nav_msgs/Path``); a Path of many paths gives a list of them (a list of
+    lists for a (B, K) batch), as ``Path.cells`` does. The map needs a resolution.
+    """
+    if not hasattr(path_or_cells, "cells"):
+        return occupancy_map.cells_to_world(path_or_cells)
+
+    def convert(cells):
+        if isinstance(cells, list):  # many paths
+            return [convert(c) for c in cells]
+        return occupancy_map.cells_to_world(cells)
+
+    return convert(path_or_cells.cells)

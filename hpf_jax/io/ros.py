@@ -1,5 +1,5 @@
-"""ROS map_server maps: a YAML description beside an image (PGM, PNG, BMP, JPEG, ... any
-format Pillow reads).
+"""ROS maps: map_server's YAML description beside an image (PGM, PNG, BMP, JPEG, ... any
+format Pillow reads), and ``nav_msgs/OccupancyGrid`` arrays (:func:`from_ros_grid`).
 
 The YAML is parsed by PyYAML (``yaml.safe_load``); the keys map_server reads are checked:
 ``image`` (relative to the YAML's folder), ``resolution``, ``origin`` ``[x, y, yaw]``,
@@ -20,6 +20,12 @@ Occupancy follows ROS 1 map_server (``map_server/src/image_loader.cpp``):
 
 Unknown cells become occupied (``unknown="occupied"``, the default, the
 safe choice for planning) or free (``unknown="free"``).
+
+An ``OccupancyGrid``'s cells are read like ``raw`` mode: ``-1`` is unknown, ``0..100`` is the
+occupancy in percent compared with the same thresholds. Its row 0 is the bottom row (lowest
+y); :func:`from_ros_grid` flips it so that row 0 of the returned grid is the top, as for an
+image map, and ``OccupancyMap.world_to_cell`` / ``cell_to_world`` agree with the message's
+``origin``.
 """
 
 from __future__ import annotations
@@ -34,7 +40,7 @@ from .errors import MapFormatError, check_has_free, read_text, text_head
 from .images import image_channels
 from .map_value import OccupancyMap
 
-__all__ = ["parse_map_yaml", "read_ros_yaml", "ros_occupancy", "sniff_ros_yaml"]
+__all__ = ["from_ros_grid", "parse_map_yaml", "read_ros_yaml", "ros_occupancy", "sniff_ros_yaml"]
 
 DEFAULT_OCCUPIED_THRESH = 0.65
 DEFAULT_FREE_THRESH = 0.196
@@ -165,12 +171,9 @@ def read_ros_yaml(path, *, unknown: str = "occupied", require_free: bool = True)
         raise MapFormatError(path, f"negate must be 0 or 1, got {negate!r}")
     occ_t = _number(d, "occupied_thresh", DEFAULT_OCCUPIED_THRESH, path)
     free_t = _number(d, "free_thresh", DEFAULT_FREE_THRESH, path)
-    for key, val in (("occupied_thresh", occ_t), ("free_thresh", free_t)):
-        if not 0.0 <= val <= 1.0:
-            raise MapFormatError(path, f"{key} must be in [0, 1], got {val}")
-    if free_t >= occ_t:
-        raise MapFormatError(
-            path, f"free_thresh ({free_t}) must be below occupied_thresh ({occ_t})")
+    problem = _threshold_problem(occ_t, free_t)
+    if problem:
+        raise MapFormatError(path, problem)
     mode = d.get("mode", "trinary")
     if mode not in MODES:
         raise MapFormatError(path, f"mode must be one of {', '.join(MODES)}, got {mode!r}")
@@ -187,3 +190,115 @@ def read_ros_yaml(path, *, unknown: str = "occupied", require_free: bool = True)
     if require_free:
         check_has_free(grid, path)
     return OccupancyMap(grid, resolution=resolution, origin=origin, source=os.fspath(path))
+
+
+# ---------------------------------------------------------------------------
+# nav_msgs/OccupancyGrid
+# ---------------------------------------------------------------------------
+
+def _threshold_problem(occupied_thresh: float, free_thresh: float) -> str | None:
+    """What is wrong with a pair of map_server thresholds, or None."""
+    for key, val in (("occupied_thresh", occupied_thresh), ("free_thresh", free_thresh)):
+        if not 0.0 <= val <= 1.0:
+            return f"{key} must be in [0, 1], got {val}"
+    if free_thresh >= occupied_thresh:
+        return f"free_thresh ({free_thresh}) must be below occupied_thresh ({occupied_thresh})"
+    return None
+
+
+def _pose_xy_yaw(origin) -> tuple[float, float, float]:
+    """(x, y, yaw) from a sequence ``(x, y[, yaw])`` or a ``geometry_msgs/Pose``-like object."""
+    if origin is None:
+        return (0.0, 0.0, 0.0)
+    if hasattr(origin, "position") and hasattr(origin, "orientation"):
+        q = origin.orientation
+        qx, qy, qz, qw = (float(q.x), float(q.y), float(q.z), float(q.w))
+        yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        return float(origin.position.x), float(origin.position.y), yaw
+    try:
+        values = [float(v) for v in origin]
+    except (TypeError, ValueError):
+        values = []
+    if len(values) not in (2, 3) or not all(math.isfinite(v) for v in values):
+        raise ValueError(f"origin must be (x, y), (x, y, yaw) or a Pose, got {origin!r}")
+    return tuple(values) + ((0.0,) if len(values) == 2 else ())
+
+
+def _grid_data(data) -> np.ndarray:
+    if isinstance(data, (bytes, bytearray, memoryview)):
+        return np.frombuffer(data, dtype=np.int8)  # the message's int8[] as raw bytes
+    a = np.asarray(data)
+    if a.dtype == np.uint8:  # int8 data read as unsigned bytes: 255 is -1
+        a = a.view(np.int8)
+    if a.dtype == np.bool_ or not (np.issubdtype(a.dtype, np.integer) or a.size == 0):
+        raise ValueError(f"OccupancyGrid data must be integers (int8: -1 unknown, 0..100), "
+                         f"got dtype {a.dtype}")
+    return a
+
+
+def from_ros_grid(data, width: int, height: int, *, resolution: float | None = None,
+                  origin=(0.0, 0.0, 0.0), occupied_thresh: float = DEFAULT_OCCUPIED_THRESH,
+                  free_thresh: float = DEFAULT_FREE_THRESH, unknown: str = "occupied",
+                  require_free: bool = True) -> OccupancyMap:
+    """An :class:`OccupancyMap` from the fields of a ``nav_msgs/OccupancyGrid``.
+
+    Args:
+      data: the message's ``data``: ``width * height`` int8 values in row-major order, row 0
+        at the BOTTOM (the row through ``origin``), as a sequence, a NumPy array (flat, or
+        ``(height, width)`` in the message's row order), ``array('b')`` or raw bytes. ``-1``
+        is unknown, ``0..100`` the occupancy probability in percent; a uint8 array is taken
+        as int8 bytes (255 = -1). Any other value is an error.
+      width, height: ``info.width`` and ``info.height`` (cells).
+      resolution: ``info.resolution``, metres per cell (None: no metric scale).
+      origin: ``info.origin``: ``(x, y)``, ``(x, y, yaw)`` or a ``geometry_msgs/Pose``
+        (its quaternion's yaw is used), the world pose of the lower-left corner of cell 0.
+      occupied_thresh, free_thresh: a cell is occupied when ``value / 100 >
+        occupied_thresh``, free when ``value / 100 < free_thresh``, unknown otherwise (and
+        when ``-1``); map_server's defaults 0.65 and 0.196.
+      unknown: ``"occupied"`` (default, safe for planning) or ``"free"``: what unknown cells
+        become.
+      require_free: raise ValueError when no cell is free.
+
+    Returns:
+      An ``OccupancyMap`` of shape ``(height, width)`` whose row 0 is the TOP row (the
+      message's last row), so that ``world_to_cell`` / ``cell_to_world`` use the message's
+      frame. Example (rclpy)::
+
+          m = hpf.io.from_ros_grid(msg.data, msg.info.width, msg.info.height,
+                                   resolution=msg.info.resolution, origin=msg.info.origin)
+    """
+    if unknown not in ("occupied", "free"):
+        raise ValueError(f"unknown must be 'occupied' or 'free', got {unknown!r}")
+    dims = []
+    for name, v in (("width", width), ("height", height)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v <= 0:
+            raise ValueError(f"OccupancyGrid {name} must be a positive integer, got {v!r}")
+        dims.append(int(v))
+    w, h = dims
+
+    def fail(msg):
+        raise ValueError(f"OccupancyGrid: {msg}")
+
+    problem = _threshold_problem(float(occupied_thresh), float(free_thresh))
+    if problem:
+        fail(problem)
+    a = _grid_data(data)
+    if a.ndim == 2 and a.shape != (h, w):
+        fail(f"data of shape {a.shape} does not match height x width = ({h}, {w})")
+    if a.ndim > 2 or a.size != w * h:
+        fail(f"data has {a.size} values, expected width * height = {w} * {h} = {w * h}")
+    a = a.reshape(h, w).astype(np.int16)
+    bad = (a < -1) | (a > 100)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        fail(f"value {int(a.flat[i])} at index {i} (x={i % w}, y={i // w}) is not -1 "
+             "(unknown) or an occupancy in 0..100")
+    p = a / 100.0
+    known = a >= 0
+    occ = known & (p > float(occupied_thresh))
+    free = known & (p < float(free_thresh))
+    grid = ~free if unknown == "occupied" else occ
+    grid = grid[::-1]  # message row 0 is the bottom; ours is the top
+    if require_free and grid.all():
+        fail(f"no free cell (all {grid.size} cells occupied or unknown)")
+    return OccupancyMap(grid, resolution=resolution, origin=_pose_xy_yaw(origin))
