@@ -1,24 +1,35 @@
 """Reading and writing maps.
 
 One entry point, :func:`load_map`, picks the reader from the file's suffix (then, for a
-suffix no reader owns, from its first bytes) in one table, :data:`READERS`:
+suffix no reader owns, from its first bytes) in one table, :data:`READERS` of
+:class:`MapReader` values (``hpf_jax/io/formats.py``; a new format is one module and one
+entry):
 
 =========================  =================================================================
 ``.npy``                   :func:`read_npy`: boolean / 0-1 NumPy array
 ``.map``                   :func:`read_movingai_map`: Moving AI grid
-``.yaml`` ``.yml``         :func:`read_ros_yaml`: ROS map_server YAML and its image
+``.yaml`` ``.yml``         :func:`read_ros_yaml`: ROS map_server YAML (PyYAML) and its image
 every suffix Pillow opens  :func:`read_image`: PNG, PGM/PPM/PBM, BMP, JPEG, TIFF, GIF, WebP, ...
 =========================  =================================================================
 
-Every reader returns an :class:`OccupancyMap` (True = occupied) and reports bad input with
-:class:`MapFormatError` (a ValueError) naming the file and what is wrong; a missing file is
-a FileNotFoundError naming the path. Images are decoded by Pillow (see
-:mod:`hpf_jax.io.images` for how each image mode becomes grey levels).
+Every reader returns an :class:`OccupancyMap` (True = occupied, row 0 = the top row) and
+reports bad input with :class:`MapFormatError` (a ValueError) naming the file and what is
+wrong (truncated, corrupt, not an image, unsupported image mode, a bad YAML key, ...); a
+missing file is a FileNotFoundError naming the path. Images are decoded by Pillow:
+:func:`image_channels` gives their channels in [0, 1] (``hpf_jax/io/images.py`` lists how
+each Pillow mode is read); an image map is occupied where its grey level is below
+``threshold``, a ROS map follows map_server's ``negate``, thresholds and ``mode``.
+
+ROS: :func:`from_ros_grid` builds an OccupancyMap from a ``nav_msgs/OccupancyGrid``'s
+``data``, ``width``, ``height``, ``resolution`` and ``origin`` (row 0 of the message is the
+bottom; the map's row 0 is the top). World coordinates: ``OccupancyMap.cell_to_world``,
+``world_to_cell`` and ``cells_to_world``, and :func:`path_to_world`, which gives a traced
+path's cells as world ``(x, y)`` metres for a ``nav_msgs/Path``.
 
 Writers: :func:`save_png`, :func:`save_pgm`, :func:`save_npy`, :func:`save_potential`.
 The project's own maps: :func:`project_map`, :func:`project_pairs`,
-:func:`project_map_names` (the package ``hpf_jax.maps``). Moving AI scenario lists:
-:func:`load_scenarios`.
+:func:`project_map_names` (installed as the package ``hpf_jax.maps``, read through
+``importlib.resources``). Moving AI scenario lists: :func:`load_scenarios`.
 """
 
 from __future__ import annotations
