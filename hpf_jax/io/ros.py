@@ -6,7 +6,7 @@ The YAML is parsed by PyYAML (``yaml.safe_load``); the keys map_server reads are
 ``negate``, ``occupied_thresh``, ``free_thresh``, ``mode``. Numbers written in a form YAML
 1.1 reads as text (``5e-2``) are accepted as numbers, as map_server accepts them.
 
-Occupancy follows ROS 1 map_server (``map_server/src/image_loader.cpp``):
+Occupancy follows ROS 1 map_server's image loader:
 
 * the pixel value ``v`` (0..255; 16-bit images are scaled to 0..255) is the
   mean of the colour channels (alpha excluded);
