@@ -9,10 +9,10 @@ from hpf_jax.io import project_map, project_map_names, project_pairs
 from hpf_jax.io.project import maps_dir
 
 ROOT = Path(__file__).resolve().parents[1]
-tomllib = pytest.importorskip("tomllib")  # Python >= 3.11
 
 
 def setuptools_table():
+    tomllib = pytest.importorskip("tomllib")  # Python >= 3.11
     return tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
 
 
