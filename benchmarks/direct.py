@@ -65,7 +65,7 @@ def central_goal(grid):
     from hpf_jax import mapgen
 
     labels, _ = mapgen.connected_components(~grid)
-    sizes = np.bincount(labels[labels > 0].ravel())
+    sizes = np.bincount(labels[labels >= 0].ravel())
     cells = np.argwhere(labels == int(np.argmax(sizes)))
     centre = np.array(grid.shape) / 2
     return tuple(int(v) for v in cells[np.argmin(np.sum((cells - centre) ** 2, axis=1))])

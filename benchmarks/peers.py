@@ -57,14 +57,17 @@ def assemble(occ, goal, wall, goal_value):
     rows, cols = [np.arange(n)], [np.arange(n)]
     data = [np.full(n, 4.0)]
     b = np.zeros(n)
-    h, w = occ.shape
     r, c = np.nonzero(unknown)
+    # a frame of walls around the map: its edge cells are ordinary cells
+    unknown_f = np.pad(unknown, 1, constant_values=False)
+    values_f = np.pad(values, 1, constant_values=wall)
+    idx_f = np.pad(idx, 1, constant_values=-1)
     for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1)):
-        rr, cc = r + dr, c + dc  # the border is occupied, so never out of range
-        nb_unknown = unknown[rr, cc]
+        rr, cc = r + 1 + dr, c + 1 + dc
+        nb_unknown = unknown_f[rr, cc]
         k = idx[r, c]
-        rows.append(k[nb_unknown]); cols.append(idx[rr, cc][nb_unknown]); data.append(-np.ones(nb_unknown.sum()))
-        np.add.at(b, k[~nb_unknown], values[rr, cc][~nb_unknown])
+        rows.append(k[nb_unknown]); cols.append(idx_f[rr, cc][nb_unknown]); data.append(-np.ones(nb_unknown.sum()))
+        np.add.at(b, k[~nb_unknown], values_f[rr, cc][~nb_unknown])
     a = sp.csr_matrix((np.concatenate(data), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
     return a, b, idx, values
 
@@ -83,15 +86,15 @@ def make_cg(occ, goal, wall, goal_value):
     unknown = jnp.asarray(~fixed)
     values = jnp.asarray(np.where(occ, wall, goal_value), jnp.float64)
 
-    def nbsum(x):
-        p = jnp.pad(x, 1)
+    def nbsum(x, fill=0.0):
+        p = jnp.pad(x, 1, constant_values=fill)  # outside the map: the wall frame
         return p[:-2, 1:-1] + p[2:, 1:-1] + p[1:-1, :-2] + p[1:-1, 2:]
 
     def matvec(x):
         x = jnp.where(unknown, x, 0.0)
         return jnp.where(unknown, 4.0 * x - nbsum(x), 0.0)
 
-    rhs = jnp.where(unknown, nbsum(jnp.where(unknown, 0.0, values)), 0.0)
+    rhs = jnp.where(unknown, nbsum(jnp.where(unknown, 0.0, values), wall), 0.0)
 
     @jax.jit
     def solve(tol, maxiter):

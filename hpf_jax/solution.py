@@ -24,10 +24,14 @@ class Solution:
     - ``occupied``: (H, W) bool, the map's occupied cells (its own shape and coordinates).
     - ``reachable``: (H, W) bool, cells 4-connected to the goal.
     - ``goal``: (2,) int32 (row, col).
-    - ``iterations``: sweeps done. ``change``: the last sweep's max-norm change.
+    - ``iterations``: sweeps done (factorizations for the direct method). ``change``: the last
+      sweep's max-norm change (the direct method: its last correction max |log phi|, 0 for
+      its single solve of the linear forms).
     - ``best_change`` / ``best_iteration``: the smallest change and the sweep that first
       reached it (Table I reports the latter as well).
-    - ``status``: an ``hpf_jax.Status`` code. ``omega``: the relaxation factor used.
+    - ``status``: an ``hpf_jax.Status`` code (``hpf.Status(sol.status)`` on a single map;
+      ``sol.statuses`` lists every map's). ``omega``: the relaxation factor used (NaN for
+      the direct method).
     - ``stuck_cells``: reachable free cells (goal excluded) with no strictly better
       4-neighbour; 0 means gradient descent reaches the goal from every reachable start.
     - ``history``: the change of each of the first ``len(history)`` sweeps (NaN after the end).
@@ -80,11 +84,10 @@ class Solution:
         s = np.asarray(self.status)
         return (s == Status.CONVERGED) | (s == Status.ROUNDING_FLOOR)
 
-    def status_message(self) -> str:
-        codes = np.atleast_1d(np.asarray(self.status))
-        if codes.size == 1:
-            return Status(int(codes[0])).message
-        return "\n".join(f"map {i}: {Status(int(c)).name}" for i, c in enumerate(codes))
+    @property
+    def statuses(self) -> list:
+        """The ``Status`` of every map, as a list (one entry for a single map)."""
+        return [Status(int(c)) for c in np.atleast_1d(np.asarray(self.status))]
 
     def to_paper(self):
         """The field in the paper's convention (walls 1, goal 0)."""

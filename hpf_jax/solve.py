@@ -22,15 +22,16 @@ from .status import Status
 def solve(
     occupancy,
     goal,
-    method: str = "4-blsor",
+    method: str | None = None,
     omega=None,
-    tol: float = 1e-16,
-    max_iters: int = 200_000,
+    tol: float | None = None,
+    max_iters: int | None = None,
     *,
-    formulation: str = "paper",
-    patience: int = 200,
-    history: int = 0,
+    formulation: str | None = None,
+    patience: int | None = None,
+    history: int | None = None,
     damp_walls=None,
+    settings: SolverSettings | None = None,
     progress=None,
     throw: bool = True,
     devices=None,
@@ -47,13 +48,17 @@ def solve(
       method: "gs", "sor", "2-blsor", "4-blsor" (the paper's sweeps) or "direct" (sparse LU
         factorizations on the CPU, ``hpf_jax.solvers.direct``: one solve for "paper" and
         "flipped", a few rescaled ones for "log" and "extended"; ``iterations`` counts them).
+        Default ``default_method()``: "direct" when JAX's default backend is the CPU, "sor"
+        on an accelerator.
       omega: relaxation factor in (0, 2), one per map, or "auto" (each map's optimum from its
         Jacobi spectral radius, ``solvers/omega.py``; within [1.85, 1.95] in the relative formulations);
         default 1.85 (1 for "gs").
       tol: stop when the max-norm change between two sweeps is below this (default 1e-16).
+        The direct method ignores it: its stop is ``direct.DIRECT_LEVEL``.
       max_iters: hard limit on sweeps.
       formulation: "paper" (walls 1, goal 0), "flipped" (walls 0, goal 1), "log" (log of
-        flipped) or "extended" (flipped with an unbounded exponent); see ``hpf_jax.formulations``.
+        flipped) or "extended" (flipped with an unbounded exponent, the default: a complete
+        field); see ``hpf_jax.formulations``.
       patience: sweeps without a new smallest change before stopping at the rounding floor.
       history: record the change of the first ``history`` sweeps in ``Solution.history``.
       damp_walls: relax cells next to a wall or the goal with omega = 1 (see
@@ -61,6 +66,9 @@ def solve(
         stopping rule needs it; off for "paper", which then is exactly the paper's method.
       progress: None, True (print sweeps and change to stderr about twice a second), or a
         callable ``progress(iterations, change)``. Running in chunks does not change the result.
+      settings: a ``SolverSettings`` (e.g. ``SolverSettings.paper()`` for the paper's setting);
+        the keyword arguments above that are not None override its fields. Default: the
+        recommended ``SolverSettings()``, the same that ``hpf.plan`` uses.
       throw: raise ``SolveError`` (holding the Solution) if any map ends MAX_ITERS,
         STAGNATED or NONFINITE. Pass False in batch work and read ``Solution.status``.
       devices: split a (B, H, W) batch over several devices (``hpf_jax.sharding``): "all"
@@ -73,14 +81,19 @@ def solve(
     Returns:
       A ``Solution``; under a batch every field has a leading B axis.
 
+    >>> import jax; jax.config.update("jax_enable_x64", True)
     >>> import numpy as np, hpf_jax as hpf
     >>> grid = np.zeros((16, 16), bool)
-    >>> sol = hpf.solve(grid, goal=(8, 8), method="sor")
-    >>> hpf.Status(int(sol.status)).name
-    'ROUNDING_FLOOR'
+    >>> sol = hpf.solve(grid, goal=(8, 8), method="sor", formulation="paper")
+    >>> hpf.Status(sol.status).name, sol.statuses
+    ('ROUNDING_FLOOR', [<Status.ROUNDING_FLOOR: 1>])
+    >>> hpf.solve(grid, goal=(8, 8), settings=hpf.SolverSettings.paper()).method
+    '4-blsor'
     """
     require_x64()
-    settings = SolverSettings(method, omega, tol, max_iters, patience, formulation, history, damp_walls)
+    settings = _settings(settings, method=method, omega=omega, tol=tol, max_iters=max_iters,
+                         formulation=formulation, patience=patience, history=history,
+                         damp_walls=damp_walls)
     occ = as_occupancy(occupancy)
     batched = occ.ndim == 3
     check_free(occ)
@@ -132,6 +145,17 @@ def solve(
     if throw:
         _raise_on_failure(sol)
     return sol
+
+
+def _settings(settings, **given) -> SolverSettings:
+    """``settings`` (default: the recommended ``SolverSettings()``) with the given keyword
+    arguments that are not None."""
+    if settings is not None and not isinstance(settings, SolverSettings):
+        raise TypeError(f"settings must be a SolverSettings, got {type(settings).__name__}")
+    given = {k: v for k, v in given.items() if v is not None}
+    if settings is None:
+        return SolverSettings(**given)
+    return settings.replace(**given) if given else settings
 
 
 def _solve_direct(settings, form, occ, goals, batched) -> Solution:

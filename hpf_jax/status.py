@@ -46,8 +46,3 @@ _MESSAGES = {
         "This is a bug for valid inputs: please report the map, goal, method and omega."
     ),
 }
-
-
-def describe(code) -> str:
-    """The message for an integer status code (as stored in ``Solution.status``)."""
-    return Status(int(code)).message

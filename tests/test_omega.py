@@ -95,8 +95,8 @@ def test_auto_needs_no_more_sweeps_than_185(method):
     # first met (best_iteration) is itself rounding noise of a few sweeps.
     for occ in ROOMS:
         goal = _goal(occ)
-        auto = hpf.solve(occ, goal, method=method, omega="auto", tol=1e-13)
-        fixed = hpf.solve(occ, goal, method=method, omega=1.85, tol=1e-13)
+        auto = hpf.solve(occ, goal, method=method, omega="auto", tol=1e-13, formulation="paper")
+        fixed = hpf.solve(occ, goal, method=method, omega=1.85, tol=1e-13, formulation="paper")
         assert int(auto.status) == int(fixed.status) == hpf.Status.CONVERGED
         # Known shortfall, reported in the issue note: on the open 48 x 48 room omega_opt is
         # just below 1.85 (2-BLSOR: 1.846, 181 sweeps against 173 at 1.85), and in a solve this
@@ -109,9 +109,9 @@ def test_auto_needs_no_more_sweeps_than_185(method):
 def test_batched_auto_equals_per_map():
     occs = np.stack([mapgen.structured_room(48, 48, seed=s) for s in (0, 2)])
     goals = np.array([_goal(o) for o in occs])
-    batch = hpf.solve(occs, goals, method="4-blsor", omega="auto")
+    batch = hpf.solve(occs, goals, method="4-blsor", omega="auto", formulation="paper")
     for i in range(len(occs)):
-        one = hpf.solve(occs[i], tuple(goals[i]), method="4-blsor", omega="auto")
+        one = hpf.solve(occs[i], tuple(goals[i]), method="4-blsor", omega="auto", formulation="paper")
         # A single map runs as a batch of one, so the estimate and the solve agree exactly.
         assert float(batch.omega[i]) == float(one.omega)
         assert int(batch.omega_iterations[i]) == int(one.omega_iterations)
@@ -121,12 +121,12 @@ def test_batched_auto_equals_per_map():
 
 def test_solution_reports_omega():
     occ = mapgen.structured_room(48, 48, seed=2)
-    sol = hpf.solve(occ, _goal(occ), method="sor", omega="auto")
+    sol = hpf.solve(occ, _goal(occ), method="sor", omega="auto", formulation="paper")
     w = float(sol.omega)
     assert np.asarray(sol.omega).dtype == np.float64 and np.asarray(sol.omega).shape == ()
     assert 1.0 <= w <= 1.999 and w != 1.85
     assert int(sol.omega_iterations) > 0
-    gs = hpf.solve(occ, _goal(occ), method="gs", omega="auto")
+    gs = hpf.solve(occ, _goal(occ), method="gs", omega="auto", formulation="paper")
     assert float(gs.omega) == 1.0 and int(gs.omega_iterations) == 0
 
 

@@ -174,7 +174,7 @@ def test_bad_options(room_log):
     with pytest.raises(ValueError, match="exactly one"):
         trace(room_log)
 
-def test_plan_grid_and_map_in_metres(monkeypatch):
+def test_plan_grid_and_map_in_metres():
     sol, path = plan(room(), start=(2, 2), goal=ROOM_GOAL, method="sor", throw=False)
     assert sol.formulation == plan_module.DEFAULT_FORMULATION == "extended"
     assert path.reached and tuple(path.cells[-1]) == ROOM_GOAL and path.length_m is None
@@ -186,9 +186,11 @@ def test_plan_grid_and_map_in_metres(monkeypatch):
     np.testing.assert_array_equal(p2.cells, path.cells)
     assert p2.length_m == pytest.approx(0.1 * p2.length_cells)
 
-    monkeypatch.setattr(plan_module, "DEFAULT_FORMULATION", "paper")
-    sol3, _ = plan(room(), start=(2, 2), goal=ROOM_GOAL, method="sor", throw=False)
-    assert sol3.formulation == "paper"
+    # plan and solve share one set of defaults: the same field for the same map and goal
+    sol3, _ = plan(room(), start=(2, 2), goal=ROOM_GOAL)
+    alone = hpf.solve(room(), ROOM_GOAL)
+    assert (sol3.method, sol3.formulation) == (alone.method, alone.formulation)
+    np.testing.assert_array_equal(np.asarray(sol3.potential), np.asarray(alone.potential))
 
 def test_plan_rejects_bad_start_before_solving():
     with pytest.raises(ValueError, match=r"start \(10, 15\)"):

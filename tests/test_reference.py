@@ -35,7 +35,7 @@ def batches():
 @pytest.mark.parametrize("shape", list(SHAPES))
 def test_paper_formulation_matches_direct_solve(batches, method, shape):
     occ, goals, exact, _ = batches[shape]
-    sol = hpf.solve(occ, goals, method=method)
+    sol = hpf.solve(occ, goals, method=method, formulation="paper")
     assert np.all(sol.ok)
     np.testing.assert_allclose(np.asarray(sol.potential), exact, rtol=0, atol=1e-12)
 
@@ -61,7 +61,7 @@ def test_complete_formulations_match_direct_solve(batches, method, formulation, 
 
 def test_maximum_principle(batches):
     occ, goals, _, _ = batches["even"]
-    sol = hpf.solve(occ, goals, method="4-blsor")
+    sol = hpf.solve(occ, goals, method="4-blsor", formulation="paper")
     phi = np.asarray(sol.potential)
     free = ~np.asarray(sol.occupied)
     assert np.all(phi[free] >= 0.0) and np.all(phi[free] <= 1.0)

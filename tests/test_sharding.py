@@ -53,7 +53,7 @@ CODE = textwrap.dedent(
         return (np.array_equal(p.buffer, q.buffer) and np.array_equal(p.lengths, q.lengths)
                 and np.array_equal(p.codes, q.codes))
 
-    kw = dict(method="sor", throw=False)
+    kw = dict(method="sor", formulation="paper", throw=False)
 
     # 1. caller-sharded input, 8 maps on 4 devices
     mesh = Mesh(np.array(jax.devices()), ("maps",))
@@ -111,7 +111,7 @@ CODE = textwrap.dedent(
         np.array_equal(np.asarray(bad.potential[i]), np.asarray(ref6.potential[i]))
         for i in range(6) if i != worst)
     try:
-        hpf.solve(occ[:6], goals[:6], method="sor", max_iters=limit, devices="all")
+        hpf.solve(occ[:6], goals[:6], method="sor", formulation="paper", max_iters=limit, devices="all")
         out["bad_raises"] = False
     except hpf.SolveError as e:
         out["bad_raises"] = f"maps [{worst}]" in str(e)

@@ -20,7 +20,7 @@ def free_goal(grid):
 
 def test_sor_stops_at_rounding_floor_by_itself(room64):
     goal = free_goal(room64)
-    sol = hpf.solve(room64, goal, method="sor", omega=1.85, tol=1e-16, max_iters=100_000)
+    sol = hpf.solve(room64, goal, method="sor", omega=1.85, tol=1e-16, max_iters=100_000, formulation="paper")
     assert int(sol.status) == hpf.Status.ROUNDING_FLOOR
     # Well before max_iters: the floor is reached and then `patience` sweeps without progress.
     assert int(sol.iterations) == int(sol.best_iteration) + sol.patience
@@ -30,29 +30,29 @@ def test_sor_stops_at_rounding_floor_by_itself(room64):
 
 
 def test_gauss_seidel_reaches_an_exact_fixed_point(room64):
-    sol = hpf.solve(room64, free_goal(room64), method="gs")
+    sol = hpf.solve(room64, free_goal(room64), method="gs", formulation="paper")
     assert int(sol.status) == hpf.Status.CONVERGED
     assert float(sol.change) < 1e-16
 
 
 def test_max_iters_status_and_throw(room64):
     goal = free_goal(room64)
-    sol = hpf.solve(room64, goal, method="sor", max_iters=50, throw=False)
+    sol = hpf.solve(room64, goal, method="sor", max_iters=50, throw=False, formulation="paper")
     assert int(sol.status) == hpf.Status.MAX_ITERS
     assert int(sol.iterations) == 50
     with pytest.raises(hpf.SolveError, match="MAX_ITERS") as info:
-        hpf.solve(room64, goal, method="sor", max_iters=50)
+        hpf.solve(room64, goal, method="sor", max_iters=50, formulation="paper")
     assert info.value.solution.iterations == 50  # nothing computed is lost
 
 
 def test_loose_tolerance_converges(room64):
-    sol = hpf.solve(room64, free_goal(room64), method="4-blsor", tol=1e-8)
+    sol = hpf.solve(room64, free_goal(room64), method="4-blsor", tol=1e-8, formulation="paper")
     assert int(sol.status) == hpf.Status.CONVERGED
     assert float(sol.change) < 1e-8
 
 
 def test_history_records_each_sweep(room64):
-    sol = hpf.solve(room64, free_goal(room64), method="sor", history=100, max_iters=60, throw=False)
+    sol = hpf.solve(room64, free_goal(room64), method="sor", history=100, max_iters=60, throw=False, formulation="paper")
     h = np.asarray(sol.history)
     assert h.shape == (100,)
     assert np.all(np.isfinite(h[:60])) and np.all(np.isnan(h[60:]))
@@ -62,8 +62,8 @@ def test_history_records_each_sweep(room64):
 def test_progress_chunks_give_the_same_result(room64):
     goal = free_goal(room64)
     seen = []
-    chunked = hpf.solve(room64, goal, method="sor", progress=lambda k, c: seen.append((k, c)))
-    plain = hpf.solve(room64, goal, method="sor")
+    chunked = hpf.solve(room64, goal, method="sor", progress=lambda k, c: seen.append((k, c)), formulation="paper")
+    plain = hpf.solve(room64, goal, method="sor", formulation="paper")
     np.testing.assert_array_equal(np.asarray(chunked.potential), np.asarray(plain.potential))
     assert int(chunked.iterations) == int(plain.iterations)
     assert len(seen) >= 2 and seen[-1][0] == int(plain.iterations)

@@ -16,9 +16,9 @@ def test_batch_equals_one_by_one(method):
     occ = np.stack([m for m, _ in maps] * 4)
     goals = np.array([g for _, g in maps] * 4)
     omegas = np.array([1.5, 1.85, 1.7, 1.2] * 4)
-    batch = hpf.solve(occ, goals, method=method, omega=omegas)
+    batch = hpf.solve(occ, goals, method=method, omega=omegas, formulation="paper")
     for i in range(4):
-        one = hpf.solve(occ[i], tuple(goals[i]), method=method, omega=float(omegas[i]))
+        one = hpf.solve(occ[i], tuple(goals[i]), method=method, omega=float(omegas[i]), formulation="paper")
         np.testing.assert_array_equal(np.asarray(batch.potential[i]), np.asarray(one.potential))
         assert int(batch.iterations[i]) == int(one.iterations)
         assert int(batch.status[i]) == int(one.status)
@@ -31,7 +31,7 @@ def test_batch_equals_one_by_one(method):
 def test_single_goal_broadcasts_over_a_batch():
     occ = np.zeros((3, 13, 17), bool)
     occ[1, 5, 2:10] = True
-    sol = hpf.solve(occ, (3, 3), method="sor")
+    sol = hpf.solve(occ, (3, 3), method="sor", formulation="paper")
     assert sol.goal.shape == (3, 2)
     assert np.all(np.asarray(sol.goal) == [3, 3])
 
@@ -40,5 +40,5 @@ def test_jax_arrays_pass_straight_through():
     import jax.numpy as jnp
 
     occ = jnp.zeros((2, 13, 17), bool).at[1, 6, 1:12].set(True)
-    sol = hpf.solve(occ, jnp.array([[3, 3], [9, 9]]), method="sor")
+    sol = hpf.solve(occ, jnp.array([[3, 3], [9, 9]]), method="sor", formulation="paper")
     assert np.all(sol.ok)

@@ -4,24 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
+# The defaults are the solver's own, so that ``plan`` and ``solve`` give the same field for the
+# same map and goal.
+from ..solvers.settings import DEFAULT_FORMULATION, default_method
 from .trace import trace, validate_starts
 
 __all__ = ["plan", "DEFAULT_FORMULATION", "default_method"]
-
-#: The formulation ``plan`` solves in when none is given (read at call time).
-# "extended" (as "log") has zero stuck cells on every map tried: room1 with a central goal
-# needs psi down to e^-900 and a 512x512 maze with one-cell corridors e^-49,740, far below
-# float64's range, where "flipped" underflows. Both "direct" and the sweeps support it.
-DEFAULT_FORMULATION = "extended"
-
-
-def default_method() -> str:
-    """The fastest complete method for the JAX backend in use: "direct" (sparse LU, CPU only)
-    when the default backend is the CPU, point "sor" otherwise, the fastest sweep measured in
-    the "extended" form (figures in ``benchmarks/RESULTS.md``)."""
-    import jax
-
-    return "direct" if jax.default_backend() == "cpu" else "sor"
 
 
 def _to_cells(m, points, what):
@@ -46,7 +34,7 @@ def plan(grid_or_map, start, goal, method: str | None = None, *, formulation: st
       goal: (row, col) (batch: (B, 2) or one for all).
       method: the solver ("gs", "sor", "2-blsor", "4-blsor", "direct"); default
         ``default_method()``: "direct" on the CPU, "sor" on an accelerator.
-      formulation: default ``DEFAULT_FORMULATION`` ("extended").
+      formulation: default "extended" (``SolverSettings``' default, as in ``hpf.solve``).
       connectivity: 4 or 8 for the trace; ``max_steps``: the trace's step limit.
       units: "cells" (default) or "m": start and goal as world (x, y) metres, converted with
         the map's ``world_to_cell`` (needs an OccupancyMap with a resolution).
@@ -59,10 +47,6 @@ def plan(grid_or_map, start, goal, method: str | None = None, *, formulation: st
     """
     from ..solve import as_occupancy, solve
 
-    if formulation is None:
-        formulation = DEFAULT_FORMULATION
-    if method is None:
-        method = default_method()
     m = grid_or_map if hasattr(grid_or_map, "grid") and hasattr(grid_or_map, "resolution") else None
     if units in ("m", "metres", "meters"):
         start = _to_cells(m, start, "start")

@@ -11,13 +11,33 @@ from ..formulations import get_formulation
 from .table import get_method
 
 DEFAULT_OMEGA = 1.85  # the paper's choice (section 6)
+#: The paper's tolerance on the max-norm change between sweeps.
+DEFAULT_TOL = 1e-16
+DEFAULT_MAX_ITERS = 200_000
+DEFAULT_PATIENCE = 200
+#: The recommended formulation: complete ("log" is too, and slower per sweep); the paper's
+#: "paper" form goes flat far from the goal and strands paths there (``docs/paper-notes.md``).
+DEFAULT_FORMULATION = "extended"
+
+
+def default_method() -> str:
+    """The fastest complete method for the JAX backend in use: "direct" (sparse LU, on the
+    CPU only) when the default backend is the CPU, else point "sor", the fastest sweep in the
+    "extended" form (figures in ``benchmarks/RESULTS.md``)."""
+    import jax
+
+    return "direct" if jax.default_backend() == "cpu" else "sor"
 
 
 @dataclasses.dataclass(frozen=True)
 class SolverSettings:
-    """Settings of one solve. Build it directly or let ``hpf_jax.solve`` build it.
+    """Settings of one solve, checked when built. ``hpf_jax.solve``, ``hpf_jax.plan`` and the
+    command line share these defaults: the recommended complete field,
+    ``SolverSettings()`` (``default_method()`` in the "extended" form). The paper's setting is
+    the preset ``SolverSettings.paper()`` (4-BLSOR, omega 1.85, "paper" form, tol 1e-16).
 
-    - ``method``: "gs", "sor", "2-blsor", "4-blsor" or "direct" (``solvers/table.py``).
+    - ``method``: "gs", "sor", "2-blsor", "4-blsor" or "direct" (``solvers/table.py``);
+      None: ``default_method()``.
     - ``omega``: relaxation factor in (0, 2), an array of one per map, or "auto"; None gives
       1.85 (the paper's), and "gs" is always omega = 1.
     - ``tol``: stop when the max-norm change between sweeps is below it (default 1e-16).
@@ -30,17 +50,34 @@ class SolverSettings:
       relative formulations ("flipped", "log", "extended"), False for "paper".
     """
 
-    method: str = "4-blsor"
+    method: str | None = None
     omega: object = None
-    tol: float = 1e-16
-    max_iters: int = 200_000
-    patience: int = 200
-    formulation: str = "paper"
+    tol: float = DEFAULT_TOL
+    max_iters: int = DEFAULT_MAX_ITERS
+    patience: int = DEFAULT_PATIENCE
+    formulation: str = DEFAULT_FORMULATION
     history: int = 0
     damp_walls: object = None
 
+    @classmethod
+    def paper(cls, method: str = "4-blsor", **overrides) -> "SolverSettings":
+        """The paper's setting (section 6, Table I): ``method`` (default 4-BLSOR) at omega 1.85
+        in the "paper" form (walls 1, goal 0), tol 1e-16."""
+        return cls(**{**dict(method=method, formulation="paper"), **overrides})
+
+    def replace(self, **overrides) -> "SolverSettings":
+        """A copy with some fields changed (checked again). Fields that held their default
+        for the old method or formulation (omega, damp_walls) take the new one's default."""
+        if "method" in overrides and "omega" not in overrides:
+            if _same(self.omega, _check_omega(None, self.method)):
+                overrides["omega"] = None
+        if "formulation" in overrides and "damp_walls" not in overrides:
+            if self.damp_walls == get_formulation(self.formulation).relative_change:
+                overrides["damp_walls"] = None
+        return dataclasses.replace(self, **overrides)
+
     def __post_init__(self):
-        method = get_method(self.method).name
+        method = get_method(default_method() if self.method is None else self.method).name
         object.__setattr__(self, "method", method)
         form = get_formulation(self.formulation)
         object.__setattr__(self, "formulation", form.name)
@@ -61,6 +98,13 @@ class SolverSettings:
             object.__setattr__(self, name, int(value))
         if self.max_iters > np.iinfo(np.int32).max - 1:
             raise ValueError(f"max_iters must be below 2**31 - 1, got {self.max_iters}")
+
+
+def _same(a, b):
+    """Equal omegas, NaN (the direct method's) equal to NaN."""
+    if isinstance(a, float) and isinstance(b, float):
+        return a == b or (a != a and b != b)
+    return a == b
 
 
 def _number(x, name):
