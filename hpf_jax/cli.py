@@ -1,16 +1,25 @@
-"""The ``hpf-jax`` command line: ``plan``, ``solve`` and ``demo``.
+"""The ``hpf-jax`` command line: ``plan``, ``solve``, ``scen`` and ``demo``.
 
 Errors are one line on stderr (``hpf-jax: error: ...``) with exit code 2 for usage or input
-errors and 1 when a solve fails or a path does not reach the goal; never a traceback.
+errors (bad options, maps, cells, folders) and 1 when the work ran and failed (a solve that
+did not converge, a path that does not reach its goal, an unreachable start); never a
+traceback. Everything that can be checked cheaply is checked before the solve.
+
+Progress is one line on stderr rewritten in place, shown only when stderr is a terminal and
+``--quiet`` is not given; notes (``hpf-jax: note: ...``) say when a solve is expected to take
+minutes, before it starts.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
+import dataclasses
 import json
 import math
 import os
 import sys
+import threading
 import time
 
 PROG = "hpf-jax"
@@ -29,14 +38,18 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
-def _cell(text):
+# ---------------------------------------------------------------- argument types
+
+
+def _pair(text):
+    """Two finite numbers "A,B": a cell ROW,COL, or X,Y metres with ``--units m``."""
     parts = str(text).replace(" ", "").split(",")
     if len(parts) != 2:
-        raise argparse.ArgumentTypeError(f"expected ROW,COL, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected ROW,COL (or X,Y with --units m), got {text!r}")
     try:
         vals = [float(p) for p in parts]
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected two numbers ROW,COL, got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"expected two numbers ROW,COL (or X,Y), got {text!r}") from None
     if not all(math.isfinite(v) for v in vals):
         raise argparse.ArgumentTypeError(f"expected finite numbers, got {text!r}")
     return tuple(vals)
@@ -46,10 +59,9 @@ def _omega(text):
     if str(text).lower() == "auto":
         return "auto"
     try:
-        v = float(text)
+        return float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"omega must be a number in (0, 2) or 'auto', got {text!r}") from None
-    return v
 
 
 def _positive_int(text):
@@ -62,62 +74,296 @@ def _positive_int(text):
     return v
 
 
-def build_parser():
-    from .formulations import FORMULATIONS
+def _devices(text):
+    if str(text).lower() == "all":
+        return "all"
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected 'all' or a number of devices, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected 'all' or a positive number of devices, got {text!r}")
+    return v
+
+
+# ---------------------------------------------------------------- options, declared once
+
+
+def solver_defaults() -> dict:
+    """The defaults of the solver options, all read from the library: ``tol``, ``max_iters``
+    and ``patience`` from ``SolverSettings``, the formulation from ``hpf.plan``'s default;
+    ``method`` None means ``hpf_jax.paths.plan.default_method()``, resolved at run time
+    ("direct" on the CPU, "sor" on an accelerator)."""
     from .paths.plan import DEFAULT_FORMULATION
-    from .solvers import METHODS
+    from .solvers import SolverSettings
+
+    lib = {f.name: f.default for f in dataclasses.fields(SolverSettings)}
+    return dict(method=None, omega=None, formulation=DEFAULT_FORMULATION, tol=lib["tol"],
+                max_iters=lib["max_iters"], patience=lib["patience"], devices=None)
+
+
+def add_solver_options(sp):
+    """Add the solver options (method, omega, formulation, tol, max-iters, patience, devices)
+    and ``--quiet`` to the subparser ``sp``; every command that solves calls this."""
+    from .formulations import FORMULATIONS
+    from .solvers import ITERATIVE_METHODS, METHODS
+
+    d = solver_defaults()
+    g = sp.add_argument_group("solver options")
+    g.add_argument("--method", default=d["method"], choices=list(METHODS),
+                   help="solver method (default: direct on the CPU, sor on an accelerator)")
+    g.add_argument("--omega", type=_omega, default=d["omega"], metavar="OMEGA",
+                   help="relaxation factor in (0, 2) or 'auto' (iterative methods only; default 1.85)")
+    g.add_argument("--formulation", default=d["formulation"], choices=list(FORMULATIONS),
+                   help=f"potential formulation (default {d['formulation']})")
+    g.add_argument("--tol", type=float, default=d["tol"],
+                   help=f"stop when the change between sweeps is below this (default {d['tol']:g})")
+    g.add_argument("--max-iters", type=_positive_int, default=d["max_iters"],
+                   help=f"most sweeps (direct: factorizations) (default {d['max_iters']})")
+    g.add_argument("--patience", type=_positive_int, default=d["patience"],
+                   help=f"sweeps without progress before stopping at the rounding floor (default {d['patience']})")
+    g.add_argument("--devices", type=_devices, default=d["devices"], metavar="all|N",
+                   help="split a batch of maps over devices, 'all' or a number (iterative methods "
+                   f"{', '.join(ITERATIVE_METHODS)} only; a single map runs on one device)")
+    sp.add_argument("--quiet", action="store_true", help="no progress line and no notes on stderr")
+
+
+def _add_map_and_goal(sp, *, units):
+    sp.add_argument("map", metavar="MAP",
+                    help="a map file (png, pgm, yaml, map, npy) or a project map name (room1, ...)")
+    sp.add_argument("--goal", type=_pair, required=True, metavar="R,C",
+                    help="goal cell (row, col), or (x, y) metres with --units m")
+    if units:
+        sp.add_argument("--units", choices=["cells", "m"], default="cells",
+                        help="what --start and --goal give: cells ROW,COL (default) or world X,Y "
+                        "metres, converted with the map's resolution and origin")
+
+
+SCEN_CONNECTIVITY_HELP = (
+    "trace connectivity (default 8: the .scen optimal lengths are octile, diagonal steps "
+    "costing sqrt 2 and never cutting a corner, which is what the 8-connected trace does and "
+    "how its length is measured; a 4-connected path is up to sqrt 2 longer on open ground)")
+
+
+def build_parser():
+    from . import __version__
 
     p = _Parser(prog=PROG, description="Harmonic potential field path planning (JAX).")
-    sub = p.add_subparsers(dest="command", metavar="{plan,solve,demo}", parser_class=_Parser)
-
-    def solver_options(sp):
-        sp.add_argument("map", metavar="MAP", help="a map file (png, pgm, yaml, map, npy) or a project map name (room1, ...)")
-        sp.add_argument("--goal", type=_cell, required=True, metavar="R,C", help="goal cell (row, col)")
-        sp.add_argument("--method", default=None, choices=list(METHODS),
-                        help="solver method (default: direct on the CPU, sor on an accelerator)")
-        sp.add_argument("--omega", type=_omega, default=None, help="relaxation factor in (0, 2) or 'auto'")
-        sp.add_argument("--formulation", default=DEFAULT_FORMULATION, choices=list(FORMULATIONS))
-        sp.add_argument("--tol", type=float, default=1e-16, help="stop when the change is below this")
-        sp.add_argument("--max-iters", type=_positive_int, default=200_000)
-        sp.add_argument("--patience", type=_positive_int, default=200)
-        sp.add_argument("--json", action="store_true", help="print one JSON object to stdout")
-        sp.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.add_argument("--version", action="version", version=f"{PROG} {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="{plan,solve,scen,demo}", parser_class=_Parser)
 
     sp = sub.add_parser("plan", help="solve a map and trace a path from a start to the goal")
-    solver_options(sp)
-    sp.add_argument("--start", type=_cell, required=True, metavar="R,C", help="start cell (row, col)")
-    sp.add_argument("--connectivity", type=int, choices=[4, 8], default=4)
+    _add_map_and_goal(sp, units=True)
+    sp.add_argument("--start", type=_pair, required=True, metavar="R,C",
+                    help="start cell (row, col), or (x, y) metres with --units m")
+    sp.add_argument("--connectivity", type=int, choices=[4, 8], default=4,
+                    help="trace connectivity (default 4)")
     sp.add_argument("--out", metavar="PICTURE.png", help="write a picture of the field and the path")
+    sp.add_argument("--json", action="store_true", help="print one JSON object to stdout")
+    add_solver_options(sp)
 
     ss = sub.add_parser("solve", help="solve a map's harmonic potential for a goal")
-    solver_options(ss)
+    _add_map_and_goal(ss, units=True)
     ss.add_argument("--save", metavar="POTENTIAL.npy", help="write the potential as .npy")
     ss.add_argument("--out", metavar="PICTURE.png", help="write a picture of the field")
+    ss.add_argument("--json", action="store_true", help="print one JSON object to stdout")
+    add_solver_options(ss)
+
+    sc = sub.add_parser(
+        "scen", help="plan the problems of a Moving AI .scen file, against their optimal lengths",
+        description="Plan the problems of a Moving AI scenario file: problems are grouped by "
+        "goal, each goal solved once (goals solved in batches of B copies of the map), every "
+        "start of a goal traced on its field; prints a summary and writes one CSV row per problem.")
+    sc.add_argument("scen", metavar="FILE.map.scen", help="a Moving AI scenario file")
+    sc.add_argument("--map", metavar="MAP",
+                    help="the map (default: the .map beside the scenario file)")
+    sc.add_argument("--problems", type=_positive_int, default=None, metavar="N",
+                    help="plan N problems (default all): the first N, or N spread evenly with --spread")
+    sc.add_argument("--spread", action="store_true",
+                    help="take the N problems evenly spread over the file (so over its buckets)")
+    sc.add_argument("--csv", metavar="OUT.csv", help="write one row per problem")
+    sc.add_argument("--connectivity", type=int, choices=[4, 8], default=8, help=SCEN_CONNECTIVITY_HELP)
+    sc.add_argument("--batch", type=_positive_int, default=8, metavar="B",
+                    help="goals solved together, as B copies of the map (default 8)")
+    add_solver_options(sc)
 
     sd = sub.add_parser("demo", help="plan the project's start/goal pairs and draw them")
     sd.add_argument("--out", default="hpf_demo", metavar="DIR", help="folder for the pictures (default ./hpf_demo)")
     sd.add_argument("--map", default="room1", help="project map whose pairs to plan (default room1)")
-    sd.add_argument("--method", default=None, choices=list(METHODS),
-                    help="solver method (default: direct on the CPU, sor on an accelerator)")
-    sd.add_argument("--formulation", default=DEFAULT_FORMULATION, choices=list(FORMULATIONS))
-    sd.add_argument("--omega", type=_omega, default=None)
-    sd.add_argument("--tol", type=float, default=1e-16)
-    sd.add_argument("--max-iters", type=_positive_int, default=200_000)
-    sd.add_argument("--patience", type=_positive_int, default=200)
-    sd.add_argument("--quiet", action="store_true")
+    add_solver_options(sd)
     return p
 
 
-# ---------------------------------------------------------------- helpers
+# ---------------------------------------------------------------- progress on stderr
+
+
+PROGRESS_DELAY_S = 1.0  # a step shorter than this never shows a progress line
+
+
+def _stderr_is_terminal() -> bool:
+    try:
+        return bool(sys.stderr.isatty())
+    except (AttributeError, ValueError):
+        return False
+
+
+class Progress:
+    """One status line on stderr, rewritten in place with a carriage return; nothing at all
+    when disabled (``--quiet``, or stderr not a terminal).
+
+    ``start(text)`` shows ``text`` with the elapsed seconds, refreshed by a background thread
+    from ``delay`` seconds on (quick steps never show); ``detail(text)`` appends to it (the
+    solve's sweep count); ``stop()`` ends the timer; ``close()`` wipes the line.
+    """
+
+    def __init__(self, enabled: bool, *, delay: float | None = None, interval: float = 0.25):
+        self.enabled = bool(enabled)
+        self.stream = sys.stderr
+        self.delay = PROGRESS_DELAY_S if delay is None else delay
+        self.interval = interval
+        self._lock = threading.Lock()
+        self._shown, self._last = 0, ""
+        self._text, self._detail, self._t0 = "", "", 0.0
+        self._stop = threading.Event()
+        self._thread = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def _render(self):
+        text = self._text
+        if self._detail:
+            text += f", {self._detail}"
+        text += f"  [{time.perf_counter() - self._t0:.0f} s]"
+        try:
+            width = os.get_terminal_size(self.stream.fileno()).columns - 1
+        except (AttributeError, OSError, ValueError):
+            width = 0
+        text = text[:width if width >= 20 else 119]
+        with self._lock:
+            if text == self._last:
+                return
+            self.stream.write("\r" + text + " " * max(self._shown - len(text), 0))
+            self.stream.flush()
+            self._shown, self._last = len(text), text
+
+    def _loop(self, stop):
+        if stop.wait(self.delay):
+            return
+        while True:
+            self._render()
+            if stop.wait(self.interval):
+                return
+
+    def start(self, text: str):
+        if not self.enabled:
+            return
+        self.stop()
+        self._text, self._detail, self._t0 = text, "", time.perf_counter()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, args=(self._stop,), daemon=True)
+        self._thread.start()
+
+    def detail(self, text: str):
+        self._detail = text
+
+    def stop(self):
+        if self._thread is not None:
+            self._stop.set()
+            self._thread.join()
+            self._thread = None
+
+    def close(self):
+        self.stop()
+        with self._lock:
+            if self._shown:
+                self.stream.write("\r" + " " * self._shown + "\r")
+                self.stream.flush()
+                self._shown, self._last = 0, ""
+
+    def solve_callback(self):
+        """A ``progress=`` callable for ``hpf.solve`` (None when disabled: the solve then runs
+        in one piece instead of in chunks)."""
+        if not self.enabled:
+            return None
+        return lambda k, change: self.detail(f"sweep {k}, change {change:.2e}")
+
+
+def _progress(args) -> Progress:
+    return Progress(not getattr(args, "quiet", False) and _stderr_is_terminal())
+
+
+# ---------------------------------------------------------------- time estimate
+
+# Rough solve times measured on this project's 2-core CPU (extended formulation, warm).
+# Iterative (omega 1.85, open rooms): at a fixed omega the sweeps grow almost like the cells,
+# so the time grows like cells^1.9-2 (SOR 0.67 s at 128^2, 9.7 s at 256^2; 4-BLSOR 1.2 and
+# 17 s; 2-BLSOR 1.3 and 22 s; GS 1.1 s at 64^2, 17 s at 128^2); a 512^2 maze took half the
+# SOR figure. Direct: one sparse LU grows like cells^1.5; open rooms 3.0 s per factorization
+# at 512^2 (48 s for two at 1024^2), mazes and rooms ten times less (0.13-0.4 s); the
+# complete forms take 2-4 factorizations, the linear ones ("paper", "flipped") one.
+#: method -> (seconds for one map of 256^2 free cells, power of the free cells)
+_ITERATIVE_COST = {"gs": (280.0, 2.0), "sor": (9.7, 1.9), "2-blsor": (22.0, 2.0), "4-blsor": (17.0, 1.9)}
+#: seconds per factorization at 512^2 free cells: (mazes and rooms, open space)
+_DIRECT_S_PER_LU = (0.3, 3.0)
+_DIRECT_POWER = 1.5
+LONG_SOLVE_S = 60.0  # a note from this estimate on
+
+
+def estimate_seconds(free_cells: int, method: str, formulation: str, maps: int = 1) -> tuple:
+    """A rough order of magnitude of the solve time of ``maps`` maps of ``free_cells`` free
+    cells each on a small CPU (constants above), as (low, high): for the direct method mazes
+    and rooms against open space, for the iterative ones the same figure twice. Not a
+    prediction: the map's structure changes it several times over."""
+    n = max(int(free_cells), 1)
+    maps = max(int(maps), 1)
+    if method == "direct":
+        rounds = 1 if formulation in ("paper", "flipped") else 3
+        scale = rounds * (n / 512 ** 2) ** _DIRECT_POWER * maps
+        return tuple(c * scale for c in _DIRECT_S_PER_LU)
+    c, power = _ITERATIVE_COST.get(method, (20.0, 2.0))
+    t = c * (n / 256 ** 2) ** power * maps
+    return t, t
+
+
+def _duration(s):
+    if s < 90:
+        return f"{s:.0f} s"
+    if s < 90 * 60:
+        return f"{s / 60:.0f} min"
+    return f"{s / 3600:.1f} h"
+
+
+def _note_if_long(args, free_cells, what, maps=1):
+    low, high = estimate_seconds(free_cells, args.method, args.formulation, maps)
+    if high < LONG_SOLVE_S or args.quiet:
+        return low, high
+    import jax
+
+    how = (f"from about {_duration(low)} (mazes, rooms) to {_duration(high)} (open space)"
+           if high > 2 * low else f"about {_duration(high)}")
+    where = ("a rough estimate from its size and the method, measured on a 2-core CPU"
+             + ("" if jax.default_backend() == "cpu" else "; an accelerator is usually faster"))
+    _note(f"{what} ({free_cells:,} free cells{'' if maps == 1 else f' x {maps} solves'}) with "
+          f"{args.method}: the solve may take {how} ({where})")
+    return low, high
+
+
+# ---------------------------------------------------------------- checks before the solve
 
 
 def _load(spec):
-    from .io import MapFormatError, load_map, project_map, project_map_names
+    from .io import load_map, project_map, project_map_names
 
     if os.path.exists(spec):
+        if os.path.isdir(spec):
+            raise UsageError(f"map {spec!r} is a folder, not a map file")
         try:
             return load_map(spec)
-        except (MapFormatError, ValueError, OSError) as e:
+        except (ValueError, OSError) as e:  # MapFormatError is a ValueError
             raise UsageError(str(e)) from None
     looks_like_path = os.sep in spec or "." in os.path.basename(spec)
     if not looks_like_path:
@@ -126,46 +372,152 @@ def _load(spec):
         except OSError:
             names = []
         if spec in names:
-            return project_map(spec)
+            try:
+                return project_map(spec)
+            except (ValueError, OSError) as e:
+                raise UsageError(str(e)) from None
     raise UsageError(f"map {spec!r} not found: not a file"
                      + ("" if looks_like_path else " nor a project map name"))
 
 
-def _int_cell(vals, what):
+def _check_map(m, name):
+    """A map needs two free cells (a goal and somewhere to come from): a 1x1 map, or one with
+    a single free cell, is an input error, like a map without any."""
+    import numpy as np
+
+    grid = np.asarray(m.grid)
+    free = int(grid.size - np.count_nonzero(grid))
+    if free < 2:
+        h, w = grid.shape
+        raise UsageError(f"map {name} ({h}x{w}) has {free} free cell{'' if free == 1 else 's'}: "
+                         "nothing to solve or plan (a map needs at least two free cells)")
+    return free
+
+
+def _to_cell(m, vals, what, units):
+    """(row, col) from the command line's pair: cells as given, or world metres converted
+    with the map's ``world_to_cell``."""
+    if units == "m":
+        try:
+            r, c = m.world_to_cell(vals[0], vals[1])
+        except ValueError as e:
+            raise UsageError(f"--units m: cannot place the {what} ({vals[0]:g}, {vals[1]:g}) m: {e}") from None
+        return int(r), int(c)
     if any(v != round(v) for v in vals):
-        raise UsageError(f"{what} {vals} must be integer cell indices ROW,COL")
+        raise UsageError(f"{what} {vals} must be integer cell indices ROW,COL "
+                         "(or give --units m for world x,y metres)")
     return tuple(int(v) for v in vals)
 
 
-def _solve(args, m, goal):
+def _check_cell(grid, cell, what):
+    from .paths.trace import validate_starts
+
+    try:
+        validate_starts(cell, grid, name=what)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+
+
+def _connected(grid, a, b) -> bool:
+    """Whether free cells a and b are joined by 4-connected free cells (8-connected moves that
+    never cut a corner join exactly the same cells)."""
+    import numpy as np
+    from scipy import ndimage
+
+    labels, _ = ndimage.label(~np.asarray(grid, bool))
+    return labels[a] == labels[b]
+
+
+def _check_target(path, option):
+    """The file ``path`` can be written: its folder exists and is writable, and it is not a
+    folder itself. Checked before the solve."""
+    if not path:
+        return
+    full = os.path.abspath(path)
+    if os.path.isdir(full):
+        raise UsageError(f"{option} {path}: is a folder, expected a file name")
+    d = os.path.dirname(full)
+    if not os.path.isdir(d):
+        raise UsageError(f"{option} {path}: folder {d} does not exist")
+    if not os.access(d, os.W_OK):
+        raise UsageError(f"{option} {path}: folder {d} is not writable")
+
+
+def _need_matplotlib(option):
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        raise UsageError(f"{option} needs matplotlib: pip install 'hpf_jax[plot]'") from None
+
+
+def _check_settings(args):
+    """Reject bad solver settings (omega with direct, tol, ...) and --devices with the
+    direct method before any other work."""
+    import jax
+
+    from .solvers import ITERATIVE_METHODS, SolverSettings
+
+    try:
+        SolverSettings(method=args.method, omega=args.omega, tol=args.tol, max_iters=args.max_iters,
+                       patience=args.patience, formulation=args.formulation)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    if args.devices is not None:
+        if args.method not in ITERATIVE_METHODS:
+            raise UsageError(f"--devices splits batches of the iterative methods "
+                             f"({', '.join(ITERATIVE_METHODS)}); method {args.method} runs on the CPU")
+        have = jax.local_device_count()
+        if args.devices != "all" and args.devices > have:
+            raise UsageError(f"--devices {args.devices}: there are {have} local devices")
+
+
+# ---------------------------------------------------------------- helpers
+
+
+def _solve(args, occ, goals, progress, label, devices=None):
+    import jax
     import numpy as np
 
     from . import solve
     from .status import Status
 
-    progress = None if args.quiet else True
+    progress.start(label)
     t0 = time.perf_counter()
     try:
-        sol = solve(m, goal, args.method, args.omega, args.tol, args.max_iters,
-                    formulation=args.formulation, patience=args.patience, progress=progress,
-                    throw=False)
+        sol = solve(occ, goals, args.method, args.omega, args.tol, args.max_iters,
+                    formulation=args.formulation, patience=args.patience,
+                    progress=progress.solve_callback(), throw=False, devices=devices)
         np.asarray(sol.potential)  # wait for the device
     except ValueError as e:
         raise UsageError(str(e)) from None
+    except jax.errors.JaxRuntimeError as e:  # e.g. a factorization that failed
+        raise Failure(f"the {args.method} solve failed: {e}") from None
+    finally:
+        progress.stop()
     seconds = time.perf_counter() - t0
-    return sol, seconds, Status(int(sol.status))
+    status = None if sol.batched else Status(int(sol.status))
+    return sol, seconds, status
 
 
-def _solve_record(args, m, sol, seconds, status):
+def _num(x):
+    v = float(x)
+    return v if math.isfinite(v) else str(v)
+
+
+def _solve_record(args, m, goal):
     import numpy as np
 
-    return {
-        "map": args.map,
-        "shape": list(np.shape(sol.potential)),
-        "goal": [int(v) for v in np.asarray(sol.goal)],
+    return {"map": args.map, "shape": list(np.shape(m.grid)), "goal": list(goal),
+            "method": args.method, "formulation": args.formulation,
+            "resolution": getattr(m, "resolution", None)}
+
+
+def _add_solution(rec, sol, seconds, status):
+    direct = sol.method == "direct"
+    rec.update({
         "method": sol.method,
         "formulation": sol.formulation,
-        "omega": _num(sol.omega),
+        "omega": None if direct else _num(sol.omega),
         "tol": float(sol.tol),
         "iterations": int(sol.iterations),
         "status": status.name,
@@ -174,13 +526,27 @@ def _solve_record(args, m, sol, seconds, status):
         "best_iteration": int(sol.best_iteration),
         "stuck_cells": int(sol.stuck_cells),
         "seconds": round(seconds, 4),
-        "resolution": getattr(m, "resolution", None),
-    }
+    })
+    return rec
 
 
-def _num(x):
-    v = float(x)
-    return v if math.isfinite(v) else str(v)
+def _describe_solver(sol):
+    if sol.method == "direct":
+        return f"direct ({sol.formulation})"
+    return f"{sol.method} ({sol.formulation}), omega {float(sol.omega):.4g}"
+
+
+def _describe_settings(args):
+    from .solvers import DEFAULT_OMEGA
+
+    if args.method == "direct":
+        return f"direct ({args.formulation})"
+    omega = 1.0 if args.method == "gs" else (DEFAULT_OMEGA if args.omega is None else args.omega)
+    return f"{args.method} ({args.formulation}), omega {omega if isinstance(omega, str) else f'{omega:.4g}'}"
+
+
+def _steps_word(method):
+    return "factorizations" if method == "direct" else "sweeps"
 
 
 def _print_json(record):
@@ -189,10 +555,18 @@ def _print_json(record):
 
 
 def _save_figure(fig, path):
-    d = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(d):
-        raise UsageError(f"cannot write {path}: folder {d} does not exist")
-    fig.savefig(path, dpi=110)
+    try:
+        fig.savefig(path, dpi=110)
+    except OSError as e:
+        raise UsageError(f"cannot write {path}: {e.strerror or e}") from None
+
+
+def _units_record(rec, args):
+    if getattr(args, "units", "cells") == "m":
+        rec["units"] = "m"
+        rec["goal_m"] = list(args.goal)
+        if hasattr(args, "start"):
+            rec["start_m"] = list(args.start)
 
 
 # ---------------------------------------------------------------- commands
@@ -202,9 +576,18 @@ def cmd_solve(args):
     from .io import save_potential
 
     m = _load(args.map)
-    goal = _int_cell(args.goal, "goal")
-    sol, seconds, status = _solve(args, m, goal)
-    rec = _solve_record(args, m, sol, seconds, status)
+    free = _check_map(m, args.map)
+    goal = _to_cell(m, args.goal, "goal", args.units)
+    _check_cell(m.grid, goal, "goal")
+    _check_target(args.save, "--save")
+    _check_target(args.out, "--out")
+    if args.out:
+        _need_matplotlib("--out")
+    _note_if_long(args, free, f"{args.map} ({m.grid.shape[0]}x{m.grid.shape[1]})")
+    with _progress(args) as progress:
+        sol, seconds, status = _solve(args, m, goal, progress, f"solving {args.map} ({args.method})")
+    rec = _add_solution(_solve_record(args, m, goal), sol, seconds, status)
+    _units_record(rec, args)
     if args.save:
         try:
             save_potential(sol.potential, args.save)
@@ -219,9 +602,8 @@ def cmd_solve(args):
     if args.json:
         _print_json(rec)
     else:
-        print(f"{args.map}: {rec['shape'][0]}x{rec['shape'][1]}, goal {tuple(rec['goal'])}, "
-              f"{sol.method} ({sol.formulation}), omega {rec['omega']:.4g}")
-        print(f"{status.name} after {rec['iterations']} sweeps in {seconds:.2f} s, "
+        print(f"{args.map}: {rec['shape'][0]}x{rec['shape'][1]}, goal {goal}, {_describe_solver(sol)}")
+        print(f"{status.name} after {rec['iterations']} {_steps_word(sol.method)} in {seconds:.2f} s, "
               f"change {float(sol.change):.3g}, stuck cells {rec['stuck_cells']}")
         if args.save:
             print(f"potential written to {args.save}")
@@ -233,27 +615,64 @@ def cmd_solve(args):
 
 
 def cmd_plan(args):
-    from .paths import trace
-
-    m = _load(args.map)
-    goal = _int_cell(args.goal, "goal")
-    start = _int_cell(args.start, "start")
-    from .paths.trace import validate_starts
-    from .solve import as_occupancy
-
     import numpy as np
 
-    occ = np.asarray(as_occupancy(m))
-    try:
-        validate_starts(start, occ)
-    except ValueError as e:
-        raise UsageError(str(e)) from None
-    sol, seconds, status = _solve(args, m, goal)
-    path = trace(sol, start, connectivity=args.connectivity, resolution=getattr(m, "resolution", None))
-    rec = _solve_record(args, m, sol, seconds, status)
+    from .paths import PathStatus, trace
+
+    m = _load(args.map)
+    free = _check_map(m, args.map)
+    goal = _to_cell(m, args.goal, "goal", args.units)
+    start = _to_cell(m, args.start, "start", args.units)
+    grid = np.asarray(m.grid)
+    _check_cell(grid, goal, "goal")
+    _check_cell(grid, start, "start")
+    _check_target(args.out, "--out")
+    if args.out:
+        _need_matplotlib("--out")
+    rec = _solve_record(args, m, goal)
+    rec.update(start=list(start), connectivity=args.connectivity)
+    _units_record(rec, args)
+    resolution = getattr(m, "resolution", None)
+
+    # Answered without a solve: the start is the goal, or no path can exist.
+    if start == goal:
+        rec.update(solved=False, path_status="REACHED", path_reached=True, path_cells=[list(start)],
+                   path_length=0.0, path_length_m=None if resolution is None else 0.0)
+        if args.out:
+            from .plotting import plot_map
+
+            _save_figure(plot_map(m, paths=np.asarray([start]), goal=goal,
+                                  title=f"{args.map}: start = goal {goal}"), args.out)
+            rec["picture"] = args.out
+        if args.json:
+            _print_json(rec)
+        else:
+            print(f"{args.map}: {grid.shape[0]}x{grid.shape[1]}, start {start} is the goal: "
+                  "nothing to solve")
+            print("path: REACHED, 1 cells, length 0 cells")
+            if args.out:
+                print(f"picture written to {args.out}")
+        return 0
+    if not _connected(grid, start, goal):
+        st = PathStatus.UNREACHABLE
+        rec.update(solved=False, path_status=st.name, path_reached=False, path_cells=[list(start)],
+                   path_length=0.0, path_length_m=None)
+        if args.json:
+            _print_json(rec)
+        else:
+            print(f"{args.map}: {grid.shape[0]}x{grid.shape[1]}, start {start}, goal {goal}")
+            print(f"path: {st.name} (no solve: no free path joins them)")
+        raise Failure(f"path {st.name}: start {start} and goal {goal} lie in separate regions of "
+                      "free cells, so no path exists (checked before solving)")
+
+    _note_if_long(args, free, f"{args.map} ({grid.shape[0]}x{grid.shape[1]})")
+    with _progress(args) as progress:
+        sol, seconds, status = _solve(args, m, goal, progress, f"solving {args.map} ({args.method})")
+        progress.start("tracing")
+        path = trace(sol, start, connectivity=args.connectivity, resolution=resolution)
+    rec = _add_solution(rec, sol, seconds, status)
     rec.update({
-        "start": list(start),
-        "connectivity": args.connectivity,
+        "solved": True,
         "path_status": path.status.name,
         "path_reached": path.reached,
         "path_cells": path.cells.tolist(),
@@ -269,9 +688,9 @@ def cmd_plan(args):
         _print_json(rec)
     else:
         print(f"{args.map}: {rec['shape'][0]}x{rec['shape'][1]}, start {start}, goal {goal}, "
-              f"{sol.method} ({sol.formulation}), omega {rec['omega']:.4g}")
-        print(f"solve: {status.name} after {rec['iterations']} sweeps in {seconds:.2f} s, "
-              f"stuck cells {rec['stuck_cells']}")
+              f"{_describe_solver(sol)}")
+        print(f"solve: {status.name} after {rec['iterations']} {_steps_word(sol.method)} in "
+              f"{seconds:.2f} s, stuck cells {rec['stuck_cells']}")
         metres = "" if path.length_m is None else f" = {path.length_m:.3g} m"
         print(f"path: {path.status.name}, {len(path.cells)} cells, length {path.length_cells:.4g} cells{metres}")
         if args.out:
@@ -283,13 +702,196 @@ def cmd_plan(args):
     return 0
 
 
+# ---------------------------------------------------------------- scen
+
+
+def _map_beside(scen_path, scens_first_map=None):
+    """The map of a scenario file: FILE.map for FILE.map.scen, else the map the rows name,
+    in the scenario file's folder."""
+    folder = os.path.dirname(os.path.abspath(scen_path))
+    tried = []
+    if scen_path.endswith(".scen"):
+        tried.append(scen_path[: -len(".scen")])
+    if scens_first_map:
+        tried.append(os.path.join(folder, os.path.basename(scens_first_map)))
+    for cand in tried:
+        if os.path.isfile(cand):
+            return cand
+    raise UsageError(f"no map for {scen_path}: {' nor '.join(tried) or 'nothing'} found; give --map MAP")
+
+
+def pick_problems(n: int, count: int | None, spread: bool) -> list[int]:
+    """Indices of the problems to plan: all, the first ``count``, or ``count`` evenly spread
+    over the file (first and last included)."""
+    import numpy as np
+
+    if count is None or count >= n:
+        return list(range(n))
+    if not spread:
+        return list(range(count))
+    if count == 1:
+        return [0]
+    return sorted(set(np.linspace(0, n - 1, count).round().astype(int).tolist()))
+
+
+def _first_map_name(scen_path):
+    """The map column of the scenario file's first row (for finding its map), or None."""
+    try:
+        with open(scen_path, encoding="utf-8", errors="replace") as fh:
+            for line in fh:
+                parts = line.split("\t") if "\t" in line else line.split()
+                if len(parts) >= 9:
+                    return parts[1].strip()
+    except OSError:
+        return None
+    return None
+
+
+CSV_COLUMNS = ["id", "bucket", "start_row", "start_col", "goal_row", "goal_col", "optimal",
+               "reached", "path_status", "length", "ratio", "solve_status", "iterations", "seconds"]
+
+
+def cmd_scen(args):
+    import numpy as np
+
+    from .io import load_scenarios
+    from .paths import PathStatus, trace
+    from .status import Status
+
+    if not os.path.isfile(args.scen):
+        raise UsageError(f"scenario file {args.scen!r} not found"
+                         + (" (a folder)" if os.path.isdir(args.scen) else ""))
+    map_spec = args.map or _map_beside(args.scen, _first_map_name(args.scen))
+    m = _load(map_spec)
+    free = _check_map(m, map_spec)
+    try:
+        scens = load_scenarios(args.scen, map=m)
+    except (ValueError, OSError) as e:
+        raise UsageError(str(e)) from None
+    if not scens:
+        raise UsageError(f"{args.scen} holds no problems")
+    _check_target(args.csv, "--csv")
+    ids = pick_problems(len(scens), args.problems, args.spread)
+
+    by_goal = {}  # goal -> [problem id, ...], in file order
+    for i in ids:
+        by_goal.setdefault(tuple(scens[i].goal), []).append(i)
+    goals = list(by_goal)
+    bsz = min(args.batch, len(goals))
+    chunks = [goals[lo:lo + bsz] for lo in range(0, len(goals), bsz)]
+    k = max(len(v) for v in by_goal.values())  # starts per goal, padded: one trace shape
+    h, w = m.grid.shape
+    name = os.path.basename(args.scen)
+    solver = _describe_settings(args)
+    if not args.quiet:
+        print(f"{name}: {len(ids)} of {len(scens)} problems on {os.path.basename(map_spec)} ({h}x{w}), "
+              f"{len(goals)} goals in {len(chunks)} batch{'es' if len(chunks) > 1 else ''} of {bsz}, "
+              f"{solver}, {args.connectivity}-connected", file=sys.stderr, flush=True)
+    _note_if_long(args, free, f"{name}: {len(goals)} goals on a {h}x{w} map", maps=len(chunks) * bsz)
+
+    occ = np.ascontiguousarray(np.broadcast_to(np.asarray(m.grid, bool), (bsz, h, w)))
+    results = {}  # problem id -> row
+    solve_s = trace_s = 0.0
+    batch_s = []
+    statuses = {}
+    t_all = time.perf_counter()
+    with _progress(args) as progress:
+        for ci, chunk in enumerate(chunks):
+            padded = chunk + [chunk[0]] * (bsz - len(chunk))  # one batch shape: one compile
+            lo = ci * bsz
+            label = f"{name}: batch {ci + 1}/{len(chunks)} (goals {lo + 1}-{lo + len(chunk)} of {len(goals)})"
+            if batch_s:  # the batches after the first (which compiles) time the rest
+                per = sum(batch_s[1:]) / (len(batch_s) - 1) if len(batch_s) > 1 else batch_s[0]
+                label += f", about {_duration(per * (len(chunks) - ci))} left"
+            sol, seconds, _ = _solve(args, occ, np.asarray(padded, np.int64), progress, label,
+                                     devices=args.devices)
+            solve_s += seconds
+            t0 = time.perf_counter()
+            starts = np.asarray([[scens[by_goal[g][min(j, len(by_goal[g]) - 1)]].start for j in range(k)]
+                                 for g in padded], np.int64)
+            paths = trace(sol, starts, connectivity=args.connectivity)
+            lengths, codes = np.asarray(paths.length_cells), np.asarray(paths.codes)
+            trace_s += time.perf_counter() - t0
+            batch_s.append(time.perf_counter() - t0 + seconds)
+            sol_status = np.asarray(sol.status)
+            sol_iters = np.asarray(sol.iterations)
+            share_goal = seconds / len(chunk)
+            for gi, g in enumerate(chunk):
+                st = Status(int(sol_status[gi]))
+                statuses[st.name] = statuses.get(st.name, 0) + 1
+                pids = by_goal[g]
+                for j, pid in enumerate(pids):
+                    s = scens[pid]
+                    code = PathStatus(int(codes[gi, j]))
+                    reached = code == PathStatus.REACHED
+                    length = float(lengths[gi, j])
+                    opt = float(s.optimal_length)
+                    ratio = (length / opt if opt > 0 else (1.0 if length == 0 else None)) if reached else None
+                    results[pid] = dict(id=pid, bucket=s.bucket, start_row=s.start[0], start_col=s.start[1],
+                                        goal_row=s.goal[0], goal_col=s.goal[1], optimal=opt,
+                                        reached=bool(reached), path_status=code.name,
+                                        length=length if reached else None, ratio=ratio,
+                                        solve_status=st.name, iterations=int(sol_iters[gi]),
+                                        seconds=share_goal / len(pids))
+    wall = time.perf_counter() - t_all
+    rows = [results[i] for i in ids]
+
+    if args.csv:
+        try:
+            with open(args.csv, "w", newline="", encoding="utf-8") as fh:
+                wr = csv.DictWriter(fh, fieldnames=CSV_COLUMNS)
+                wr.writeheader()
+                for r in rows:
+                    wr.writerow({c: _csv_value(r[c]) for c in CSV_COLUMNS})
+        except OSError as e:
+            raise UsageError(f"cannot write {args.csv}: {e.strerror or e}") from None
+
+    n_ok = sum(r["reached"] for r in rows)
+    ratios = np.asarray([r["ratio"] for r in rows if r["ratio"] is not None], float)
+    print(f"{name}: {len(rows)} problems, {len(goals)} goals on {os.path.basename(map_spec)} ({h}x{w}), "
+          f"{args.connectivity}-connected, {solver}")
+    print(f"reached: {n_ok} of {len(rows)} ({100.0 * n_ok / len(rows):.1f} %)")
+    if ratios.size:
+        print(f"length / optimal over the reached: median {np.median(ratios):.4f}, "
+              f"p90 {np.percentile(ratios, 90):.4f}, max {ratios.max():.4f}")
+    else:
+        print("length / optimal: no problem reached")
+    print(f"solves: {', '.join(f'{k_} x{v}' for k_, v in statuses.items())}; "
+          f"{sum(r['iterations'] for r in rows) / len(rows):.4g} {_steps_word(args.method)} per problem on average")
+    print(f"solve: {solve_s:.2f} s in total ({len(chunks)} batch{'es' if len(chunks) > 1 else ''} of {bsz}, "
+          f"the first with the compile); trace {trace_s:.2f} s; wall {wall:.2f} s")
+    if args.csv:
+        print(f"csv: {args.csv}")
+
+    failed = [r for r in rows if not Status[r["solve_status"]].ok]
+    if failed:
+        raise Failure(f"{len(failed)} of {len(rows)} problems' solves ended {failed[0]['solve_status']} "
+                      f"(first: problem {failed[0]['id']}): {Status[failed[0]['solve_status']].message}")
+    missed = [r for r in rows if not r["reached"]]
+    if missed:
+        raise Failure(f"{len(missed)} of {len(rows)} paths did not reach the goal (first: problem "
+                      f"{missed[0]['id']}, {missed[0]['path_status']})")
+    return 0
+
+
+def _csv_value(v):
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return int(v)
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    return v
+
+
+# ---------------------------------------------------------------- demo
+
+
 def cmd_demo(args):
     import numpy as np
 
-    from . import solve
     from .io import project_map, project_pairs
     from .paths import trace
-    from .plotting import plot_convergence, plot_map, plot_potential
     from .status import Status
 
     try:
@@ -299,25 +901,43 @@ def cmd_demo(args):
         raise UsageError(str(e)) from None
     if not pairs:
         raise UsageError(f"map {args.map!r} has no start/goal pairs")
+    free = _check_map(m, args.map)
+    _need_matplotlib("demo")
+    try:  # the pictures' folder, before the solve
+        os.makedirs(args.out, exist_ok=True)
+    except OSError as e:
+        raise UsageError(f"cannot create {args.out}: {e.strerror or e}") from None
+    if not os.access(args.out, os.W_OK):
+        raise UsageError(f"--out {args.out}: folder is not writable")
+    from .plotting import plot_convergence, plot_map, plot_potential
+
     goals = list(dict.fromkeys(tuple(p["goal"]) for p in pairs))
     groups = [[p for p in pairs if tuple(p["goal"]) == g] for g in goals]
     k = max(len(g) for g in groups)
     # one solve per distinct goal, all in one batch (same map, so the same shape)
     starts = np.array([[grp[min(i, len(grp) - 1)]["start"] for i in range(k)] for grp in groups])
     history = 0 if args.method == "direct" else min(args.max_iters, 20_000)
-    print(f"demo: {args.map} {m.shape[0]}x{m.shape[1]}, {len(pairs)} start/goal pairs, "
-          f"{len(goals)} distinct goals solved as one batch with {args.method} ({args.formulation})",
-          file=sys.stderr, flush=True)
+    if not args.quiet:
+        print(f"demo: {args.map} {m.shape[0]}x{m.shape[1]}, {len(pairs)} start/goal pairs, "
+              f"{len(goals)} distinct goals solved as one batch with {args.method} ({args.formulation})",
+              file=sys.stderr, flush=True)
+    _note_if_long(args, free, f"{args.map} ({m.shape[0]}x{m.shape[1]})", maps=len(goals))
     t0 = time.perf_counter()
-    try:
-        sol = solve(np.stack([m.grid] * len(goals)), np.array(goals), args.method, args.omega,
-                    args.tol, args.max_iters, formulation=args.formulation, patience=args.patience,
-                    history=history, progress=None if args.quiet else True, throw=False)
-        np.asarray(sol.potential)
-    except ValueError as e:
-        raise UsageError(str(e)) from None
-    seconds = time.perf_counter() - t0
-    paths = trace(sol, starts, resolution=m.resolution)
+    from . import solve
+
+    with _progress(args) as progress:
+        progress.start(f"demo: solving {len(goals)} goals ({args.method})")
+        try:
+            sol = solve(np.stack([m.grid] * len(goals)), np.array(goals), args.method, args.omega,
+                        args.tol, args.max_iters, formulation=args.formulation, patience=args.patience,
+                        history=history, progress=progress.solve_callback(), throw=False,
+                        devices=args.devices)
+            np.asarray(sol.potential)
+        except ValueError as e:
+            raise UsageError(str(e)) from None
+        seconds = time.perf_counter() - t0
+        progress.start("demo: tracing and drawing")
+        paths = trace(sol, starts, resolution=m.resolution)
 
     rows = []
     for gi, grp in enumerate(groups):
@@ -329,8 +949,7 @@ def cmd_demo(args):
                              stuck=int(np.asarray(sol.stuck_cells)[gi])))
     order = {p["name"]: i for i, p in enumerate(pairs)}
     rows.sort(key=lambda r: order[r["name"]])
-    steps = "factorizations" if sol.method == "direct" else "sweeps"
-    header = ["pair", "start", "goal", steps, "solve status", "path", "length", "stuck cells"]
+    header = ["pair", "start", "goal", _steps_word(sol.method), "solve status", "path", "length", "stuck cells"]
     table = [[r["name"], f"({r['start'][0]}, {r['start'][1]})", f"({r['goal'][0]}, {r['goal'][1]})",
               str(r["sweeps"]), r["status"], r["path"].status.name,
               f"{r['path'].length_cells:.0f}" if r["path"].reached else "-", str(r["stuck"])]
@@ -349,10 +968,6 @@ def cmd_demo(args):
     for t in table:
         print(fmt(t))
 
-    try:
-        os.makedirs(args.out, exist_ok=True)
-    except OSError as e:
-        raise UsageError(f"cannot create {args.out}: {e.strerror or e}") from None
     first = rows[0]
     field_png = os.path.join(args.out, "hpf_demo_field.png")
     same_goal = [r for r in rows if r["gi"] == first["gi"]]
@@ -360,13 +975,13 @@ def cmd_demo(args):
                          labels=[r["name"] + ("" if r["path"].reached else f" ({r['path'].status.name})")
                                  for r in same_goal],
                          title=f"{args.map}: field for goal {first['goal']} ({args.method}, {args.formulation})")
-    fig.savefig(field_png, dpi=110)
+    _save_figure(fig, field_png)
     paths_png = os.path.join(args.out, "hpf_demo_paths.png")
     fig = plot_map(m, paths=[r["path"] for r in rows],
                    labels=[r["name"] + ("" if r["path"].reached else f" ({r['path'].status.name})") for r in rows],
                    goal=np.array([r["goal"] for r in rows]),
                    title=f"{args.map}: {len(rows)} planned paths (4-connected descent)")
-    fig.savefig(paths_png, dpi=110)
+    _save_figure(fig, paths_png)
     pictures = [field_png, paths_png]
     if sol.method != "direct":  # the direct method has no sweeps to draw
         conv_png = os.path.join(args.out, "hpf_demo_convergence.png")
@@ -374,7 +989,7 @@ def cmd_demo(args):
         fig = plot_convergence({f"goal {g}": hist[i] for i, g in enumerate(goals)},
                                title=f"{args.map}: {args.method} ({args.formulation}), change per sweep",
                                tol=args.tol)
-        fig.savefig(conv_png, dpi=110)
+        _save_figure(fig, conv_png)
         pictures.append(conv_png)
     print(f"pictures: {', '.join(pictures)}")
     # The demo's job is the table and the pictures: failures are reported, not fatal.
@@ -389,6 +1004,9 @@ def cmd_demo(args):
     return 0
 
 
+COMMANDS = {"plan": cmd_plan, "solve": cmd_solve, "scen": cmd_scen, "demo": cmd_demo}
+
+
 def main(argv=None) -> int:
     """Entry point of ``hpf-jax``; returns the exit code."""
     try:
@@ -398,7 +1016,7 @@ def main(argv=None) -> int:
         parser = build_parser()
         try:
             args = parser.parse_args(argv)
-        except SystemExit as e:  # --help
+        except SystemExit as e:  # --help, --version
             return int(e.code or 0)
         if args.command is None:
             parser.print_help(sys.stderr)
@@ -407,7 +1025,9 @@ def main(argv=None) -> int:
             from .paths.plan import default_method
 
             args.method = default_method()
-        return {"plan": cmd_plan, "solve": cmd_solve, "demo": cmd_demo}[args.command](args)
+        if hasattr(args, "method"):
+            _check_settings(args)
+        return COMMANDS[args.command](args)
     except UsageError as e:
         _error(e)
         return 2

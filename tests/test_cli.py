@@ -1,22 +1,85 @@
-"""The hpf-jax command line, end to end through main([...])."""
+"""The hpf-jax command line, end to end through main([...]): plan, solve, demo, the shared
+solver options, --units m, --devices, --version, progress, and the checks made before a solve.
+The scen command is in test_cli_scen.py."""
 
 import json
 
 import numpy as np
 import pytest
 
+import hpf_jax
+from hpf_jax import cli
 from hpf_jax.cli import main
 from hpf_jax.io import save_png
 
 SHAPE = (24, 40)
 
 
-@pytest.fixture
-def map_file(tmp_path):
+def room():
     g = np.zeros(SHAPE, bool)
     g[0, :] = g[-1, :] = g[:, 0] = g[:, -1] = True
     g[8:16, 12:20] = True
-    return str(save_png(g, tmp_path / "room.png"))
+    return g
+
+
+@pytest.fixture
+def map_file(tmp_path):
+    return str(save_png(room(), tmp_path / "room.png"))
+
+
+@pytest.fixture
+def pocket_file(tmp_path):
+    """A room with an enclosed pocket: (4, 34) cannot reach (20, 5)."""
+    g = room()
+    g[2:7, 31:38] = True
+    g[3:6, 32:37] = False
+    return str(save_png(g, tmp_path / "pocket.png"))
+
+
+@pytest.fixture
+def metric_map(tmp_path):
+    """The room as a ROS map (PGM + YAML), 0.5 m per cell, origin (1, 2): cell (r, c) has its
+    centre at x = 1 + 0.5 (c + 0.5), y = 2 + 0.5 (H - 1 - r + 0.5)."""
+    g = room()
+    h, w = g.shape
+    pix = np.where(g, 0, 254).astype(np.uint8)
+    (tmp_path / "room.pgm").write_bytes(f"P5\n{w} {h}\n255\n".encode() + pix.tobytes())
+    y = tmp_path / "room.yaml"
+    y.write_text("image: room.pgm\nresolution: 0.5\norigin: [1.0, 2.0, 0.0]\nnegate: 0\n"
+                 "occupied_thresh: 0.65\nfree_thresh: 0.196\n")
+    return str(y)
+
+
+def world(cell, h=SHAPE[0]):
+    r, c = cell
+    return f"{1 + 0.5 * (c + 0.5)},{2 + 0.5 * (h - 1 - r + 0.5)}"
+
+
+@pytest.fixture
+def no_solve(monkeypatch):
+    """Fail the test if the command solves anything."""
+    def boom(*a, **k):
+        raise AssertionError("the command solved although it had its answer (or error) before")
+
+    monkeypatch.setattr(hpf_jax, "solve", boom)
+
+
+@pytest.fixture
+def terminal(monkeypatch):
+    """Pretend stderr is a terminal and show progress from the start."""
+    monkeypatch.setattr(cli, "_stderr_is_terminal", lambda: True)
+    monkeypatch.setattr(cli, "PROGRESS_DELAY_S", 0.0)
+
+
+def _one_error_line(err):
+    lines = [ln for ln in err.replace("\r", "\n").splitlines() if ln.strip()]
+    lines = [ln for ln in lines if not ln.startswith("hpf-jax: note:")]
+    assert len(lines) == 1, err
+    assert lines[0].startswith("hpf-jax: error: ") and "Traceback" not in err
+    return lines[0]
+
+
+# ---------------------------------------------------------------- plan and solve
 
 
 def test_solve_json(map_file, tmp_path, capsys):
@@ -31,7 +94,7 @@ def test_solve_json(map_file, tmp_path, capsys):
         assert key in rec
     assert rec["method"] == "sor" and rec["formulation"] == "log" and rec["shape"] == list(SHAPE)
     assert rec["status"] in ("CONVERGED", "ROUNDING_FLOOR") and rec["stuck_cells"] == 0
-    assert "sweep" in err  # progress on stderr
+    assert err == ""  # stderr is not a terminal here: no progress line
     assert np.load(npy).shape == SHAPE
 
 
@@ -41,40 +104,218 @@ def test_plan_json_and_picture(map_file, tmp_path, capsys):
                "--formulation", "log", "--json", "--quiet", "--out", str(png), "--connectivity", "8"])
     out, err = capsys.readouterr()
     assert rc == 0, err
-    assert err == ""  # --quiet: no progress
+    assert err == ""
     rec = json.loads(out)
-    assert rec["path_status"] == "REACHED"
+    assert rec["path_status"] == "REACHED" and rec["solved"] is True
     assert rec["path_cells"][0] == [2, 2] and rec["path_cells"][-1] == [20, 35]
     assert rec["path_length"] > 0 and "status" in rec
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_plan_text_output(map_file, capsys):
-    rc = main(["plan", map_file, "--start", "2,2", "--goal", "20,35", "--method", "sor",
-               "--formulation", "log", "--quiet"])
-    out, _ = capsys.readouterr()
-    assert rc == 0 and "path: REACHED" in out
-
-
-def test_demo_small_map(tmp_path, capsys):
-    out_dir = tmp_path / "demo"
-    rc = main(["demo", "--map", "small64", "--out", str(out_dir), "--method", "sor",
-               "--max-iters", "4000", "--quiet"])
+@pytest.mark.parametrize("cmd", ["plan", "solve"])
+def test_default_method_text_output(map_file, capsys, cmd):
+    """The default method (direct on the CPU) has no omega and counts factorizations."""
+    argv = [cmd, map_file, "--goal", "20,35", "--quiet"] + (["--start", "2,2"] if cmd == "plan" else [])
+    rc = main(argv)
     out, err = capsys.readouterr()
     assert rc == 0, err
-    assert "Traceback" not in err
-    for name in ("top_left_to_bottom_left", "top_right_to_bottom_middle", "sweeps", "stuck cells"):
-        assert name in out
-    assert out.count("REACHED") == 2
-    for png in ("hpf_demo_field.png", "hpf_demo_paths.png"):
-        assert (out_dir / png).stat().st_size > 1000
+    assert "direct (extended)" in out and "factorizations" in out and "omega" not in out
+    if cmd == "plan":
+        assert "path: REACHED" in out
 
 
-def _one_error_line(err):
-    lines = [ln for ln in err.splitlines() if ln.strip()]
-    assert len(lines) == 1, err
-    assert lines[0].startswith("hpf-jax: error: ") and "Traceback" not in err
-    return lines[0]
+def test_plan_direct_json_omega_null(map_file, capsys):
+    rc = main(["plan", map_file, "--start", "2,2", "--goal", "20,35", "--json", "--quiet",
+               "--method", "direct"])
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    rec = json.loads(out)
+    assert rec["method"] == "direct" and rec["omega"] is None and rec["path_status"] == "REACHED"
+
+
+def test_goal_on_the_map_edge(tmp_path, capsys):
+    """Edge cells are ordinary cells: an open map, goal and start on its border."""
+    f = str(save_png(np.zeros((12, 16), bool), tmp_path / "open.png"))
+    rc = main(["plan", f, "--start", "11,0", "--goal", "0,15", "--json", "--quiet", "--connectivity", "8"])
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    rec = json.loads(out)
+    assert rec["path_cells"][0] == [11, 0] and rec["path_cells"][-1] == [0, 15]
+
+
+# ---------------------------------------------------------------- shared options, version
+
+
+def test_solver_options_declared_once():
+    """Every solving command takes the same solver options with the same defaults, and the
+    defaults are the library's."""
+    import dataclasses
+
+    from hpf_jax.paths.plan import DEFAULT_FORMULATION
+    from hpf_jax.solvers import SolverSettings
+
+    parser = cli.build_parser()
+    base = {"plan": ["plan", "m", "--goal", "1,1", "--start", "2,2"], "solve": ["solve", "m", "--goal", "1,1"],
+            "scen": ["scen", "f.map.scen"], "demo": ["demo"]}
+    keys = ("method", "omega", "formulation", "tol", "max_iters", "patience", "devices", "quiet")
+    got = {cmd: {k: getattr(parser.parse_args(argv), k) for k in keys} for cmd, argv in base.items()}
+    assert all(v == got["plan"] for v in got.values()), got
+    lib = {f.name: f.default for f in dataclasses.fields(SolverSettings)}
+    d = got["plan"]
+    assert d["tol"] == lib["tol"] and d["max_iters"] == lib["max_iters"] and d["patience"] == lib["patience"]
+    assert d["formulation"] == DEFAULT_FORMULATION and d["method"] is None and d["devices"] is None
+    assert d == {**cli.solver_defaults(), "quiet": False}
+    # and each option given on any of them parses the same way
+    extra = ["--method", "sor", "--omega", "auto", "--tol", "1e-9", "--max-iters", "7", "--patience", "5",
+             "--devices", "all", "--formulation", "log", "--quiet"]
+    parsed = [{k: getattr(parser.parse_args(argv + extra), k) for k in keys} for argv in base.values()]
+    assert all(p == parsed[0] for p in parsed)
+    assert parsed[0]["omega"] == "auto" and parsed[0]["devices"] == "all" and parsed[0]["max_iters"] == 7
+
+
+def test_version(capsys):
+    assert main(["--version"]) == 0
+    assert hpf_jax.__version__ in capsys.readouterr().out
+
+
+def test_help_exits_0(capsys):
+    assert main(["--help"]) == 0
+    out = capsys.readouterr().out
+    assert "plan" in out and "scen" in out
+
+
+# ---------------------------------------------------------------- --units m
+
+
+def test_units_m(metric_map, capsys):
+    rc = main(["plan", metric_map, "--units", "m", "--start", world((2, 2)), "--goal", world((20, 35)),
+               "--json", "--quiet"])
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    rec = json.loads(out)
+    assert rec["start"] == [2, 2] and rec["goal"] == [20, 35] and rec["units"] == "m"
+    assert rec["path_cells"][0] == [2, 2] and rec["path_cells"][-1] == [20, 35]
+    assert rec["path_length_m"] == pytest.approx(0.5 * rec["path_length"])
+
+
+def test_units_m_solve(metric_map, capsys):
+    rc = main(["solve", metric_map, "--units", "m", "--goal", world((20, 35)), "--json", "--quiet"])
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    assert json.loads(out)["goal"] == [20, 35]
+
+
+@pytest.mark.parametrize("where, words", [
+    ("plain", ["--units m", "no resolution"]),
+    ("outside", ["--units m", "outside"]),
+])
+def test_units_m_errors_exit_2(map_file, metric_map, capsys, no_solve, where, words):
+    f = map_file if where == "plain" else metric_map
+    goal = "100,100" if where == "outside" else "3,3"
+    rc = main(["plan", f, "--units", "m", "--start", world((2, 2)), "--goal", goal, "--quiet"])
+    line = _one_error_line(capsys.readouterr().err)
+    assert rc == 2
+    for w in words:
+        assert w in line
+
+
+# ---------------------------------------------------------------- --devices
+
+
+def test_devices_with_an_iterative_method(map_file, capsys):
+    rc = main(["plan", map_file, "--start", "2,2", "--goal", "20,35", "--method", "sor", "--devices", "1",
+               "--formulation", "log", "--quiet", "--json"])  # the configuration compiled above
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    assert json.loads(out)["path_status"] == "REACHED"
+
+
+@pytest.mark.parametrize("extra, words", [
+    (["--devices", "1", "--method", "direct"], ["--devices", "direct"]),
+    (["--devices", "0", "--method", "sor"], ["--devices"]),
+    (["--devices", "many", "--method", "sor"], ["--devices"]),
+    (["--devices", "4096", "--method", "sor"], ["--devices 4096", "local devices"]),
+    (["--method", "direct", "--omega", "1.5"], ["omega"]),
+    (["--method", "sor", "--omega", "2.5"], ["omega"]),
+])
+def test_bad_solver_options_exit_2_before_the_solve(map_file, capsys, no_solve, extra, words):
+    rc = main(["plan", map_file, "--start", "2,2", "--goal", "20,35", "--quiet"] + extra)
+    line = _one_error_line(capsys.readouterr().err)
+    assert rc == 2
+    for w in words:
+        assert w in line
+
+
+# ---------------------------------------------------------------- answers before the solve
+
+
+def test_start_is_goal_answered_at_once(map_file, capsys, no_solve):
+    rc = main(["plan", map_file, "--start", "20,35", "--goal", "20,35", "--json", "--quiet"])
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    rec = json.loads(out)
+    assert rec["solved"] is False and rec["path_status"] == "REACHED"
+    assert rec["path_cells"] == [[20, 35]] and rec["path_length"] == 0
+
+
+def test_start_is_goal_text(map_file, capsys, no_solve):
+    assert main(["plan", map_file, "--start", "20,35", "--goal", "20,35", "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "nothing to solve" in out and "path: REACHED" in out
+
+
+def test_unreachable_start_answered_at_once(pocket_file, capsys, no_solve):
+    rc = main(["plan", pocket_file, "--start", "4,34", "--goal", "20,5", "--quiet"])
+    out, err = capsys.readouterr()
+    assert rc == 1
+    line = _one_error_line(err)
+    assert "UNREACHABLE" in line and "no path exists" in line
+    assert "UNREACHABLE" in out
+
+
+def test_unreachable_json(pocket_file, capsys, no_solve):
+    rc = main(["plan", pocket_file, "--start", "4,34", "--goal", "20,5", "--quiet", "--json"])
+    out, err = capsys.readouterr()
+    assert rc == 1
+    rec = json.loads(out)
+    assert rec["path_status"] == "UNREACHABLE" and rec["solved"] is False and rec["path_reached"] is False
+
+
+@pytest.mark.parametrize("cmd, option, target", [
+    ("plan", "--out", "missing/plan.png"),
+    ("solve", "--out", "missing/field.png"),
+    ("solve", "--save", "missing/phi.npy"),
+    ("solve", "--save", "."),
+])
+def test_output_folders_checked_before_the_solve(map_file, tmp_path, capsys, no_solve, cmd, option, target):
+    path = str(tmp_path / target)
+    argv = [cmd, map_file, "--goal", "20,35", option, path, "--quiet"]
+    if cmd == "plan":
+        argv += ["--start", "2,2"]
+    assert main(argv) == 2
+    line = _one_error_line(capsys.readouterr().err)
+    assert option in line and ("does not exist" in line or "is a folder" in line)
+
+
+@pytest.mark.parametrize("grid", [
+    np.zeros((1, 1), bool),                       # 1x1
+    np.array([[True, True, True], [True, False, True]]),  # one free cell
+])
+@pytest.mark.parametrize("cmd", ["plan", "solve"])
+def test_degenerate_map_exits_2(tmp_path, capsys, no_solve, grid, cmd):
+    f = tmp_path / "tiny.npy"
+    np.save(f, grid)
+    cell = ",".join(map(str, np.argwhere(~grid)[0]))
+    argv = [cmd, str(f), "--goal", cell, "--quiet"] + (["--start", cell] if cmd == "plan" else [])
+    assert main(argv) == 2
+    assert "free cell" in _one_error_line(capsys.readouterr().err)
+
+
+def test_a_thin_map_is_not_degenerate(tmp_path, capsys):
+    f = tmp_path / "row.npy"
+    np.save(f, np.zeros((1, 6), bool))
+    assert main(["plan", str(f), "--start", "0,5", "--goal", "0,0", "--quiet"]) == 0
+    assert "path: REACHED" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("argv, words", [
@@ -82,13 +323,16 @@ def _one_error_line(err):
     (["solve", "room-that-does-not-exist", "--goal", "3,3"], ["not found"]),
     (["plan", "MAP", "--start", "10,15", "--goal", "20,35"], ["start (10, 15)", "occupied"]),
     (["plan", "MAP", "--start", "2,2", "--goal", "50,35"], ["goal (50, 35)", "outside"]),
+    (["plan", "MAP", "--start", "2.5,2", "--goal", "20,35"], ["start", "integer"]),
     (["solve", "MAP", "--goal", "2;2"], ["--goal"]),
     (["solve", "MAP", "--goal", "2,2", "--omega", "fast"], ["omega"]),
     (["solve", "MAP", "--goal", "2,2", "--method", "magic"], ["--method"]),
+    (["solve", "MAP", "--goal", "2,2", "--tol", "-1"], ["tol"]),
     (["solve", "MAP"], ["--goal"]),
+    (["solve", "TMP", "--goal", "3,3"], ["folder"]),
 ])
-def test_bad_input_is_one_line_and_exit_2(map_file, capsys, argv, words):
-    argv = [map_file if a == "MAP" else a for a in argv]
+def test_bad_input_is_one_line_and_exit_2(map_file, tmp_path, capsys, no_solve, argv, words):
+    argv = [map_file if a == "MAP" else str(tmp_path) if a == "TMP" else a for a in argv]
     rc = main(argv + ["--quiet"])
     out, err = capsys.readouterr()
     assert rc == 2
@@ -113,6 +357,85 @@ def test_solve_failure_exit_1(map_file, capsys):
     assert "MAX_ITERS" in _one_error_line(err)
 
 
-def test_help_exits_0(capsys):
-    assert main(["--help"]) == 0
-    assert "plan" in capsys.readouterr().out
+# ---------------------------------------------------------------- progress and notes
+
+
+def test_progress_is_one_line_rewritten(map_file, capsys, terminal):
+    rc = main(["solve", map_file, "--goal", "20,35", "--method", "sor", "--formulation", "log"])
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    assert "\r" in err and "\n" not in err  # rewritten in place, never a scroll of lines
+    assert "solving" in err
+    assert err.endswith("\r") and err.rsplit("\r", 2)[-2].strip() == ""  # wiped at the end
+
+
+def test_progress_off_with_quiet(map_file, capsys, terminal):
+    assert main(["plan", map_file, "--start", "2,2", "--goal", "20,35", "--quiet"]) == 0
+    assert capsys.readouterr().err == ""
+
+
+def test_progress_widget():
+    import io
+
+    p = cli.Progress(True, delay=0.0, interval=0.01)
+    p.stream = io.StringIO()
+    p.start("step one")
+    p.detail("sweep 10")
+    import time
+
+    time.sleep(0.1)
+    p.start("step two")
+    time.sleep(0.1)
+    p.close()
+    text = p.stream.getvalue()
+    assert "step one" in text and "step two" in text and "sweep 10" in text and "\n" not in text
+    q = cli.Progress(False)
+    q.stream = io.StringIO()
+    q.start("x")
+    q.close()
+    assert q.stream.getvalue() == ""
+
+
+def test_estimate_grows_with_size_and_notes_long_solves(map_file, capsys, monkeypatch):
+    def est(n, method, form="extended", maps=1):
+        low, high = cli.estimate_seconds(n, method, form, maps)
+        assert 0 < low <= high
+        return high
+
+    for method in ("direct", "sor", "2-blsor", "4-blsor", "gs"):
+        assert est(1000, method) < est(100_000, method) < est(10 ** 7, method)
+        assert est(100_000, method, maps=4) == pytest.approx(4 * est(100_000, method))
+    assert est(2048 ** 2, "direct") > 60 > est(256 ** 2, "direct")
+    assert est(1024 ** 2, "sor") > 60 > est(64 ** 2, "sor")
+    assert est(128 ** 2, "gs") > est(128 ** 2, "sor")
+    assert est(512 ** 2, "direct", "paper") < est(512 ** 2, "direct")
+    monkeypatch.setattr(cli, "LONG_SOLVE_S", 0.0)  # every solve counts as long
+    assert main(["solve", map_file, "--goal", "20,35"]) == 0
+    err = capsys.readouterr().err
+    assert err.startswith("hpf-jax: note:") and "estimate" in err and err.count("\n") == 1
+    assert main(["solve", map_file, "--goal", "20,35", "--quiet"]) == 0
+    assert capsys.readouterr().err == ""
+
+
+# ---------------------------------------------------------------- demo
+
+
+def test_demo_small_map(tmp_path, capsys):
+    out_dir = tmp_path / "demo"
+    rc = main(["demo", "--map", "small64", "--out", str(out_dir), "--method", "sor",
+               "--max-iters", "4000", "--quiet"])
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    assert "Traceback" not in err
+    for name in ("top_left_to_bottom_left", "top_right_to_bottom_middle", "sweeps", "stuck cells"):
+        assert name in out
+    assert out.count("REACHED") == 2
+    for png in ("hpf_demo_field.png", "hpf_demo_paths.png"):
+        assert (out_dir / png).stat().st_size > 1000
+
+
+def test_demo_out_checked_before_the_solve(tmp_path, capsys, no_solve):
+    blocker = tmp_path / "afile"
+    blocker.write_text("x")
+    assert main(["demo", "--map", "small64", "--out", str(blocker / "sub"), "--quiet"]) == 2
+    assert "cannot create" in _one_error_line(capsys.readouterr().err)
