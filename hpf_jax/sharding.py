@@ -71,7 +71,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
-__all__ = ["BatchPlan", "plan_for", "batch_sharding", "mesh_of"]
+__all__ = ["BatchPlan", "plan_for", "mesh_of"]
 
 
 def mesh_of(devices) -> tuple[Mesh, Any]:
@@ -99,13 +99,6 @@ def mesh_of(devices) -> tuple[Mesh, Any]:
         if not devs or not all(isinstance(d, jax.Device) for d in devs):
             raise ValueError(f"devices must be a non-empty list of jax devices, got {devices!r}")
     return Mesh(np.array(devs), ("maps",)), "maps"
-
-
-def batch_sharding(devices="all") -> NamedSharding:
-    """The ``NamedSharding`` that splits axis 0 over ``devices`` (see ``mesh_of``): what a
-    caller uses to place a (B, H, W) batch before ``hpf.solve``."""
-    mesh, axis = mesh_of(devices)
-    return NamedSharding(mesh, P(axis))
 
 
 def _input_mesh(x):
@@ -165,14 +158,10 @@ class BatchPlan:
         in ``batched`` are split along axis 0, the others replicated; every output split."""
         return _wrapped(fn, self.mesh, self.axis, tuple(bool(b) for b in batched))
 
-    def wrap_solver(self, fns: dict) -> dict:
-        """The four functions of ``hpf_jax.solve._compiled``, sharded."""
-        return dict(
-            init=self.wrap(fns["init"], (1, 1)),
-            run=self.wrap(fns["run"], (1, 1, 1, 1, 0, 0, 0)),
-            finish=self.wrap(fns["finish"], (1, 1, 1, 0, 0)),
-            done=self.wrap(fns["done"], (1, 0, 0, 0)),
-        )
+    def wrap_solver(self, fns: dict, batched: dict) -> dict:
+        """The compiled pieces of ``hpf_jax.solve`` (a dict of functions), sharded; ``batched``
+        says per piece which arguments are per map (``hpf_jax._solve.BATCHED_ARGS``)."""
+        return {name: self.wrap(fn, batched[name]) for name, fn in fns.items()}
 
 
 @functools.lru_cache(maxsize=None)

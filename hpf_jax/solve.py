@@ -120,7 +120,7 @@ def solve(
     plan = sharding.plan_for(occ, devices) if batched else None
     if plan is not None:
         occ, goals, omega_used, omega_iters = plan.place(occ, goals, omega_used, omega_iters)
-        fns = plan.wrap_solver(fns)
+        fns = plan.wrap_solver(fns, BATCHED_ARGS)
     tol_, pat_ = jnp.float64(settings.tol), jnp.int32(settings.patience)
     state = fns["init"](occ, goals)
     if progress:
@@ -205,16 +205,23 @@ def _omega(settings, occ, goals, batched):
     return omega, jnp.zeros((b,), jnp.int32)
 
 
+#: Per compiled piece, which arguments are per map (1) and which are shared (0): the vmap axes
+#: here, and which arguments a batch over devices splits (``sharding.BatchPlan.wrap_solver``).
+BATCHED_ARGS = dict(init=(1, 1), run=(1, 1, 1, 1, 0, 0, 0), finish=(1, 1, 1, 0, 0), done=(1, 0, 0, 0))
+
+
 @functools.lru_cache(maxsize=None)
 def _compiled(method, form_name, history, damp_walls):
     """The jitted, vmapped pieces of a batched solve, one set per static configuration."""
     form = get_formulation(form_name)
-    init = jax.vmap(functools.partial(core.init, form=form, history=history))
-    run = functools.partial(core.run, method=method, form=form, damp_walls=damp_walls)
-    run = jax.vmap(run, in_axes=(0, 0, 0, 0, None, None, None))
-    finish = jax.vmap(functools.partial(core.finish, form=form), in_axes=(0, 0, 0, None, None))
-    done = jax.vmap(functools.partial(core.done, form=form), in_axes=(0, None, None, None))
-    return dict(init=jax.jit(init), run=jax.jit(run), finish=jax.jit(finish), done=jax.jit(done))
+    pieces = dict(
+        init=functools.partial(core.init, form=form, history=history),
+        run=functools.partial(core.run, method=method, form=form, damp_walls=damp_walls),
+        finish=functools.partial(core.finish, form=form),
+        done=functools.partial(core.done, form=form),
+    )
+    return {name: jax.jit(jax.vmap(fn, in_axes=tuple(0 if b else None for b in BATCHED_ARGS[name])))
+            for name, fn in pieces.items()}
 
 
 def _run_in_chunks(fns, state, occ, goals, omega, tol, patience, settings, report):

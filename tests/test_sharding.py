@@ -71,7 +71,7 @@ CODE = textwrap.dedent(
     # the compiled sweep loop: per-device shapes (2 maps each) and no communication in it
     fns = solve_mod._compiled("sor", "paper", 0, False)
     plan = sharding.plan_for(occ_s)
-    wrapped = plan.wrap_solver(fns)
+    wrapped = plan.wrap_solver(fns, solve_mod.BATCHED_ARGS)
     g_s, om_s, oi_s = plan.place(goals, np.full(8, 1.85), np.zeros(8, np.int32))
     state = wrapped["init"](occ_s, g_s)
     hlo = wrapped["run"].lower(state, occ_s, g_s, om_s, 1e-16, np.int32(200), np.int32(10)).compile().as_text()

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["MapFormatError", "format_error"]
+__all__ = ["MapFormatError"]
 
 
 class MapFormatError(ValueError):
@@ -31,11 +31,6 @@ class MapFormatError(ValueError):
         if column is not None:
             where.append(f"column {column}")
         super().__init__(": ".join(where + [reason]))
-
-
-def format_error(path, reason: str, **kw) -> MapFormatError:
-    """Build (not raise) a :class:`MapFormatError`; handy in ``raise ... from``."""
-    return MapFormatError(path, reason, **kw)
 
 
 # -- helpers shared by the readers (private) --------------------------------

@@ -102,11 +102,6 @@ class OccupancyMap:
     def free_cells(self) -> int:
         return int(self.grid.size - np.count_nonzero(self.grid))
 
-    def is_free(self, r: int, c: int) -> bool:
-        """Whether cell (r, c) is inside the grid and free."""
-        h, w = self.grid.shape
-        return 0 <= r < h and 0 <= c < w and not bool(self.grid[r, c])
-
     def replace(self, **changes) -> "OccupancyMap":
         """A copy with some fields changed (like :func:`dataclasses.replace`)."""
         kw = dict(grid=self.grid, resolution=self.resolution, origin=self.origin,

@@ -167,13 +167,6 @@ def to_grid(x):
     return lattice.merge(tuple(x[i] for i in range(len(CELLS))))
 
 
-def jacobi_apply(occupancy, goal, method, x):
-    """J x for an (Hp, Wp) field x on the padded grid (for tests); returns (Hp, Wp)."""
-    op = Operator(occupancy, goal, method)
-    xs = jnp.where(op.free, jnp.stack(lattice.split(jnp.asarray(x, jnp.float64))), 0.0)
-    return to_grid(op.apply(xs))
-
-
 # ---------------------------------------------------------------- restarted Lanczos
 
 
