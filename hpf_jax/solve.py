@@ -11,6 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import sharding
+from ._cells import as_cells, check_cells
 from ._x64 import require_x64
 from .formulations import get_formulation
 from .solution import Solution, SolveError
@@ -298,14 +299,8 @@ def as_occupancy(occupancy):
 
 def as_goals(goal, occ):
     """Validate goal(s) against the grid(s); returns int32 (2,) or (B, 2)."""
-    g = np.asarray(goal)
-    if g.dtype.kind not in "iu":
-        if g.dtype.kind == "f" and np.all(np.isfinite(g)) and np.all(g == np.round(g)):
-            g = g.astype(np.int64)
-        else:
-            raise ValueError(f"goal must be integer (row, col) cell indices, got {goal!r}")
+    g = as_cells(goal, "goal", pairs=False)
     batched = occ.ndim == 3
-    h, w = occ.shape[-2:]
     if batched:
         b = occ.shape[0]
         if g.shape == (2,):
@@ -314,23 +309,8 @@ def as_goals(goal, occ):
             raise ValueError(f"a batch of {b} maps needs goals of shape ({b}, 2) or (2,), got shape {g.shape}")
     elif g.shape != (2,):
         raise ValueError(f"goal must be one (row, col) pair for a single map, got shape {g.shape}")
-    rows, cols = g[..., 0], g[..., 1]
-    outside = (rows < 0) | (rows >= h) | (cols < 0) | (cols >= w)
-    if np.any(outside):
-        i = int(np.argmax(np.atleast_1d(outside)))
-        gi = np.atleast_2d(g)[i]
-        raise ValueError(f"goal {tuple(int(v) for v in gi)}{_which(batched, i)} lies outside the {h}x{w} grid")
-    gj = jnp.asarray(g, jnp.int32)
-    if batched:
-        hit = occ[jnp.arange(occ.shape[0]), gj[:, 0], gj[:, 1]]
-    else:
-        hit = occ[gj[0], gj[1]]
-    hit = np.atleast_1d(np.asarray(hit))
-    if np.any(hit):
-        i = int(np.argmax(hit))
-        gi = np.atleast_2d(g)[i]
-        raise ValueError(f"goal {tuple(int(v) for v in gi)}{_which(batched, i)} lies on an occupied cell")
-    return gj
+    check_cells(g, occ, name="goal", batched=batched)
+    return jnp.asarray(g, jnp.int32)
 
 
 def check_free(occ):

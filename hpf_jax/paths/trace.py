@@ -21,6 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import sharding
+from .._cells import as_cells, check_cells
 
 __all__ = ["PathStatus", "Path", "trace", "stuck_mask", "validate_starts"]
 
@@ -247,30 +248,9 @@ def validate_starts(starts, occupied, *, name="start", batched=False):
 
     Raises a ValueError naming the first bad start and why. Returns an int64 numpy array.
     """
-    s = np.asarray(starts)
-    if s.dtype.kind not in "iu":
-        if s.dtype.kind == "f" and s.size and np.all(np.isfinite(s)) and np.all(s == np.round(s)):
-            s = s.astype(np.int64)
-        else:
-            raise ValueError(f"{name} must be integer (row, col) cell indices, got {starts!r}")
-    if s.ndim == 0 or s.shape[-1] != 2:
-        raise ValueError(f"{name} must be (row, col) pairs (last axis of length 2), got shape {s.shape}")
-    occ = np.asarray(occupied)
-    h, w = occ.shape[-2:]
-    flat = s.reshape(-1, 2)
-    if batched:
-        b = occ.shape[0]
-        maps = np.broadcast_to(np.arange(b).reshape((b,) + (1,) * (s.ndim - 2)), s.shape[:-1]).ravel()
-    else:
-        maps = np.zeros(len(flat), np.int64)
-    for (r, c), m in zip(flat, maps):
-        where = f" (map {m} of the batch)" if batched else ""
-        if not (0 <= r < h and 0 <= c < w):
-            raise ValueError(f"{name} ({r}, {c}){where} lies outside the {h}x{w} grid")
-        grid = occ[m] if batched else occ
-        if grid[r, c]:
-            raise ValueError(f"{name} ({r}, {c}){where} lies on an occupied cell")
-    return s.astype(np.int64)
+    s = as_cells(starts, name)
+    check_cells(s, occupied, name=name, batched=batched)
+    return s
 
 
 # ---------------------------------------------------------------- entry point

@@ -1,0 +1,52 @@
+"""The one check of (row, col) cells against occupancy grids, for goals and starts alike."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+
+
+def as_cells(x, name: str, *, pairs: bool = True) -> np.ndarray:
+    """``x`` as an int64 array of (row, col) cells (last axis 2); floats with integer values
+    are accepted. A ValueError names ``name`` otherwise. ``pairs=False``: the shape is left to
+    the caller to check."""
+    a = np.asarray(x)
+    if a.dtype.kind not in "iu":
+        if a.dtype.kind == "f" and a.size and np.all(np.isfinite(a)) and np.all(a == np.round(a)):
+            a = a.astype(np.int64)
+        else:
+            raise ValueError(f"{name} must be integer (row, col) cell indices, got {x!r}")
+    if pairs and (a.ndim == 0 or a.shape[-1] != 2):
+        raise ValueError(f"{name} must be (row, col) pairs (last axis of length 2), got shape {a.shape}")
+    return a.astype(np.int64)
+
+
+def check_cells(cells: np.ndarray, occupied, *, name: str, batched: bool) -> None:
+    """Raise a ValueError naming the first cell that lies outside the grid or on an occupied
+    cell. ``cells``: (..., 2); for a batch, its leading axis is the map's. ``occupied``:
+    (H, W) or (B, H, W), numpy or JAX (read where it lies: only the cells are gathered)."""
+    h, w = occupied.shape[-2:]
+    flat = cells.reshape(-1, 2)
+    if batched:
+        b = occupied.shape[0]
+        maps = np.broadcast_to(np.arange(b).reshape((b,) + (1,) * (cells.ndim - 2)), cells.shape[:-1]).ravel()
+    else:
+        maps = np.zeros(len(flat), np.int64)
+    r, c = flat[:, 0], flat[:, 1]
+
+    def where(i):
+        return f" (map {maps[i]} of the batch)" if batched else ""
+
+    outside = (r < 0) | (r >= h) | (c < 0) | (c >= w)
+    if np.any(outside):
+        i = int(np.argmax(outside))
+        raise ValueError(f"{name} ({r[i]}, {c[i]}){where(i)} lies outside the {h}x{w} grid")
+    if isinstance(occupied, np.ndarray):
+        hit = occupied[maps, r, c] if batched else occupied[r, c]
+    else:
+        occ = jnp.asarray(occupied)
+        hit = np.asarray(occ[jnp.asarray(maps), jnp.asarray(r), jnp.asarray(c)] if batched
+                         else occ[jnp.asarray(r), jnp.asarray(c)])
+    if np.any(hit):
+        i = int(np.argmax(hit))
+        raise ValueError(f"{name} ({r[i]}, {c[i]}){where(i)} lies on an occupied cell")
