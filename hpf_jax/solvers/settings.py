@@ -48,6 +48,15 @@ class SolverSettings:
     - ``history``: record the change of the first ``history`` sweeps (0: none).
     - ``damp_walls``: omega = 1 at cells next to a wall or the goal; None: True for the
       relative formulations ("flipped", "log", "extended"), False for "paper".
+
+    >>> from hpf_jax import SolverSettings
+    >>> paper = SolverSettings.paper()
+    >>> paper.method, paper.formulation, paper.omega, paper.tol
+    ('4-blsor', 'paper', 1.85, 1e-16)
+    >>> paper.replace(method="gs").omega     # a new method gets its own default omega
+    1.0
+    >>> SolverSettings(method="sor", omega="auto").replace(method="4-blsor").omega
+    'auto'
     """
 
     method: str | None = None
