@@ -34,7 +34,8 @@ def _new_axes(ax, figsize):
 def _figsize(shape, extra_w=0.0):
     h, w = shape
     scale = 7.0 / max(h, w)
-    return (max(3.5, w * scale + extra_w), max(3.0, h * scale + 1.6))
+    # at least 6 inches wide, so that the legend under a tall, narrow map is not clipped
+    return (max(6.0, w * scale + extra_w), max(3.0, h * scale + 1.6))
 
 
 def _grid_of(obj):
@@ -109,8 +110,10 @@ def _legend(ax, extra=()):
     handles, labels = ax.get_legend_handles_labels()
     handles = list(handles) + list(extra)
     if handles:
+        # as many columns as the figure's width holds (about 2.8 inches per label)
+        ncol = max(1, min(3, len(handles), int(ax.figure.get_figwidth() // 2.8)))
         ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.09),
-                  ncol=min(3, len(handles)), fontsize="small", frameon=False)
+                  ncol=ncol, fontsize="small", frameon=False)
 
 
 def plot_map(grid_or_map_or_sol, starts=None, goal=None, paths=None, ax=None, *, title=None,
@@ -152,8 +155,12 @@ def plot_potential(sol, paths=None, starts=None, ax=None, *, title=None, contour
     occ = np.asarray(sol.occupied, bool)
     with np.errstate(divide="ignore", invalid="ignore"):
         L = np.asarray(sol.log_distance(), np.float64) / math.log(10.0)
+    reach = np.asarray(sol.reachable, bool)
     finite = np.isfinite(L) & ~occ
-    flat = ~occ & ~np.isfinite(L)
+    # free cells not connected to the goal (enclosed pockets) have no field at all: they are
+    # drawn and named apart from the flat cells, which are reachable but without a value
+    pocket = ~occ & ~reach
+    flat = ~occ & reach & ~np.isfinite(L)
     fig, ax = _new_axes(ax, _figsize(occ.shape, extra_w=1.6))
     ax.imshow(np.where(occ, 0.0, 1.0), cmap="gray", vmin=0, vmax=1, interpolation="nearest")
     shown = np.ma.masked_array(L, mask=~finite)
@@ -169,10 +176,15 @@ def plot_potential(sol, paths=None, starts=None, ax=None, *, title=None, contour
             ax.contour(np.ma.masked_array(np.where(finite, L, lo), mask=~finite), levels=levels,
                        colors="white", linewidths=0.6, alpha=0.7)
     handles = []
+    if pocket.any():
+        ax.imshow(np.ma.masked_array(np.ones_like(L), mask=~pocket), cmap=ListedColormap(["#b8b8d8"]),
+                  vmin=0, vmax=1, interpolation="nearest")
+        handles.append(Patch(facecolor="#b8b8d8", edgecolor="none",
+                             label=f"unreachable from the goal ({int(pocket.sum())} cells)"))
     if flat.any():
         ax.imshow(np.ma.masked_array(np.ones_like(L), mask=~flat), cmap=ListedColormap(["#f4a6c0"]),
                   vmin=0, vmax=1, interpolation="nearest")
-        why = "not reached yet (solve unconverged)" if sol.form.never_underflows else "1 - φ underflowed to 0"
+        why = "no value (solve unconverged)" if sol.form.never_underflows else "1 - φ underflowed to 0"
         handles.append(Patch(facecolor="#f4a6c0", edgecolor="none",
                              label=f"flat, {why} ({int(flat.sum())} cells)"))
     if mark_stuck:
@@ -183,7 +195,8 @@ def plot_potential(sol, paths=None, starts=None, ax=None, *, title=None, contour
                     gid="stuck")
     _draw_overlays(ax, starts, np.asarray(sol.goal), paths, labels)
     if title is None:
-        title = f"{sol.method}, {sol.formulation} formulation, {int(sol.iterations)} sweeps"
+        steps = "factorizations" if sol.method == "direct" else "sweeps"
+        title = f"{sol.method}, {sol.formulation} formulation, {int(sol.iterations)} {steps}"
     _finish_axes(ax, occ.shape, title)
     _legend(ax, handles)
     return fig

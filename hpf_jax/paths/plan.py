@@ -24,7 +24,7 @@ def _to_cells(m, points, what):
 
 
 def plan(grid_or_map, start, goal, method: str | None = None, *, formulation: str | None = None,
-         connectivity: int = 4, max_steps: int | None = None, units: str = "cells",
+         connectivity: int = 8, max_steps: int | None = None, units: str = "cells",
          resolution: float | None = None, **solve_kwargs):
     """Solve the harmonic potential of a map for ``goal`` and trace a path from ``start``.
 
@@ -35,7 +35,10 @@ def plan(grid_or_map, start, goal, method: str | None = None, *, formulation: st
       method: the solver ("gs", "sor", "2-blsor", "4-blsor", "direct"); default
         ``default_method()``: "direct" on the CPU, "sor" on an accelerator.
       formulation: default "extended" (``SolverSettings``' default, as in ``hpf.solve``).
-      connectivity: 4 or 8 for the trace; ``max_steps``: the trace's step limit.
+      connectivity: 8 (default: diagonal steps too, never cutting a corner; on the Moving AI
+        maps its paths are much nearer the optimal lengths than 4-connected ones,
+        ``benchmarks/RESULTS.md``) or 4 (the paper's descent); ``max_steps``: the trace's
+        step limit.
       units: "cells" (default) or "m": start and goal as world (x, y) metres, converted with
         the map's ``world_to_cell`` (needs an OccupancyMap with a resolution).
       resolution: metres per cell for ``Path.length_m`` (default: the map's resolution).
