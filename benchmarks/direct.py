@@ -84,6 +84,22 @@ def spsolve_field(grid, goal):
     return time.perf_counter() - t0, to_grid(x, idx, values)
 
 
+def many_goals(name, repeats):
+    """The goals of a project map's pairs: one batched direct solve against the same goals one
+    by one. The batch shares one symbolic analysis (one pattern: the map's free cells); each
+    goal needs its own numeric factorizations, since the rescaling depends on its field."""
+    import hpf_jax as hpf
+
+    grid = np.asarray(hpf.io.project_map(name).grid)
+    goals = np.array(list(dict.fromkeys(tuple(p["goal"]) for p in hpf.io.project_pairs(name))))
+    kw = dict(method="direct", formulation="extended", throw=False)
+    batch = common.time_call(lambda: hpf.solve(np.stack([grid] * len(goals)), goals, **kw), repeats=repeats)
+    alone = common.time_call(lambda: [hpf.solve(grid, tuple(g), **kw) for g in goals], repeats=repeats)
+    return [dict(map=name, goals=len(goals), batch_s=batch["median_s"], one_by_one_s=alone["median_s"],
+                 batch_per_goal_s=batch["median_s"] / len(goals),
+                 factorizations=int(np.sum(np.asarray(batch["result"].iterations))))]
+
+
 def main(argv=None) -> dict:
     p = common.parser(NAME, __doc__.splitlines()[0])
     p.add_argument("--maps", default=None, help="comma list of substrings: only maps whose name holds one")
@@ -129,8 +145,10 @@ def main(argv=None) -> dict:
         rows.append(row)
         common.print_table(rows[-1:], list(rows[-1]))
     common.print_table(rows, list(rows[0]) if rows else [], title="all")
+    many = many_goals("small64" if args.quick else "room1", repeats)
+    common.print_table(many, list(many[0]), title="many goals on one map: one batch against solves one by one")
     res = common.Results(NAME, args.out)
-    payload = dict(benchmark=NAME, machine=m, settings=dict(repeats=repeats), rows=rows)
+    payload = dict(benchmark=NAME, machine=m, settings=dict(repeats=repeats), rows=rows, many_goals=many)
     res.write_json(payload)
     res.write_csv(rows)
     res.report()

@@ -96,3 +96,15 @@ def test_omega_cost(tmp_path):
     row = data["rows"][0]
     assert row["products"] > 0 and 1.0 < row["omega_auto"] < 2.0
     assert row["status_185"] in ("CONVERGED", "ROUNDING_FLOOR") and row["status_auto"] in ("CONVERGED", "ROUNDING_FLOOR")
+
+
+def test_direct(tmp_path):
+    from benchmarks import direct
+
+    payload = direct.main(["--quick", "--out", str(tmp_path)])
+    data = _check(tmp_path, "direct", payload,
+                  {"map", "factorizations", "status", "stuck", "direct_s", "spsolve_s", "direct_over_spsolve",
+                   "sor_s", "sor_over_direct", "agree"})
+    assert all(r["status"] == "CONVERGED" and r["stuck"] == 0 for r in data["rows"])
+    assert all(r["agree"] < 1e-10 for r in data["rows"])
+    assert data["many_goals"][0]["goals"] >= 1
