@@ -10,12 +10,13 @@ from .formulations import FORMULATIONS, get_formulation
 from .io import load_map
 from .paths import Path, PathStatus, Streamline, plan, streamline, trace
 from .solution import Solution, SolveError
-from .solve import solve
+from .solve import solve, solve_problem
 from .solvers import DEFAULT_OMEGA, ITERATIVE_METHODS, METHODS, SolverSettings
 from .status import Status
 
 __all__ = [
     "solve",
+    "solve_problem",
     "trace",
     "plan",
     "streamline",

@@ -17,6 +17,7 @@ from .formulations import get_formulation
 from .solution import Solution, SolveError
 from .solvers import core
 from .solvers.settings import SolverSettings
+from .solvers.table import get_method
 from .status import Status
 
 
@@ -146,6 +147,52 @@ def solve(
     if throw:
         _raise_on_failure(sol)
     return sol
+
+
+def solve_problem(occupancy, goal, settings: SolverSettings | None = None) -> Solution:
+    """The solve of one (H, W) map as a pure JAX function: no input checks and no host work,
+    so it runs inside a caller's ``jax.jit``, ``jax.vmap`` or ``shard_map``. ``hpf.solve`` is
+    the same computation behind its checks (results equal to rounding: XLA compiles the fused
+    function differently).
+
+    Args:
+      occupancy: (H, W) bool (True = occupied), already valid (``hpf.solve`` checks it).
+      goal: (2,) int, a free cell.
+      settings: a ``SolverSettings`` of an iterative method (default ``SolverSettings("sor")``:
+        point SOR in the complete "extended" form); its ``omega`` a number or "auto".
+
+    >>> import jax; jax.config.update("jax_enable_x64", True)
+    >>> import jax.numpy as jnp, hpf_jax as hpf
+    >>> grids = jnp.zeros((3, 12, 12), bool)
+    >>> goals = jnp.array([[1, 1], [5, 6], [10, 2]])
+    >>> run = jax.jit(jax.vmap(lambda g, x: hpf.solve_problem(g, x, hpf.SolverSettings("sor"))))
+    >>> run(grids, goals).stuck_cells.tolist()
+    [0, 0, 0]
+    """
+    from .solvers import omega as omega_mod
+
+    settings = SolverSettings("sor") if settings is None else settings
+    if not get_method(settings.method).iterative:
+        raise ValueError(f"solve_problem runs the iterative methods; method {settings.method!r} needs "
+                         "host work (its sparsity analysis): call hpf.solve")
+    if not isinstance(settings.omega, (str, float)):
+        raise ValueError("solve_problem takes one omega (a number or 'auto'), not one per map")
+    form = get_formulation(settings.formulation)
+    occupancy = jnp.asarray(occupancy, bool)
+    goal = jnp.asarray(goal, jnp.int32)
+    if settings.omega == "auto":
+        w, its = omega_mod._auto_one(occupancy, goal, settings.method)
+        w, its = omega_mod.finish_auto(w, its, form.relative_change)
+    else:
+        w, its = jnp.float64(settings.omega), jnp.int32(0)
+    tol, patience = jnp.float64(settings.tol), jnp.int32(settings.patience)
+    state = core.init(occupancy, goal, form, settings.history)
+    state = core.run(state, occupancy, goal, w, tol, patience, jnp.int32(settings.max_iters),
+                     method=settings.method, form=form, damp_walls=settings.damp_walls)
+    out = core.finish(state, occupancy, goal, tol, patience, form=form)
+    return Solution(method=settings.method, formulation=form.name, tol=settings.tol,
+                    max_iters=settings.max_iters, patience=settings.patience, goal=goal, omega=w,
+                    omega_iterations=its, **out)
 
 
 def _settings(settings, **given) -> SolverSettings:

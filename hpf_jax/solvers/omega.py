@@ -290,6 +290,11 @@ def auto_omega(occ, goals, method, *, batched, relative=False):
     Jacobi operator spent.
     """
     omega, steps = _compiled(method, bool(batched))(jnp.asarray(occ, bool), jnp.asarray(goals, jnp.int32))
+    return finish_auto(omega, steps, relative)
+
+
+def finish_auto(omega, steps, relative):
+    """The rounding and the clip of ``auto_omega`` (jittable)."""
     # Quantise to 2**-32: the Lanczos dot products round differently with the batch size (last
     # ulps measured), and an omega a few ulps apart changes where the rounding floor is met.
     # Rounded, a map solved alone and inside a batch gets the same omega and the same sweeps.
