@@ -90,16 +90,16 @@ def _devices(text):
 
 
 def solver_defaults() -> dict:
-    """The defaults of the solver options, all read from the library: ``tol``, ``max_iters``
-    and ``patience`` from ``SolverSettings``, the formulation from ``hpf.plan``'s default;
-    ``method`` None means ``hpf_jax.paths.plan.default_method()``, resolved at run time
-    ("direct" on the CPU, "sor" on an accelerator)."""
-    from .paths.plan import DEFAULT_FORMULATION
+    """The defaults of the solver options, all read from one place, the fields of the
+    library's ``SolverSettings`` (which ``hpf.solve`` and ``hpf.plan`` use too); ``method``
+    None means ``default_method()``, resolved at run time ("direct" on the CPU, "sor" on an
+    accelerator), ``omega`` None the method's own default (1.85; 1 for "gs")."""
     from .solvers import SolverSettings
 
     lib = {f.name: f.default for f in dataclasses.fields(SolverSettings)}
-    return dict(method=None, omega=None, formulation=DEFAULT_FORMULATION, tol=lib["tol"],
-                max_iters=lib["max_iters"], patience=lib["patience"], devices=None)
+    out = {k: lib[k] for k in ("method", "omega", "formulation", "tol", "max_iters", "patience")}
+    out["devices"] = None
+    return out
 
 
 def add_solver_options(sp):
@@ -491,7 +491,8 @@ def _solve(args, occ, goals, progress, label, devices=None):
     except ValueError as e:
         raise UsageError(str(e)) from None
     except jax.errors.JaxRuntimeError as e:  # e.g. a factorization that failed
-        raise Failure(f"the {args.method} solve failed: {e}") from None
+        other = "an iterative method, e.g. --method sor" if args.method == "direct" else "--method direct"
+        raise Failure(f"the {args.method} solve failed: {e} (try {other})") from None
     finally:
         progress.stop()
     seconds = time.perf_counter() - t0
@@ -747,11 +748,25 @@ def _first_map_name(scen_path):
     return None
 
 
+TRACE_BYTES = 1 << 28  # at most this much path buffer per trace call in scen
+
 CSV_COLUMNS = ["id", "bucket", "start_row", "start_col", "goal_row", "goal_col", "optimal",
                "reached", "path_status", "length", "ratio", "solve_status", "iterations", "seconds"]
 
 
 def cmd_scen(args):
+    """Plan a Moving AI scenario file's problems and compare with their optimal lengths.
+
+    The problems are grouped by goal, so that each goal is solved once; goals are solved in
+    batches of ``--batch`` copies of the map, one goal each, the last batch padded with copies
+    of its first goal, so every solve has one shape and compiles once. The trace defaults to
+    8-connected: a .scen optimal length is octile (a diagonal step costs sqrt 2 and may not cut
+    a corner), the moves the 8-connected trace makes and the way its length is measured, so a
+    ratio near 1 means a near-optimal path; a 4-connected path is up to sqrt 2 longer on open
+    ground however good the field. CSV columns: ``CSV_COLUMNS``; ``id`` is the problem's index
+    in the file (from 0), ``seconds`` its share of its batch's solve time (the batch time over
+    the batch's real goals, then over the goal's problems), so the column sums to the total.
+    """
     import numpy as np
 
     from .io import load_scenarios
@@ -779,7 +794,12 @@ def cmd_scen(args):
     goals = list(by_goal)
     bsz = min(args.batch, len(goals))
     chunks = [goals[lo:lo + bsz] for lo in range(0, len(goals), bsz)]
-    k = max(len(v) for v in by_goal.values())  # starts per goal, padded: one trace shape
+    # Starts are traced in groups of a fixed size per goal (a goal with fewer starts repeats
+    # its first one), so that one compiled trace serves the whole run; a group is kept small
+    # enough that its path buffers (free cells + 1 per path) stay within TRACE_BYTES.
+    most = max(len(v) for v in by_goal.values())
+    per_path = (free + 1) * 2 * 4
+    group = max(1, min(most, TRACE_BYTES // (bsz * per_path)))
     h, w = m.grid.shape
     name = os.path.basename(args.scen)
     solver = _describe_settings(args)
@@ -807,10 +827,15 @@ def cmd_scen(args):
                                      devices=args.devices)
             solve_s += seconds
             t0 = time.perf_counter()
-            starts = np.asarray([[scens[by_goal[g][min(j, len(by_goal[g]) - 1)]].start for j in range(k)]
+            k = -(-max(len(by_goal[g]) for g in chunk) // group) * group
+            starts = np.asarray([[scens[by_goal[g][j if j < len(by_goal[g]) else 0]].start for j in range(k)]
                                  for g in padded], np.int64)
-            paths = trace(sol, starts, connectivity=args.connectivity)
-            lengths, codes = np.asarray(paths.length_cells), np.asarray(paths.codes)
+            lengths, codes = [], []
+            for j in range(0, k, group):
+                paths = trace(sol, starts[:, j:j + group], connectivity=args.connectivity)
+                lengths.append(np.reshape(paths.length_cells, (bsz, group)))
+                codes.append(np.reshape(paths.codes, (bsz, group)))
+            lengths, codes = np.concatenate(lengths, axis=1), np.concatenate(codes, axis=1)
             trace_s += time.perf_counter() - t0
             batch_s.append(time.perf_counter() - t0 + seconds)
             sol_status = np.asarray(sol.status)

@@ -151,7 +151,6 @@ def test_solver_options_declared_once():
     defaults are the library's."""
     import dataclasses
 
-    from hpf_jax.paths.plan import DEFAULT_FORMULATION
     from hpf_jax.solvers import SolverSettings
 
     parser = cli.build_parser()
@@ -163,7 +162,7 @@ def test_solver_options_declared_once():
     lib = {f.name: f.default for f in dataclasses.fields(SolverSettings)}
     d = got["plan"]
     assert d["tol"] == lib["tol"] and d["max_iters"] == lib["max_iters"] and d["patience"] == lib["patience"]
-    assert d["formulation"] == DEFAULT_FORMULATION and d["method"] is None and d["devices"] is None
+    assert d["formulation"] == lib["formulation"] == "extended" and d["method"] is None and d["devices"] is None
     assert d == {**cli.solver_defaults(), "quiet": False}
     # and each option given on any of them parses the same way
     extra = ["--method", "sor", "--omega", "auto", "--tol", "1e-9", "--max-iters", "7", "--patience", "5",
@@ -258,10 +257,12 @@ def test_start_is_goal_answered_at_once(map_file, capsys, no_solve):
     assert rec["path_cells"] == [[20, 35]] and rec["path_length"] == 0
 
 
-def test_start_is_goal_text(map_file, capsys, no_solve):
-    assert main(["plan", map_file, "--start", "20,35", "--goal", "20,35", "--quiet"]) == 0
+def test_start_is_goal_text(map_file, tmp_path, capsys, no_solve):
+    png = tmp_path / "same.png"
+    assert main(["plan", map_file, "--start", "20,35", "--goal", "20,35", "--quiet", "--out", str(png)]) == 0
     out = capsys.readouterr().out
     assert "nothing to solve" in out and "path: REACHED" in out
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_unreachable_start_answered_at_once(pocket_file, capsys, no_solve):

@@ -37,6 +37,10 @@ PROBLEMS = [
 ]
 
 
+# Every run on the tiny maps solves batches of 2 maps of 10 x 12: one compile serves most tests.
+FAST = ["--batch", "2", "--quiet"]
+
+
 def grid_of(rows):
     return np.array([[ch != "." for ch in r] for r in rows])
 
@@ -108,7 +112,7 @@ def _error_line(err):
 def test_scen_summary_and_csv(pair, tmp_path, capsys):
     scen, _ = pair
     out_csv = tmp_path / "out.csv"
-    rc = main(["scen", scen, "--csv", str(out_csv), "--quiet"])
+    rc = main(["scen", scen, "--csv", str(out_csv)] + FAST)
     out, err = capsys.readouterr()
     assert rc == 0, err
     assert err == ""
@@ -129,13 +133,25 @@ def test_scen_summary_and_csv(pair, tmp_path, capsys):
     assert rows[0]["seconds"] == rows[2]["seconds"]
 
 
+def test_scen_starts_traced_in_groups(pair, tmp_path, capsys, monkeypatch):
+    """With room for one path per trace call, a goal's two starts go in two calls, same rows."""
+    scen, _ = pair
+    a, b = tmp_path / "a.csv", tmp_path / "b.csv"
+    assert main(["scen", scen, "--csv", str(a)] + FAST) == 0
+    monkeypatch.setattr(cli, "TRACE_BYTES", 1)
+    assert main(["scen", scen, "--csv", str(b)] + FAST) == 0
+    capsys.readouterr()
+    drop = lambda rows: [{k: v for k, v in r.items() if k != "seconds"} for r in rows]  # noqa: E731
+    assert drop(read_csv(a)) == drop(read_csv(b))
+
+
 def test_scen_connectivity_default_8(tmp_path, capsys):
     """On open ground the 8-connected descent meets the octile optimum; 4-connected cannot."""
-    rows = ["." * 9] * 9
-    scen, _ = write_pair(tmp_path, "open", rows, [((0, 0), (8, 8)), ((8, 0), (0, 8))])
+    rows = ["." * 12] * 10
+    scen, _ = write_pair(tmp_path, "open", rows, [((0, 0), (9, 9)), ((9, 0), (0, 9))])
     for extra, ok in (([], lambda x: x == pytest.approx(1.0, abs=1e-5)), (["--connectivity", "4"], lambda x: x > 1.3)):
         out_csv = tmp_path / f"c{len(extra)}.csv"
-        assert main(["scen", scen, "--csv", str(out_csv), "--quiet"] + extra) == 0
+        assert main(["scen", scen, "--csv", str(out_csv)] + FAST + extra) == 0
         capsys.readouterr()
         assert all(ok(float(r["ratio"])) for r in read_csv(out_csv))
 
@@ -156,7 +172,7 @@ def test_scen_problems_first_and_spread(pair, tmp_path, capsys):
     scen, _ = pair
     for extra, ids in ((["--problems", "2"], [0, 1]), (["--problems", "3", "--spread"], [0, 2, 5])):
         out_csv = tmp_path / "p.csv"
-        assert main(["scen", scen, "--csv", str(out_csv), "--quiet"] + extra) == 0
+        assert main(["scen", scen, "--csv", str(out_csv)] + FAST + extra) == 0
         assert f"reached: {len(ids)} of {len(ids)}" in capsys.readouterr().out
         assert [int(r["id"]) for r in read_csv(out_csv)] == ids
 
@@ -180,7 +196,7 @@ def test_scen_batches_keep_one_shape(pair, capsys, monkeypatch):
 def test_scen_iterative_method_and_devices(pair, tmp_path, capsys):
     scen, _ = pair
     out_csv = tmp_path / "sor.csv"
-    rc = main(["scen", scen, "--method", "sor", "--devices", "1", "--batch", "4", "--csv", str(out_csv), "--quiet"])
+    rc = main(["scen", scen, "--method", "sor", "--devices", "1", "--csv", str(out_csv)] + FAST)
     out, err = capsys.readouterr()
     assert rc == 0, err
     assert "reached: 6 of 6" in out and "sor (extended)" in out
@@ -193,7 +209,7 @@ def test_scen_with_map_option(tmp_path, capsys):
     other.write_text(open(scen).read().replace("tiny.map", "elsewhere.map"))
     assert main(["scen", str(other), "--quiet", "--problems", "2"]) == 2  # no map found beside it
     assert "--map" in _error_line(capsys.readouterr().err)
-    assert main(["scen", str(other), "--map", mp, "--quiet", "--problems", "2"]) == 0
+    assert main(["scen", str(other), "--map", mp, "--problems", "2"] + FAST) == 0
     assert "reached: 2 of 2" in capsys.readouterr().out
 
 
@@ -202,8 +218,8 @@ def test_scen_map_named_in_rows(tmp_path, capsys):
     scen, _ = write_pair(tmp_path)
     renamed = tmp_path / "renamed.scen"
     renamed.write_text(open(scen).read())
-    assert main(["scen", str(renamed), "--quiet", "--problems", "1"]) == 0
-    assert "reached: 1 of 1" in capsys.readouterr().out
+    assert main(["scen", str(renamed), "--problems", "2"] + FAST) == 0
+    assert "reached: 2 of 2" in capsys.readouterr().out
 
 
 def test_scen_unreachable_problem_exit_1(tmp_path, capsys):
@@ -213,7 +229,7 @@ def test_scen_unreachable_problem_exit_1(tmp_path, capsys):
     problems = [((0, 0), (9, 11)), ((9, 0), (0, 11))]
     scen, _ = write_pair(tmp_path, "walled", rows, problems)
     out_csv = tmp_path / "w.csv"
-    rc = main(["scen", scen, "--csv", str(out_csv), "--quiet"])
+    rc = main(["scen", scen, "--csv", str(out_csv)] + FAST)
     out, err = capsys.readouterr()
     assert rc == 1
     assert "reached: 1 of 2 (50.0 %)" in out
