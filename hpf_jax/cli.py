@@ -749,6 +749,10 @@ def _first_map_name(scen_path):
 
 
 TRACE_BYTES = 1 << 28  # at most this much path buffer per trace call in scen
+#: scen's trace step limit: this many times the longest optimal length (times sqrt 2 when
+#: 4-connected) plus the slack, at most the free cells
+TRACE_STEPS_FACTOR = 3.0
+TRACE_STEPS_SLACK = 64
 
 CSV_COLUMNS = ["id", "bucket", "start_row", "start_col", "goal_row", "goal_col", "optimal",
                "reached", "path_status", "length", "ratio", "solve_status", "iterations", "seconds"]
@@ -794,11 +798,17 @@ def cmd_scen(args):
     goals = list(by_goal)
     bsz = min(args.batch, len(goals))
     chunks = [goals[lo:lo + bsz] for lo in range(0, len(goals), bsz)]
+    # The trace's step limit: a few times the longest optimal length, not the free cells (a
+    # trace costs about steps x limit); a path that meets it is traced again with the full
+    # limit, so the results are those of an unlimited trace.
+    longest = max(float(scens[i].optimal_length) for i in ids)
+    stretch = TRACE_STEPS_FACTOR * (math.sqrt(2) if args.connectivity == 4 else 1.0)
+    max_steps = int(min(free, math.ceil(stretch * longest) + TRACE_STEPS_SLACK))
     # Starts are traced in groups of a fixed size per goal (a goal with fewer starts repeats
     # its first one), so that one compiled trace serves the whole run; a group is kept small
-    # enough that its path buffers (free cells + 1 per path) stay within TRACE_BYTES.
+    # enough that its path buffers (max_steps + 1 cells per path) stay within TRACE_BYTES.
     most = max(len(v) for v in by_goal.values())
-    per_path = (free + 1) * 2 * 4
+    per_path = (max_steps + 1) * 2 * 4
     group = max(1, min(most, TRACE_BYTES // (bsz * per_path)))
     h, w = m.grid.shape
     name = os.path.basename(args.scen)
@@ -827,15 +837,21 @@ def cmd_scen(args):
                                      devices=args.devices)
             solve_s += seconds
             t0 = time.perf_counter()
+            progress.start(label + ", tracing")
             k = -(-max(len(by_goal[g]) for g in chunk) // group) * group
             starts = np.asarray([[scens[by_goal[g][j if j < len(by_goal[g]) else 0]].start for j in range(k)]
                                  for g in padded], np.int64)
             lengths, codes = [], []
             for j in range(0, k, group):
-                paths = trace(sol, starts[:, j:j + group], connectivity=args.connectivity)
+                paths = trace(sol, starts[:, j:j + group], connectivity=args.connectivity,
+                              max_steps=max_steps)
                 lengths.append(np.reshape(paths.length_cells, (bsz, group)))
                 codes.append(np.reshape(paths.codes, (bsz, group)))
             lengths, codes = np.concatenate(lengths, axis=1), np.concatenate(codes, axis=1)
+            if max_steps < free:  # the few that met the short limit, with the full one
+                for gi, j in np.argwhere(codes[:len(chunk)] == PathStatus.MAX_STEPS):
+                    again = trace(sol[int(gi)], starts[gi, j], connectivity=args.connectivity)
+                    lengths[gi, j], codes[gi, j] = again.length_cells, int(again.codes)
             trace_s += time.perf_counter() - t0
             batch_s.append(time.perf_counter() - t0 + seconds)
             sol_status = np.asarray(sol.status)

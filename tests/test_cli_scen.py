@@ -133,16 +133,23 @@ def test_scen_summary_and_csv(pair, tmp_path, capsys):
     assert rows[0]["seconds"] == rows[2]["seconds"]
 
 
-def test_scen_starts_traced_in_groups(pair, tmp_path, capsys, monkeypatch):
-    """With room for one path per trace call, a goal's two starts go in two calls, same rows."""
+@pytest.mark.parametrize("limits", [
+    {"TRACE_BYTES": 1},                                   # one path per trace call
+    {"TRACE_STEPS_FACTOR": 0.0, "TRACE_STEPS_SLACK": 0},  # every path meets the short limit
+])
+def test_scen_trace_limits_do_not_change_results(pair, tmp_path, capsys, monkeypatch, limits):
+    """A goal's starts traced in several calls, or traced again after meeting scen's short
+    step limit: the same rows as with the defaults."""
     scen, _ = pair
     a, b = tmp_path / "a.csv", tmp_path / "b.csv"
     assert main(["scen", scen, "--csv", str(a)] + FAST) == 0
-    monkeypatch.setattr(cli, "TRACE_BYTES", 1)
+    for name, value in limits.items():
+        monkeypatch.setattr(cli, name, value)
     assert main(["scen", scen, "--csv", str(b)] + FAST) == 0
     capsys.readouterr()
     drop = lambda rows: [{k: v for k, v in r.items() if k != "seconds"} for r in rows]  # noqa: E731
     assert drop(read_csv(a)) == drop(read_csv(b))
+    assert all(r["reached"] == "1" for r in read_csv(b))
 
 
 def test_scen_connectivity_default_8(tmp_path, capsys):
