@@ -10,7 +10,7 @@ from .formulations import FORMULATIONS, get_formulation
 from .io import load_map
 from .paths import Path, PathStatus, Streamline, plan, streamline, trace
 from .solution import Solution, SolveError
-from .solve import solve, solve_problem
+from ._solve import solve, solve_problem
 from .solvers import DEFAULT_OMEGA, ITERATIVE_METHODS, METHODS, SolverSettings
 from .status import Status
 

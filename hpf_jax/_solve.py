@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 import sys
 import time
+import warnings
 
 import jax
 import jax.numpy as jnp
@@ -105,9 +106,22 @@ def solve(
     if settings.method == "direct":
         if devices is not None:
             raise ValueError("method='direct' runs on the CPU (klujax); devices= splits the iterative methods' batches")
-        if not batched:
-            occ, goals = occ[None], goals[None]
-        sol = _solve_direct(settings, form, occ, goals, batched)
+        try:
+            sol = _solve_direct(settings, form, occ if batched else occ[None],
+                                goals if batched else goals[None], batched)
+        except jax.errors.JaxRuntimeError as e:
+            if "klu" not in str(e).lower():
+                raise
+            # KLU found a zero or non-finite pivot. Measured on deep fields of large open
+            # rooms joined by doors: the rescaling's entries are bounded, but the LU's fill
+            # couples cells across a door whose log(psi) differ by more than float64's range.
+            # The sweeps compute the same field without a factorization.
+            warnings.warn(
+                "method='direct' could not factorize the rescaled system of this map (its LU "
+                "overflowed on a field this deep); solving with method='sor' instead, same "
+                "formulation", RuntimeWarning, stacklevel=2)
+            return solve(occupancy, goal, settings=settings.replace(method="sor"), progress=progress,
+                         throw=throw, devices=devices)
         if throw:
             _raise_on_failure(sol)
         return sol
@@ -218,6 +232,7 @@ def _solve_direct(settings, form, occ, goals, batched) -> Solution:
     fn = _compiled_direct(form.name, rounds)
     with jax.default_device(cpu):
         out = fn(jax.device_put(occ, cpu), jax.device_put(goals, cpu), jax.device_put(system, cpu))
+        jax.block_until_ready(out)  # a failed factorization raises here, not later
     b = occ_np.shape[0]
     out.update(goal=goals, omega=jnp.full((b,), jnp.nan), omega_iterations=jnp.zeros((b,), jnp.int32),
                history=jnp.full((b, settings.history), jnp.nan))

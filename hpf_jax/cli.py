@@ -410,7 +410,7 @@ def _to_cell(m, vals, what, units):
 
 
 def _check_cell(grid, cell, what):
-    from .paths.trace import validate_starts
+    from .paths import validate_starts
 
     try:
         validate_starts(cell, grid, name=what)
@@ -1063,7 +1063,7 @@ def main(argv=None) -> int:
             parser.print_help(sys.stderr)
             return 2
         if getattr(args, "method", "") is None:
-            from .paths.plan import default_method
+            from .solvers.settings import default_method
 
             args.method = default_method()
         if hasattr(args, "method"):

@@ -148,7 +148,7 @@ def plot_potential(sol, paths=None, starts=None, ax=None, *, title=None, contour
     from matplotlib.colors import ListedColormap
     from matplotlib.patches import Patch
 
-    from .paths.trace import stuck_mask
+    from .paths import stuck_mask
 
     if sol.batched:
         raise TypeError("plot a single map: index a batched Solution first, sol[i]")

@@ -159,7 +159,7 @@ class BatchPlan:
         return _wrapped(fn, self.mesh, self.axis, tuple(bool(b) for b in batched))
 
     def wrap_solver(self, fns: dict, batched: dict) -> dict:
-        """The compiled pieces of ``hpf_jax.solve`` (a dict of functions), sharded; ``batched``
+        """The compiled pieces of ``hpf_jax.solve`` (``hpf_jax._solve._compiled``: a dict of functions), sharded; ``batched``
         says per piece which arguments are per map (``hpf_jax._solve.BATCHED_ARGS``)."""
         return {name: self.wrap(fn, batched[name]) for name, fn in fns.items()}
 

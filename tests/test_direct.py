@@ -2,6 +2,7 @@
 linear field is representable, against the iterative complete forms where it is not, batches
 against maps alone, fields far deeper than float64's range, and its bad input."""
 
+import jax
 import numpy as np
 import pytest
 
@@ -158,3 +159,21 @@ def test_system_is_cached_per_pattern():
     other = free.copy()
     other[free.nonzero()[0][0], free.nonzero()[1][0]] = False
     assert direct.system_for(other) is not a
+
+
+def test_a_failed_factorization_falls_back_to_the_sweeps(monkeypatch):
+    """KLU can meet a non-finite pivot on very deep fields of large open rooms (the LU's fill
+    couples cells whose log(psi) differ beyond float64's range): the solve then warns and
+    computes the same complete field with SOR."""
+    import hpf_jax._solve as solve_module
+
+    def fail(*args, **kwargs):
+        raise jax.errors.JaxRuntimeError("INVALID_ARGUMENT: klu_factor/z_factor failed (singular matrix?)")
+
+    monkeypatch.setattr(solve_module, "_solve_direct", fail)
+    grid = mapgen.structured_room(40, 48, seed=2)
+    goal = tuple(int(v) for v in np.argwhere(~grid)[60])
+    with pytest.warns(RuntimeWarning, match="could not factorize"):
+        sol = hpf.solve(grid, goal, method="direct", formulation="extended")
+    assert sol.method == "sor" and sol.formulation == "extended" and sol.ok
+    assert int(sol.stuck_cells) == 0

@@ -11,9 +11,8 @@ jax.config.update("jax_enable_x64", True)
 import hpf_jax as hpf  # noqa: E402
 from hpf_jax.io import OccupancyMap  # noqa: E402
 from hpf_jax.paths import Path, PathStatus, plan, trace  # noqa: E402
-import importlib  # noqa: E402
 
-plan_module = importlib.import_module("hpf_jax.paths.plan")  # the module (hpf_jax.paths.plan is the function)
+
 
 from grids import SHAPE, block_room, corridor, open_room  # noqa: E402,F401
 
@@ -176,7 +175,7 @@ def test_bad_options(room_log):
 
 def test_plan_grid_and_map_in_metres():
     sol, path = plan(room(), start=(2, 2), goal=ROOM_GOAL, method="sor", throw=False)
-    assert sol.formulation == plan_module.DEFAULT_FORMULATION == "extended"
+    assert sol.formulation == hpf.paths.DEFAULT_FORMULATION == "extended"
     assert path.reached and tuple(path.cells[-1]) == ROOM_GOAL and path.length_m is None
 
     m = OccupancyMap(room(), resolution=0.1, origin=(1.0, 2.0, 0.0))

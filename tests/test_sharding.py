@@ -22,7 +22,7 @@ CODE = textwrap.dedent(
     from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
     import hpf_jax as hpf
     from hpf_jax import sharding, Status
-    solve_mod = __import__("sys").modules["hpf_jax.solve"]
+    import hpf_jax._solve as solve_mod
 
     out = {"devices": len(jax.devices()), "x64": bool(jax.config.jax_enable_x64)}
     H, W = 16, 20

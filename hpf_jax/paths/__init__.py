@@ -1,8 +1,8 @@
 """Paths on a solved field: gradient-descent tracing (JAX), smooth streamlines, ``plan``."""
 
-from .plan import DEFAULT_FORMULATION, default_method, plan
-from .streamline import Streamline, streamline
-from .trace import Path, PathStatus, stuck_mask, trace
+from ._plan import DEFAULT_FORMULATION, default_method, plan
+from ._streamline import Streamline, streamline
+from ._trace import Path, PathStatus, stuck_mask, trace, validate_starts
 
 __all__ = ["trace", "plan", "Path", "PathStatus", "streamline", "Streamline", "stuck_mask",
-           "DEFAULT_FORMULATION", "default_method"]
+           "DEFAULT_FORMULATION", "default_method", "validate_starts"]

@@ -7,7 +7,7 @@ import numpy as np
 # The defaults are the solver's own, so that ``plan`` and ``solve`` give the same field for the
 # same map and goal.
 from ..solvers.settings import DEFAULT_FORMULATION, default_method
-from .trace import trace, validate_starts
+from ._trace import trace, validate_starts
 
 __all__ = ["plan", "DEFAULT_FORMULATION", "default_method"]
 
@@ -48,7 +48,7 @@ def plan(grid_or_map, start, goal, method: str | None = None, *, formulation: st
     Returns:
       ``(solution, path)``.
     """
-    from ..solve import as_occupancy, solve
+    from .._solve import as_occupancy, solve
 
     m = grid_or_map if hasattr(grid_or_map, "grid") and hasattr(grid_or_map, "resolution") else None
     if units in ("m", "metres", "meters"):

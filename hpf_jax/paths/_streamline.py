@@ -20,7 +20,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .trace import PathStatus
+from ._trace import PathStatus
 
 __all__ = ["Streamline", "streamline"]
 
