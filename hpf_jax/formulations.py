@@ -64,8 +64,12 @@ class Formulation:
 
         Args:
           olds: the cells' current values, one array per cell of the group.
-          rhs_terms: per cell, the list of its neighbours outside the group.
-          block: ``blocks.point``, ``blocks.two_point_block`` or ``blocks.four_point_block``.
+          rhs_terms: per cell, the list of its neighbours outside the group. The full-block
+            methods append one more list per cell, holding the cell's own value, so that a
+            group's fixed cells reach the block as values (``blocks.four_point_block_fixed``);
+            ``block`` gets every list's sum and returns one value per cell of ``olds``.
+          block: ``blocks.point``, ``blocks.two_point_block`` or ``blocks.four_point_block``
+            (or a full-block formula with its group's pattern bound).
           omegas: per cell, its relaxation factor (scalar or array).
         """
         targets = block(*[_sum(terms) for terms in rhs_terms])

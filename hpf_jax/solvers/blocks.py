@@ -10,11 +10,15 @@ sum into one FMA cannot change the result: measured, the literal 6 * b1 + c1 of 
 4-BLSOR results that differed in the last ulp between batches of 8 and of 16 maps (XLA emitted
 the two batch sizes differently), and so different sweep counts at the rounding floor.
 
+The second half of the module: the blocks of the full-block methods beyond the paper, in
+which a group holding walls or the goal is still a block, with those cells as fixed values.
+
 Cell order inside a block follows the paper: for the two-point block, (r, c) then (r, c+1);
 for the four-point block, 1 = (r, c), 2 = (r, c+1), 3 = (r+1, c), 4 = (r+1, c+1). Cells 1-4 and
 2-3 are diagonal, not neighbours.
 """
 
+import jax.numpy as jnp
 import numpy as np
 
 #: The two-point block system of eq. (10): 4 x1 - x2 = b1, -x1 + 4 x2 = b2.
@@ -60,3 +64,113 @@ def four_point_block(b1, b2, b3, b4):
 def point(b1):
     """The point formula of eq. (3): the cell's value is a quarter of its neighbours' sum."""
     return (b1 / 4.0,)
+
+
+# ------------------------------------------------------------------ blocks with fixed cells
+#
+# The full-block methods ("2-blsor-full", "4-blsor-full") make every pair / 2 x 2 group a
+# block, including those that hold walls or the goal. A group's fixed cells enter its system
+# as known values: they move to the right-hand side of their free neighbours in the group, and
+# the system is the free cells' own 5-point rows. Which cells are free is the group's
+# *pattern* (4 of a pair, 16 of a 2 x 2 group), one per group, so the weights below are arrays
+# selected by the pattern (``two_point_pattern``, ``four_point_pattern``, built once per solve).
+#
+# A block function here takes the pattern, then the sums of each cell's outside neighbours
+# (b1, b2, ...), then the cells' own current values (v1, v2, ...; only the fixed cells' are
+# read), and returns the cells' new values. The free cells' values are the exact solution of
+# the free cells' system; the fixed cells' outputs are meaningless (the sweep keeps the fixed
+# values). Exactness, as for the paper's formulas above: every product is by a power of two
+# or by a per-group weight in {0, 1, 2}, and the masks enter by selects (all exact, so a fused
+# multiply-add cannot change a result); the pattern's denominator enters by a correctly
+# rounded division.
+# Every inverse is nonnegative (the systems are M-matrices) and every formula is a
+# nonnegative combination of its inputs (the one subtraction, 16 r - n r with n <= 2, is of
+# exact multiples with a positive net weight, rounded once), so the relative formulations
+# keep each cell's relative precision whatever the sizes of its neighbours.
+
+
+def group_system(cells, free):
+    """The block system of a group's free cells: the 5-point rows of the free ``cells``
+    ((row, col) offsets in block order) with ``free`` (one bool per cell), coupled where two
+    free cells are neighbours (for the tests and the docs; the formulas below solve it)."""
+    idx = [i for i, f in enumerate(free) if f]
+    a = np.zeros((len(idx), len(idx)))
+    for p, i in enumerate(idx):
+        a[p, p] = 4.0
+        for q, j in enumerate(idx):
+            if abs(cells[i][0] - cells[j][0]) + abs(cells[i][1] - cells[j][1]) == 1:
+                a[p, q] = -1.0
+    return a
+
+
+def _where(m, x):
+    """x where the mask m holds, an exact 0 elsewhere."""
+    return jnp.where(m, x, 0.0)
+
+
+def _fixed(m, v):
+    """v where the mask m (free) does not hold: a fixed cell's value for its neighbours' rhs."""
+    return jnp.where(m, 0.0, v)
+
+
+def two_point_pattern(m1, m2):
+    """The per-group weights of a pair from its free masks (bool arrays or bools): the masks and
+    the denominator 16 - m1 m2 (15 for a free pair, 16 for a lone free cell)."""
+    m1, m2 = jnp.asarray(m1, bool), jnp.asarray(m2, bool)
+    return m1, m2, jnp.where(m1 & m2, 15.0, 16.0)
+
+
+def two_point_block_fixed(pattern, b1, b2, v1, v2):
+    """The pair (r, c), (r, c + 1) with fixed cells: 4 x1 - m2 x2 = b1 + (1 - m2) v2 and
+    4 x2 - m1 x1 = b2 + (1 - m1) v1 for the free cells (m1, m2 their masks), solved by
+    x1 = (4 b1 + m2 b2) / (16 - m1 m2), x2 = (4 b2 + m1 b1) / (16 - m1 m2). A free pair is
+    eq. (12) with the same arithmetic as ``two_point_block``; a lone free cell is
+    4 b / 16 = b / 4, the point formula, exactly."""
+    m1, m2, den = pattern
+    b1 = b1 + _fixed(m2, v2)
+    b2 = b2 + _fixed(m1, v1)
+    return (4.0 * b1 + _where(m2, b2)) / den, (4.0 * b2 + _where(m1, b1)) / den
+
+
+def four_point_pattern(m1, m2, m3, m4):
+    """The per-group weights of a 2 x 2 group from its free masks (cells 1-4 in block order):
+    the masks, n = m2 + m3 and the denominator (16 - n)^2 - n^2 m1 m4 (see
+    ``four_point_block_fixed``)."""
+    m1, m2, m3, m4 = (jnp.asarray(m, bool) for m in (m1, m2, m3, m4))
+    n = m2.astype(jnp.float64) + m3.astype(jnp.float64)
+    den = (16.0 - n) ** 2 - n * n * (m1 & m4)
+    return m1, m2, m3, m4, n, den
+
+
+def four_point_block_fixed(pattern, b1, b2, b3, b4, v1, v2, v3, v4):
+    """The 2 x 2 group with fixed cells, every one of its 16 patterns in one formula.
+
+    Cells 1 = (r, c), 2 = (r, c+1), 3 = (r+1, c), 4 = (r+1, c+1); m_k says cell k is free.
+    First each cell's rhs takes its fixed neighbours in the group: b1 += v2 (if 2 fixed) +
+    v3 (if 3 fixed), and so on. The free cells' rows are 4 x_k - sum(free neighbours' x) = b_k.
+    Cells 2 and 3 are eliminated: x2 = (b2 + m1 x1 + m4 x4) / 4 and x3 likewise (both
+    neighbour only 1 and 4). Put into the rows of 1 and 4 (times 4) with n = m2 + m3 free
+    eliminated cells and r = 4 b + m2 b2 + m3 b3:
+
+        (16 - n) x1 - n m4 x4 = r1,    -n m1 x1 + (16 - n) x4 = r4,
+
+    so x1 = ((16 - n) r1 + n m4 r4) / ((16 - n)^2 - n^2 m1 m4) and x4 likewise, then x2 and
+    x3 from the formula above. That covers every pattern: all four free gives the corrected
+    eq. (15) (den 192: x1 = (7 b1 + 2 b2 + 2 b3 + b4) / 24); three free, cell 4 fixed, the L
+    with corner 1 (den 196: x1 = (4 b1 + b2 + b3) / 14, x2 = (b2 + x1) / 4); two neighbours
+    free the two-point formula (den 225, or 224 with x2 from x1 and x4); two diagonal cells, or
+    one, the point formula (x = 16 r / 256 = b / 4, or x2 = b2 / 4). The products are by
+    powers of two or by n in {0, 1, 2}: all exact. A fixed cell's own sum b_k is never read
+    (selected out, not multiplied by 0), so it may hold anything, even inf.
+    """
+    m1, m2, m3, m4, n, den = pattern
+    f14 = _fixed(m1, v1) + _fixed(m4, v4)     # the fixed ones of 2's and 3's neighbours
+    f23 = _fixed(m2, v2) + _fixed(m3, v3)     # ... of 1's and 4's
+    b1, b2, b3, b4 = b1 + f23, b2 + f14, b3 + f14, b4 + f23
+    t = _where(m2, b2) + _where(m3, b3)
+    r1 = 4.0 * b1 + t
+    r4 = 4.0 * b4 + t
+    x1 = (16.0 * r1 - n * r1 + n * _where(m4, r4)) / den
+    x4 = (16.0 * r4 - n * r4 + n * _where(m1, r1)) / den
+    y = _where(m1, x1) + _where(m4, x4)
+    return x1, (b2 + y) / 4.0, (b3 + y) / 4.0, x4

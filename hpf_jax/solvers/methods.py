@@ -16,11 +16,21 @@ A pair or group is used only where all its cells are free (not occupied, not the
 free cells of the others are "ungrouped" and get point SOR after the groups, as in the
 paper's algorithm (section 5.2). All these orderings are consistently ordered, so their
 asymptotic rate equals the lexicographic one (checked in tests/test_ordering.py).
+
+The full-block methods (``Method.full``: "2-blsor-full", "4-blsor-full") make every group a
+block: a group's walls and goal enter its block system as fixed values, its free cells are
+solved exactly (``blocks.four_point_block_fixed``, weights per group from its pattern of free
+cells, ``Masks.patterns``), and a sweep is the two group passes alone. The point pass of the
+paper's algorithm is a dense masked pass over all 16 sub-lattices, however few cells it
+updates (1 % of the free cells on the authors' room), so it costs about a point sweep; here it
+is gone. (A compact pass over the ungrouped cells only, by gather and scatter, was measured
+slower on the CPU than the dense pass it would replace: ``benchmarks/block_time.py``.)
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import jax.numpy as jnp
 
@@ -66,12 +76,20 @@ class Masks:
     free: tuple      # free cells (not occupied, not the goal)
     point: tuple     # cells updated by the point passes: all free cells, or the ungrouped ones
     group: dict      # top-left corner (a, b) -> bool array: the group there is all free
+    #: full-block methods: top-left corner -> the group's weights (``Method.pattern``)
+    patterns: dict = dataclasses.field(default_factory=dict)
 
 
 def make_masks(free, method: Method):
     """Build the update masks of ``method`` (a ``table.Method``) from the free sub-lattices."""
     if not method.blocks:
         return Masks(free=free, point=free, group={})
+    if method.full:
+        patterns = {}
+        for corner in group_corners(method.group):
+            patterns[corner] = method.pattern(*(free[ca * T + cb] for ca, cb in group_cells(corner, method.group)))
+        none = tuple(jnp.zeros_like(f) for f in free)
+        return Masks(free=free, point=none, group={}, patterns=patterns)
     group = {}
     grouped = [jnp.zeros_like(free[0]) for _ in CELLS]
     for corner in group_corners(method.group):
@@ -106,7 +124,16 @@ def _group_pass(phi, masks, method: Method, colour, form, omega):
         outside = [[at(phi, ca, cb, dr, dc) for dr, dc in outside_neighbours((ca, cb), cells)]
                    for ca, cb in cells]
         olds = tuple(phi[ca * T + cb] for ca, cb in cells)
-        new = form.update(olds, outside, method.block, tuple(omega[ca * T + cb] for ca, cb in cells))
+        omegas = tuple(omega[ca * T + cb] for ca, cb in cells)
+        if method.full:
+            # The cells' own values follow their outside sums (the block reads the fixed ones
+            # as rhs terms), and only the free cells take the result.
+            block = functools.partial(method.block, masks.patterns[corner])
+            new = form.update(olds, outside + [[o] for o in olds], block, omegas)
+            for (ca, cb), o, n in zip(cells, olds, new):
+                updates[(ca, cb)] = jnp.where(masks.free[ca * T + cb], n, o)
+            continue
+        new = form.update(olds, outside, method.block, omegas)
         ok = masks.group[corner]
         for cell, o, n in zip(cells, olds, new):
             updates[cell] = jnp.where(ok, n, o)
@@ -119,6 +146,8 @@ def sweep(phi, masks, method: Method, form, omega):
     if method.blocks:
         phi = _group_pass(phi, masks, method, 0, form, omega)
         phi = _group_pass(phi, masks, method, 1, form, omega)
+        if method.full:
+            return phi
     phi = _point_pass(phi, masks.point, RED, form, omega)
     phi = _point_pass(phi, masks.point, BLACK, form, omega)
     return phi

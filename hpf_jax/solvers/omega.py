@@ -9,7 +9,10 @@ rho the spectral radius of the method's (block) Jacobi iteration on the map's fr
 * point methods ("sor"): J = D^-1 (L + U), x -> 0.25 * (sum of the 4 free neighbours);
 * "2-blsor": J = B^-1 N, B the 2 x 2 block [[4, -1], [-1, 4]] on every grouped pair and 4 on
   the ungrouped free cells, N the couplings that leave a block (``blocks.two_point_block``);
-* "4-blsor": the same with the 4 x 4 blocks of the 2 x 2 groups (``blocks.four_point_block``).
+* "4-blsor": the same with the 4 x 4 blocks of the 2 x 2 groups (``blocks.four_point_block``);
+* "2-blsor-full", "4-blsor-full": every pair / 2 x 2 group is a block, B the free cells' own
+  system in each group (its fixed cells hold 0 here, so they drop out; the pattern's exact
+  inverse is ``Method.block`` with zero fixed values), and no cell is ungrouped.
 
 Fixed cells (walls, border, padding, the goal) hold 0. The groups are the ones of
 ``methods.make_masks``: pairs (r, c), (r, c + 1) with c even, 2 x 2 groups with an even top-left
@@ -116,8 +119,12 @@ class Operator:
         self.method = method
         self.free = jnp.stack(lattice.split(free))
         self.start = jnp.stack(lattice.split(core.reachable(~occ, goal_mask) & free))
-        self.groups = []  # (cells, ok mask)
+        self.full = get_method(method).full
+        self.groups = []  # (cells, ok mask); full-block methods: (cells, the group's pattern)
         for cells in _groups(method):
+            if self.full:
+                self.groups.append((cells, get_method(method).pattern(*(self.free[_i(c)] for c in cells))))
+                continue
             ok = self.free[_i(cells[0])]
             for c in cells[1:]:
                 ok = ok & self.free[_i(c)]
@@ -129,7 +136,9 @@ class Operator:
         for cells, ok in self.groups:
             for c in cells:
                 mates = [d for d in cells if abs(d[0] - c[0]) + abs(d[1] - c[1]) == 1]
-                out[_i(c)] = jnp.where(ok, sum(x[_i(d)] for d in mates), 0.0)
+                # full-block methods: every free cell is grouped; x is 0 on fixed mates
+                ok_c = self.free[_i(c)] if self.full else ok
+                out[_i(c)] = jnp.where(ok_c, sum(x[_i(d)] for d in mates), 0.0)
         zero = jnp.zeros_like(x[0])
         return jnp.stack([zero if o is None else o for o in out])
 
@@ -148,6 +157,12 @@ class Operator:
         out = [0.25 * y[i] for i in range(len(CELLS))]
         solve = get_method(self.method).block
         for cells, ok in self.groups:
+            if self.full:
+                zero = jnp.zeros_like(y[0])
+                xs = solve(ok, *[y[_i(c)] for c in cells], *[zero for _ in cells])
+                for c, v in zip(cells, xs):
+                    out[_i(c)] = jnp.where(self.free[_i(c)], v, 0.0)
+                continue
             xs = solve(*[y[_i(c)] for c in cells])
             for c, v in zip(cells, xs):
                 out[_i(c)] = jnp.where(ok, v, out[_i(c)])
