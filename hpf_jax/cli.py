@@ -156,8 +156,9 @@ def build_parser():
     _add_map_and_goal(sp, units=True)
     sp.add_argument("--start", type=_pair, required=True, metavar="R,C",
                     help="start cell (row, col), or (x, y) metres with --units m")
-    sp.add_argument("--connectivity", type=int, choices=[4, 8], default=4,
-                    help="trace connectivity (default 4)")
+    sp.add_argument("--connectivity", type=int, choices=[4, 8], default=8,
+                    help="trace connectivity (default 8, as hpf.plan: diagonal steps that never cut "
+                         "a wall's corner; 4 is the paper's descent)")
     sp.add_argument("--out", metavar="PICTURE.png", help="write a picture of the field and the path")
     sp.add_argument("--json", action="store_true", help="print one JSON object to stdout")
     add_solver_options(sp)
@@ -978,7 +979,7 @@ def cmd_demo(args):
             raise UsageError(str(e)) from None
         seconds = time.perf_counter() - t0
         progress.start("demo: tracing and drawing")
-        paths = trace(sol, starts, resolution=m.resolution)
+        paths = trace(sol, starts, connectivity=8, resolution=m.resolution)
 
     rows = []
     for gi, grp in enumerate(groups):
@@ -1021,7 +1022,7 @@ def cmd_demo(args):
     fig = plot_map(m, paths=[r["path"] for r in rows],
                    labels=[r["name"] + ("" if r["path"].reached else f" ({r['path'].status.name})") for r in rows],
                    goal=np.array([r["goal"] for r in rows]),
-                   title=f"{args.map}: {len(rows)} planned paths (4-connected descent)")
+                   title=f"{args.map}: {len(rows)} planned paths (8-connected descent)")
     _save_figure(fig, paths_png)
     pictures = [field_png, paths_png]
     if sol.method != "direct":  # the direct method has no sweeps to draw
