@@ -103,7 +103,7 @@ def solve(
     goals = as_goals(goal, occ)
     form = get_formulation(settings.formulation)
 
-    if settings.method == "direct":
+    if get_method(settings.method).family == "direct":
         if devices is not None:
             raise ValueError("method='direct' runs on the CPU (klujax); devices= splits the iterative methods' batches")
         try:
@@ -238,7 +238,7 @@ def _solve_direct(settings, form, occ, goals, batched) -> Solution:
                history=jnp.full((b, settings.history), jnp.nan))
     if not batched:
         out = {k: v[0] for k, v in out.items()}
-    return Solution(method="direct", formulation=form.name, tol=settings.tol, max_iters=rounds,
+    return Solution(method=settings.method, formulation=form.name, tol=settings.tol, max_iters=rounds,
                     patience=settings.patience, **out)
 
 

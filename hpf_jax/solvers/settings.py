@@ -123,9 +123,9 @@ def _number(x, name):
 
 
 def _check_omega(omega, method):
-    if method == "direct":
+    if not get_method(method).iterative:
         if omega is not None:
-            raise ValueError(f"method 'direct' takes no omega (it factorizes, it does not relax), got {omega!r}")
+            raise ValueError(f"method {method!r} takes no omega (it factorizes, it does not relax), got {omega!r}")
         return float("nan")
     if isinstance(omega, str):
         if omega.lower() != "auto":
