@@ -28,7 +28,7 @@ from hpf_jax import mapgen  # noqa: E402
 from . import common  # noqa: E402
 
 NAME = "sweep_cost"
-METHODS = ("gs", "sor", "2-blsor", "4-blsor")
+METHODS = ("gs", "sor", "2-blsor", "4-blsor", "2-blsor-full", "4-blsor-full")
 
 
 @functools.partial(jax.jit, static_argnums=())

@@ -76,13 +76,15 @@ def point(b1):
 # selected by the pattern (``two_point_pattern``, ``four_point_pattern``, built once per solve).
 #
 # A block function here takes the pattern, then the sums of each cell's outside neighbours
-# (b1, b2, ...), then the cells' own current values (v1, v2, ...; only the fixed cells' are
+# (s1, s2, ...), then the cells' own current values (v1, v2, ...; only the fixed cells' are
 # read), and returns the cells' new values. The free cells' values are the exact solution of
 # the free cells' system; the fixed cells' outputs are meaningless (the sweep keeps the fixed
 # values). Exactness, as for the paper's formulas above: every product is by a power of two
 # or by a per-group weight in {0, 1, 2}, and the masks enter by selects (all exact, so a fused
 # multiply-add cannot change a result); the pattern's denominator enters by a correctly
-# rounded division.
+# rounded division. (XLA rewrites a division by a constant, such as the / 24 above, into a
+# product by the rounded reciprocal, as its compiled HLO shows; a division by the per-group
+# array stays a division. Measured, a reciprocal array made the sweep no faster.)
 # Every inverse is nonnegative (the systems are M-matrices) and every formula is a
 # nonnegative combination of its inputs (the one subtraction, 16 r - n r with n <= 2, is of
 # exact multiples with a positive net weight, rounded once), so the relative formulations
@@ -120,16 +122,18 @@ def two_point_pattern(m1, m2):
     return m1, m2, jnp.where(m1 & m2, 15.0, 16.0)
 
 
-def two_point_block_fixed(pattern, b1, b2, v1, v2):
-    """The pair (r, c), (r, c + 1) with fixed cells: 4 x1 - m2 x2 = b1 + (1 - m2) v2 and
-    4 x2 - m1 x1 = b2 + (1 - m1) v1 for the free cells (m1, m2 their masks), solved by
-    x1 = (4 b1 + m2 b2) / (16 - m1 m2), x2 = (4 b2 + m1 b1) / (16 - m1 m2). A free pair is
-    eq. (12) with the same arithmetic as ``two_point_block``; a lone free cell is
-    4 b / 16 = b / 4, the point formula, exactly."""
+def two_point_block_fixed(pattern, s1, s2, v1, v2):
+    """The pair (r, c), (r, c + 1) with fixed cells (m1, m2 their free masks, s1, s2 the sums
+    of their outside neighbours, v1, v2 their values). The free cells' system is
+    4 x1 - m2 x2 = s1 + (1 - m2) v2, 4 x2 - m1 x1 = s2 + (1 - m1) v1, solved by
+
+        x1 = (4 s1 + (s2 if m2 else 4 v2)) / (16 - m1 m2),   x2 likewise:
+
+    a free pair is eq. (12), (4 s1 + s2) / 15; a lone free cell beside a fixed one is
+    (4 s1 + 4 v2) / 16 = (s1 + v2) / 4, the point formula, exactly. (Where 2 is free, x1 needs
+    2's rhs, and that is s2: 2's only group neighbour is 1, free.)"""
     m1, m2, den = pattern
-    b1 = b1 + _fixed(m2, v2)
-    b2 = b2 + _fixed(m1, v1)
-    return (4.0 * b1 + _where(m2, b2)) / den, (4.0 * b2 + _where(m1, b1)) / den
+    return (4.0 * s1 + jnp.where(m2, s2, 4.0 * v2)) / den, (4.0 * s2 + jnp.where(m1, s1, 4.0 * v1)) / den
 
 
 def four_point_pattern(m1, m2, m3, m4):
@@ -142,34 +146,39 @@ def four_point_pattern(m1, m2, m3, m4):
     return m1, m2, m3, m4, n, den
 
 
-def four_point_block_fixed(pattern, b1, b2, b3, b4, v1, v2, v3, v4):
+def four_point_block_fixed(pattern, s1, s2, s3, s4, v1, v2, v3, v4):
     """The 2 x 2 group with fixed cells, every one of its 16 patterns in one formula.
 
-    Cells 1 = (r, c), 2 = (r, c+1), 3 = (r+1, c), 4 = (r+1, c+1); m_k says cell k is free.
-    First each cell's rhs takes its fixed neighbours in the group: b1 += v2 (if 2 fixed) +
-    v3 (if 3 fixed), and so on. The free cells' rows are 4 x_k - sum(free neighbours' x) = b_k.
-    Cells 2 and 3 are eliminated: x2 = (b2 + m1 x1 + m4 x4) / 4 and x3 likewise (both
+    Cells 1 = (r, c), 2 = (r, c+1), 3 = (r+1, c), 4 = (r+1, c+1); m_k says cell k is free, s_k
+    is the sum of its outside neighbours, v_k its value. A free cell's rhs b_k is s_k plus the
+    values of its fixed neighbours in the group, and its row 4 x_k - sum(free neighbours' x)
+    = b_k. Cells 2 and 3 are eliminated: x2 = (b2 + m1 x1 + m4 x4) / 4 and x3 likewise (both
     neighbour only 1 and 4). Put into the rows of 1 and 4 (times 4) with n = m2 + m3 free
     eliminated cells and r = 4 b + m2 b2 + m3 b3:
 
         (16 - n) x1 - n m4 x4 = r1,    -n m1 x1 + (16 - n) x4 = r4,
 
     so x1 = ((16 - n) r1 + n m4 r4) / ((16 - n)^2 - n^2 m1 m4) and x4 likewise, then x2 and
-    x3 from the formula above. That covers every pattern: all four free gives the corrected
-    eq. (15) (den 192: x1 = (7 b1 + 2 b2 + 2 b3 + b4) / 24); three free, cell 4 fixed, the L
-    with corner 1 (den 196: x1 = (4 b1 + b2 + b3) / 14, x2 = (b2 + x1) / 4); two neighbours
-    free the two-point formula (den 225, or 224 with x2 from x1 and x4); two diagonal cells, or
-    one, the point formula (x = 16 r / 256 = b / 4, or x2 = b2 / 4). The products are by
-    powers of two or by n in {0, 1, 2}: all exact. A fixed cell's own sum b_k is never read
-    (selected out, not multiplied by 0), so it may hold anything, even inf.
+    x3 from the formula above. Cells 1 and 4 have the same group neighbours (2 and 3), so
+    r1 = 4 s1 + c and r4 = 4 s4 + c share c = (b2 if m2 else 4 v2) + (b3 if m3 else 4 v3),
+    with b2 = s2 + (v1 if 1 fixed) + (v4 if 4 fixed) and b3 likewise.
+
+    That covers every pattern: all four free gives the corrected eq. (15) (den 192:
+    x1 = (7 b1 + 2 b2 + 2 b3 + b4) / 24); three free with cell 4 (or 1) fixed, the L with its
+    corner at 1 (or 4) (den 196: x1 = (4 b1 + b2 + b3) / 14, then x2 = (b2 + x1) / 4); three
+    free with cell 3 (or 2) fixed, the L with its corner at 2 (or 3) (den 224:
+    x1 = (15 b1 + 4 b2 + b4) / 56, the corner from x1 and x4); two neighbours free, the
+    two-point formula (den 225: x1 = (4 b1 + b2) / 15); two diagonal cells, or one, the point
+    formula (x1 = 16 r1 / 256 = b1 / 4 exactly, or x2 = b2 / 4). The products are by powers of
+    two or by n in {0, 1, 2}: all exact. A fixed cell's own sum s_k is never read (selected
+    out, not multiplied by 0), so it may hold anything, even inf.
     """
     m1, m2, m3, m4, n, den = pattern
-    f14 = _fixed(m1, v1) + _fixed(m4, v4)     # the fixed ones of 2's and 3's neighbours
-    f23 = _fixed(m2, v2) + _fixed(m3, v3)     # ... of 1's and 4's
-    b1, b2, b3, b4 = b1 + f23, b2 + f14, b3 + f14, b4 + f23
-    t = _where(m2, b2) + _where(m3, b3)
-    r1 = 4.0 * b1 + t
-    r4 = 4.0 * b4 + t
+    f14 = _fixed(m1, v1) + _fixed(m4, v4)     # the fixed ones of 2's and 3's group neighbours
+    b2, b3 = s2 + f14, s3 + f14
+    c = jnp.where(m2, b2, 4.0 * v2) + jnp.where(m3, b3, 4.0 * v3)
+    r1 = 4.0 * s1 + c
+    r4 = 4.0 * s4 + c
     x1 = (16.0 * r1 - n * r1 + n * _where(m4, r4)) / den
     x4 = (16.0 * r4 - n * r4 + n * _where(m1, r1)) / den
     y = _where(m1, x1) + _where(m4, x4)
