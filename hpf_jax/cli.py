@@ -106,7 +106,7 @@ def add_solver_options(sp):
     """Add the solver options (method, omega, formulation, tol, max-iters, patience, devices)
     and ``--quiet`` to the subparser ``sp``; every command that solves calls this."""
     from .formulations import FORMULATIONS
-    from .solvers import ITERATIVE_METHODS, METHODS
+    from .solvers import METHODS, SWEEP_METHODS
 
     d = solver_defaults()
     g = sp.add_argument_group("solver options")
@@ -124,7 +124,7 @@ def add_solver_options(sp):
                    help=f"sweeps without progress before stopping at the rounding floor (default {d['patience']})")
     g.add_argument("--devices", type=_devices, default=d["devices"], metavar="all|N",
                    help="split a batch of maps over devices, 'all' or a number (iterative methods "
-                   f"{', '.join(ITERATIVE_METHODS)} only; a single map runs on one device)")
+                   f"{', '.join(SWEEP_METHODS)} only; a single map runs on one device)")
     sp.add_argument("--quiet", action="store_true", help="no progress line and no notes on stderr")
 
 
@@ -456,7 +456,7 @@ def _check_settings(args):
     direct method before any other work."""
     import jax
 
-    from .solvers import ITERATIVE_METHODS, SolverSettings
+    from .solvers import SolverSettings, get_method
 
     try:
         SolverSettings(method=args.method, omega=args.omega, tol=args.tol, max_iters=args.max_iters,
@@ -464,9 +464,9 @@ def _check_settings(args):
     except ValueError as e:
         raise UsageError(str(e)) from None
     if args.devices is not None:
-        if args.method not in ITERATIVE_METHODS:
-            raise UsageError(f"--devices splits batches of the iterative methods "
-                             f"({', '.join(ITERATIVE_METHODS)}); method {args.method} runs on the CPU")
+        if not get_method(args.method).iterative:
+            raise UsageError(f"--devices splits batches of the iterative methods; method {args.method} "
+                             "runs on the CPU")
         have = jax.local_device_count()
         if args.devices != "all" and args.devices > have:
             raise UsageError(f"--devices {args.devices}: there are {have} local devices")
