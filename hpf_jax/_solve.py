@@ -230,8 +230,15 @@ def _solve_direct(settings, form, occ, goals, batched) -> Solution:
     system = direct.system_for(~np.all(occ_np, axis=0))
     rounds = min(settings.max_iters, direct.MAX_ROUNDS)
     fn = _compiled_direct(form.name, rounds)
+    # One map at a time through the same compiled batch-of-one function: under vmap every map
+    # of a batch runs as many rounds as the slowest (measured on room1's six goals: 30
+    # factorizations in place of 19, 1.5x the time), and klujax factorizes the maps of a
+    # vmapped call one after another anyway.
     with jax.default_device(cpu):
-        out = fn(jax.device_put(occ, cpu), jax.device_put(goals, cpu), jax.device_put(system, cpu))
+        system = jax.device_put(system, cpu)
+        parts = [fn(jax.device_put(occ[i:i + 1], cpu), jax.device_put(goals[i:i + 1], cpu), system)
+                 for i in range(occ_np.shape[0])]
+        out = parts[0] if len(parts) == 1 else {k: jnp.concatenate([p[k] for p in parts]) for k in parts[0]}
         jax.block_until_ready(out)  # a failed factorization raises here, not later
     b = occ_np.shape[0]
     out.update(goal=goals, omega=jnp.full((b,), jnp.nan), omega_iterations=jnp.zeros((b,), jnp.int32),
