@@ -161,7 +161,7 @@ def status_of(state: Carry, tol, patience, form: Formulation):
     return jnp.where(reason == RUNNING, Status.MAX_ITERS, reason).astype(jnp.int32)
 
 
-def _shift(x, dr, dc, fill):
+def shift(x, dr, dc, fill):
     """y[i, j] = x[i + dr, j + dc], ``fill`` outside."""
     h, w = x.shape
     x = jnp.pad(x, ((1, 1), (1, 1)), constant_values=fill)
@@ -173,7 +173,7 @@ def reachable(passable, goal_mask):
 
     def grow(r):
         for _ in range(8):
-            near = _shift(r, -1, 0, False) | _shift(r, 1, 0, False) | _shift(r, 0, -1, False) | _shift(r, 0, 1, False)
+            near = shift(r, -1, 0, False) | shift(r, 1, 0, False) | shift(r, 0, -1, False) | shift(r, 0, 1, False)
             r = r | (passable & near)
         return r
 
@@ -193,7 +193,7 @@ def stuck_mask(potential, passable, reach, goal_mask, form: Formulation):
     p = jnp.where(passable, potential, worst)
     any_better = jnp.zeros(potential.shape, bool)
     for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1)):
-        any_better = any_better | form.better(_shift(p, dr, dc, worst), potential)
+        any_better = any_better | form.better(shift(p, dr, dc, worst), potential)
     return reach & ~goal_mask & ~any_better
 
 

@@ -55,6 +55,7 @@ import numpy as np
 
 from ..formulations import Formulation
 from ..status import Status
+from .core import shift, stuck_mask
 
 #: phi outside [PHI_MIN, PHI_MAX] is not trusted (kept clear of float64's underflow and
 #: overflow, where the triangular solves lose their relative accuracy).
@@ -170,13 +171,6 @@ def _lu_solve(planes, rhs, system: System):
     return jnp.zeros(h * w, x.dtype).at[system.cells].set(x.reshape(n)).reshape(h, w)
 
 
-def _neighbour(x, dr, dc, fill):
-    """y[i, j] = x[i + dr, j + dc], ``fill`` outside the grid."""
-    h, w = x.shape
-    x = jnp.pad(x, 1, constant_values=fill)
-    return x[1 + dr: 1 + dr + h, 1 + dc: 1 + dc + w]
-
-
 # ---------------------------------------------------------------- geodesic distance
 
 
@@ -218,10 +212,10 @@ def _linear(occ, goal_mask, form: Formulation, system: System):
         if (dr, dc) == (0, 0):
             planes.append(jnp.where(free, 4.0, 1.0))
             continue
-        nb_free = _neighbour(free, dr, dc, False)
+        nb_free = shift(free, dr, dc, False)
         planes.append(jnp.where(free & nb_free, -1.0, 0.0))
         # a fixed neighbour (or the wall outside the map) moves to the right-hand side
-        nb_value = _neighbour(fixed_value, dr, dc, form.wall)
+        nb_value = shift(fixed_value, dr, dc, form.wall)
         rhs = rhs + jnp.where(free & ~nb_free, nb_value, 0.0)
     rhs = jnp.where(free, rhs, fixed_value)
     return _lu_solve(jnp.stack(planes), rhs, system)
@@ -262,12 +256,12 @@ def _rescaled_round(s: _Round, cells, goal_mask, dist, system: System) -> _Round
         if (dr, dc) == (0, 0):
             planes.append(jnp.where(cells, 4.0, 1.0))
             continue
-        nb_cells = _neighbour(cells, dr, dc, False)
+        nb_cells = shift(cells, dr, dc, False)
         # |u_j - u_i| <= 700 always holds for guesses that are linear in the distance; the
         # clip only keeps a broken guess from turning the matrix into inf and NaN
-        diff = jnp.clip(_neighbour(u, dr, dc, 0.0) - u, -700.0, 700.0)
+        diff = jnp.clip(shift(u, dr, dc, 0.0) - u, -700.0, 700.0)
         planes.append(jnp.where(cells & nb_cells, -jnp.exp(diff), 0.0))
-    goal_nb = sum(_neighbour(goal_mask, dr, dc, False).astype(jnp.float64)
+    goal_nb = sum(shift(goal_mask, dr, dc, False).astype(jnp.float64)
                   for dr, dc in _OFFSETS if (dr, dc) != (0, 0))
     rhs = jnp.where(cells, goal_nb * jnp.exp(-jnp.maximum(u, -700.0)), jnp.where(goal_mask, 1.0, 0.0))
     # exp(-u) overflows for u < -709: but a cell next to the goal has u >= log(1/4)
@@ -315,8 +309,6 @@ def _complete(occ, goal_mask, goal, system, max_rounds):
 def solve_one(occupancy, goal, system: System, *, form: Formulation, max_rounds: int):
     """The direct solve of one (h, w) map: a dict of the per-map fields of a ``Solution``
     (``potential`` in the formulation's variable; ``iterations`` counts factorizations)."""
-    from .core import stuck_mask
-
     h, w = occupancy.shape
     rows = jax.lax.broadcasted_iota(jnp.int32, (h, w), 0)
     cols = jax.lax.broadcasted_iota(jnp.int32, (h, w), 1)
