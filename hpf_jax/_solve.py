@@ -110,12 +110,11 @@ def solve(
             sol = _solve_direct(settings, form, occ if batched else occ[None],
                                 goals if batched else goals[None], batched)
         except jax.errors.JaxRuntimeError as e:
-            if "klu" not in str(e).lower():
+            if not any(name in str(e).lower() for name in ("klu", "superlu")):
                 raise
-            # KLU found a zero or non-finite pivot. Measured on deep fields of large open
-            # rooms joined by doors: the rescaling's entries are bounded, but the LU's fill
-            # couples cells across a door whose log(psi) differ by more than float64's range.
-            # The sweeps compute the same field without a factorization.
+            # A factorization failed in a way the diagonal-pivot retry did not mend (never
+            # seen on a valid map; kept as the last resort): the sweeps compute the same
+            # field without one.
             warnings.warn(
                 "method='direct' could not factorize the rescaled system of this map (its LU "
                 "overflowed on a field this deep); solving with method='sor' instead, same "
@@ -229,17 +228,28 @@ def _solve_direct(settings, form, occ, goals, batched) -> Solution:
     # one sparsity pattern for the batch: the cells free in any of its maps
     system = direct.system_for(~np.all(occ_np, axis=0))
     rounds = min(settings.max_iters, direct.MAX_ROUNDS)
-    fn = _compiled_direct(form.name, rounds)
+
+    def one_map(i):
+        args = (jax.device_put(occ[i:i + 1], cpu), jax.device_put(goals[i:i + 1], cpu), system)
+        try:
+            part = jax.block_until_ready(_compiled_direct(form.name, rounds, "klu")(*args))
+            if not bool(part["unsound"][0]):
+                return part
+        except jax.errors.JaxRuntimeError as e:
+            if "klu" not in str(e).lower():
+                raise
+        # KLU pivoted off the diagonal (solvers/direct.py, note 1a): diagonal pivots only
+        return jax.block_until_ready(_compiled_direct(form.name, rounds, "superlu")(*args))
+
     # One map at a time through the same compiled batch-of-one function: under vmap every map
     # of a batch runs as many rounds as the slowest (measured on room1's six goals: 30
     # factorizations in place of 19, 1.5x the time), and klujax factorizes the maps of a
     # vmapped call one after another anyway.
     with jax.default_device(cpu):
         system = jax.device_put(system, cpu)
-        parts = [fn(jax.device_put(occ[i:i + 1], cpu), jax.device_put(goals[i:i + 1], cpu), system)
-                 for i in range(occ_np.shape[0])]
+        parts = [one_map(i) for i in range(occ_np.shape[0])]
         out = parts[0] if len(parts) == 1 else {k: jnp.concatenate([p[k] for p in parts]) for k in parts[0]}
-        jax.block_until_ready(out)  # a failed factorization raises here, not later
+    out.pop("unsound")
     b = occ_np.shape[0]
     out.update(goal=goals, omega=jnp.full((b,), jnp.nan), omega_iterations=jnp.zeros((b,), jnp.int32),
                history=jnp.full((b, settings.history), jnp.nan))
@@ -250,10 +260,10 @@ def _solve_direct(settings, form, occ, goals, batched) -> Solution:
 
 
 @functools.lru_cache(maxsize=None)
-def _compiled_direct(form_name, rounds):
+def _compiled_direct(form_name, rounds, lu):
     from .solvers import direct
 
-    fn = functools.partial(direct.solve_one, form=get_formulation(form_name), max_rounds=rounds)
+    fn = functools.partial(direct.solve_one, form=get_formulation(form_name), max_rounds=rounds, lu=lu)
     return jax.jit(jax.vmap(fn, in_axes=(0, 0, None)))
 
 

@@ -161,10 +161,77 @@ def test_system_is_cached_per_pattern():
     assert direct.system_for(other) is not a
 
 
+def test_klu_pivoting_off_the_diagonal_is_caught_and_solved_again():
+    """A building of open rooms joined by doors, goal in a corner: KLU's threshold pivoting
+    takes an off-diagonal pivot in the second round (the rescaled matrix is still far from
+    its final scaling) and its solve is garbage. The backward-error check catches it, and the
+    map is solved again with diagonal pivots: converged, complete, and the same field as the
+    extended form's sweeps."""
+    import hpf_jax._solve as solve_module
+
+    grid = mapgen.structured_room(192, 192, seed=0)
+    goal = (2, 2)
+    grid_j, goal_j = jax.numpy.asarray(grid[None]), jax.numpy.asarray([goal])
+    system = direct.system_for(~grid)
+    klu = solve_module._compiled_direct("extended", direct.MAX_ROUNDS, "klu")
+    try:
+        unsound = bool(klu(grid_j, goal_j, system)["unsound"][0])
+    except jax.errors.JaxRuntimeError as e:  # KLU may also call the garbage factor singular
+        unsound = "klu" in str(e).lower()
+    assert unsound
+    d = hpf.solve(grid, goal, method="direct", formulation="extended")
+    it = hpf.solve(grid, goal, method="sor", formulation="extended")
+    reach = np.asarray(d.reachable)
+    assert d.status == hpf.Status.CONVERGED and int(d.stuck_cells) == 0
+    assert log_units(np.asarray(d.potential)[reach], np.asarray(it.potential)[reach]) < 1e-10
+
+
+@pytest.mark.parametrize("formulation", ["paper", "extended"])
+def test_diagonal_pivot_lu_equals_klu(formulation):
+    """The SuperLU backend (diagonal pivots only) gives KLU's fields on maps where KLU is sound."""
+    import hpf_jax._solve as solve_module
+
+    grids, goals = random_maps(3, (24, 28), seed=11, free_edges=True)
+    for grid, goal in zip(grids, goals):
+        args = (jax.numpy.asarray(grid[None]), jax.numpy.asarray(goal[None]), direct.system_for(~grid))
+        a = solve_module._compiled_direct(formulation, direct.MAX_ROUNDS, "klu")(*args)
+        b = solve_module._compiled_direct(formulation, direct.MAX_ROUNDS, "superlu")(*args)
+        reach = np.asarray(a["reachable"][0])
+        u, v = np.asarray(a["potential"][0])[reach], np.asarray(b["potential"][0])[reach]
+        assert np.max(np.abs(u - v) / np.maximum(1.0, np.abs(u))) < 1e-12
+        assert int(b["status"][0]) == hpf.Status.CONVERGED and not bool(b["unsound"][0])
+
+
+def test_backward_error_tells_a_sound_solve_from_garbage():
+    """The check of a KLU round: rounding-level on a sound solve of the linear system, far
+    above the limit once the solution is perturbed by 1e-3 relative."""
+    rng = np.random.default_rng(3)
+    grid, goal = ref.random_map(rng, 20, 24, free_edges=True)
+    system = direct.system_for(~grid)
+    goal_mask = np.zeros(grid.shape, bool)
+    goal_mask[tuple(goal)] = True
+    free = cells = jax.numpy.asarray(~grid & ~goal_mask)
+    from hpf_jax.solvers.core import shift
+
+    planes, rhs = [], jax.numpy.zeros(grid.shape)
+    for dr, dc in direct._OFFSETS:
+        if (dr, dc) == (0, 0):
+            planes.append(jax.numpy.where(free, 4.0, 1.0))
+            continue
+        nb = shift(free, dr, dc, False)
+        planes.append(jax.numpy.where(free & nb, -1.0, 0.0))
+        rhs = rhs + jax.numpy.where(free & shift(jax.numpy.asarray(goal_mask), dr, dc, False), 1.0, 0.0)
+    planes = jax.numpy.stack(planes)
+    rhs = jax.numpy.where(free, rhs, jax.numpy.asarray(goal_mask, float))
+    phi = direct._lu_solve(planes, rhs, system)
+    assert float(direct._backward_error(planes, rhs, phi, cells)) < 1e-14
+    bad = phi * (1.0 + 1e-3 * rng.standard_normal(grid.shape))
+    assert float(direct._backward_error(planes, rhs, bad, cells)) > direct.BACKWARD_LIMIT
+
+
 def test_a_failed_factorization_falls_back_to_the_sweeps(monkeypatch):
-    """KLU can meet a non-finite pivot on very deep fields of large open rooms (the LU's fill
-    couples cells whose log(psi) differ beyond float64's range): the solve then warns and
-    computes the same complete field with SOR."""
+    """A factorization that fails with both LU backends (never seen on a valid map): the solve
+    warns and computes the same complete field with SOR."""
     import hpf_jax._solve as solve_module
 
     def fail(*args, **kwargs):

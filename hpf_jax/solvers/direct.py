@@ -21,6 +21,18 @@ field. Each round factorizes the rescaled matrix, solves, and corrects ``u <- u 
    value comes out with a small *relative* error, however small it is beside the others.
    A Krylov or multigrid solve is accurate in norm only, which is no answer where ``phi``
    spans hundreds of orders of magnitude (cells come back negative).
+1a. *Diagonal* pivots: the similarity leaves the pivots of elimination in a fixed order
+   unchanged, but not the sizes of the entries a pivoting rule compares. KLU uses threshold
+   partial pivoting, and where ``u`` is still off by tens of log units a fill entry of the
+   Schur complement can dwarf its diagonal, an off-diagonal pivot is taken, the sign
+   structure is lost and the solve returns garbage (measured on generated 512x512 buildings
+   of open rooms joined by doors: componentwise backward errors of 0.4-1, or a "singular"
+   factor) while a solve with diagonal pivots of the same matrix is accurate to rounding.
+   So every KLU round is checked: its componentwise backward error
+   ``max_i |M phi - b|_i / (|M| |phi| + |b|)_i`` over the cells it trusts (about 1e-15 on a
+   sound solve) must stay below ``BACKWARD_LIMIT``. A map whose KLU round fails the check, or
+   whose factorization KLU reports singular, is solved again from the start with SuperLU
+   (scipy) with diagonal pivots only, on the host (``lu="superlu"``): slower, never pivoting.
 2. Where ``u`` is still far off, ``phi`` leaves float64's range: below ``PHI_MIN`` the cell is
    not known yet (it was not reached by the representable part of this solve); above
    ``PHI_MAX`` the guess was too deep. Unknown cells get a guess extrapolated from the known
@@ -67,6 +79,12 @@ PHI_MIN, PHI_MAX = 1e-280, 1e280
 DIRECT_LEVEL = 1e-6
 #: At most this many factorizations per map (``max_iters`` can only lower it).
 MAX_ROUNDS = 32
+#: A round whose componentwise backward error exceeds this was pivoted off the diagonal
+#: (note 1a); a sound round gives about 1e-15, an unsound one 1e-1 and more.
+BACKWARD_LIMIT = 1e-10
+#: The two LU backends: "klu" (klujax, threshold pivoting, in the compiled program) and
+#: "superlu" (scipy on the host through a callback, diagonal pivots only).
+LU_BACKENDS = ("klu", "superlu")
 #: How far (in log units) the first extrapolated guess may reach beyond the known cells.
 FIRST_DEPTH = 4000.0
 #: The extrapolation reaches at most this far: the range phi can absorb is about 1290 log
@@ -153,22 +171,60 @@ def system_for(unknown: np.ndarray) -> System:
     return system
 
 
-def _lu_solve(planes, rhs, system: System):
+def _superlu_host(rows, cols, values, b):
+    """SuperLU with diagonal pivots only (``diag_pivot_thresh=0``: the diagonal is taken
+    whenever it is nonzero, and an M-matrix's pivots are positive) and a symmetric
+    fill-reducing ordering of the symmetric pattern."""
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import splu
+
+    n = b.shape[0]
+    a = sp.csc_matrix((np.asarray(values), (np.asarray(rows), np.asarray(cols))), shape=(n, n))
+    try:
+        lu = splu(a, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
+    except RuntimeError as e:  # a zero pivot: named, so that the caller can tell it apart
+        raise RuntimeError(f"superlu factorization failed: {e}") from e
+    return lu.solve(np.asarray(b, np.float64))
+
+
+def _lu_solve(planes, rhs, system: System, lu: str = "klu"):
     """Solve the 5-point system with coefficient planes (5, h, w) (entry towards each offset
     of ``_OFFSETS``) and right-hand side (h, w) on the unknowns of ``system``: one numeric
-    factorization with the system's symbolic analysis, and the triangular solves. Cells that
-    are not unknowns come back 0."""
+    factorization with the system's symbolic analysis (KLU), or one with diagonal pivots
+    (SuperLU, note 1a), and the triangular solves. Cells that are not unknowns come back 0."""
     h, w = rhs.shape
     n = system.cells.shape[0]
     values = jnp.moveaxis(planes, 0, -1).reshape(-1)[system.take]
     b = rhs.reshape(-1)[system.cells]
-    # The primitive itself, not klujax.solve_with_symbol: that wrapper sorts the pattern on
-    # every call (constant-folded at compile time for seconds on a large map); ``system_for``
-    # sorts it once. Shapes: values (1, nnz), right-hand side (1, n, 1); under vmap klujax's
-    # batching rule stacks the maps.
-    x = _klujax().solve_with_symbol_f64.bind(system.rows, system.cols, values[None, :],
-                                              b.reshape(1, n, 1), system.handle)
+    if lu == "superlu":
+        x = jax.pure_callback(_superlu_host, jax.ShapeDtypeStruct((n,), jnp.float64),
+                              system.rows, system.cols, values, b, vmap_method="sequential")
+    else:
+        # The primitive itself, not klujax.solve_with_symbol: that wrapper sorts the pattern
+        # on every call (constant-folded at compile time for seconds on a large map);
+        # ``system_for`` sorts it once. Shapes: values (1, nnz), right-hand side (1, n, 1);
+        # under vmap klujax's batching rule stacks the maps.
+        x = _klujax().solve_with_symbol_f64.bind(system.rows, system.cols, values[None, :],
+                                                  b.reshape(1, n, 1), system.handle)
     return jnp.zeros(h * w, x.dtype).at[system.cells].set(x.reshape(n)).reshape(h, w)
+
+
+def _backward_error(planes, rhs, phi, cells):
+    """The componentwise backward error ``max |M phi - b|_i / (|M| |phi| + |b|)_i`` of a
+    solve of the 5-point system (coefficient planes ``planes``), over the cells whose value
+    and neighbours' values lie in the trusted range (near underflow the relative error of a
+    value is not that of the solve)."""
+    acc = jnp.zeros_like(phi)
+    mag = jnp.abs(rhs)
+    for plane, (dr, dc) in zip(planes, _OFFSETS):
+        x = phi if (dr, dc) == (0, 0) else shift(phi, dr, dc, 0.0)
+        acc = acc + plane * x
+        mag = mag + jnp.abs(plane * x)
+    inside = (phi >= PHI_MIN) & (phi <= PHI_MAX)
+    ok = cells & inside
+    for dr, dc in _OFFSETS:
+        ok = ok & (shift(inside, dr, dc, True) | ~shift(cells, dr, dc, False))
+    return jnp.max(jnp.where(ok, jnp.abs(acc - rhs) / jnp.where(mag > 0, mag, 1.0), 0.0))
 
 
 # ---------------------------------------------------------------- geodesic distance
@@ -203,7 +259,7 @@ def geodesic_distance(free, goal):
 # ---------------------------------------------------------------- the solves
 
 
-def _linear(occ, goal_mask, form: Formulation, system: System):
+def _linear(occ, goal_mask, form: Formulation, system: System, lu: str):
     """One solve of the linear system in the formulation's own values ("paper", "flipped")."""
     free = ~(occ | goal_mask)
     fixed_value = jnp.where(goal_mask, form.goal, form.wall)
@@ -218,7 +274,7 @@ def _linear(occ, goal_mask, form: Formulation, system: System):
         nb_value = shift(fixed_value, dr, dc, form.wall)
         rhs = rhs + jnp.where(free & ~nb_free, nb_value, 0.0)
     rhs = jnp.where(free, rhs, fixed_value)
-    return _lu_solve(jnp.stack(planes), rhs, system)
+    return _lu_solve(jnp.stack(planes), rhs, system, lu)
 
 
 class _Round(NamedTuple):
@@ -230,6 +286,7 @@ class _Round(NamedTuple):
     ceiling: jax.Array    # (h, w) upper bound on log(psi) proven by underflow (inf: none)
     floor: jax.Array      # (h, w) lower bound proven by overflow (-inf: none)
     failed: jax.Array     # the last round gave no trusted cell at all
+    unsound: jax.Array    # the last round failed the backward-error check (note 1a)
 
 
 def _guess(s: _Round, dist, cells):
@@ -249,7 +306,7 @@ def _guess(s: _Round, dist, cells):
     return jnp.where(known, s.u, jnp.where(cells, ext, 0.0))
 
 
-def _rescaled_round(s: _Round, cells, goal_mask, dist, system: System) -> _Round:
+def _rescaled_round(s: _Round, cells, goal_mask, dist, system: System, lu: str) -> _Round:
     u = _guess(s, dist, cells)
     planes = []
     for dr, dc in _OFFSETS:
@@ -265,7 +322,9 @@ def _rescaled_round(s: _Round, cells, goal_mask, dist, system: System) -> _Round
                   for dr, dc in _OFFSETS if (dr, dc) != (0, 0))
     rhs = jnp.where(cells, goal_nb * jnp.exp(-jnp.maximum(u, -700.0)), jnp.where(goal_mask, 1.0, 0.0))
     # exp(-u) overflows for u < -709: but a cell next to the goal has u >= log(1/4)
-    phi = _lu_solve(jnp.stack(planes), rhs, system)
+    planes = jnp.stack(planes)
+    phi = _lu_solve(planes, rhs, system, lu)
+    unsound = ~(_backward_error(planes, rhs, phi, cells) <= BACKWARD_LIMIT)
     finite = jnp.isfinite(phi)
     trusted = cells & finite & (phi >= PHI_MIN) & (phi <= PHI_MAX)
     low = cells & ~trusted & ~jnp.isnan(phi) & (phi < PHI_MIN)
@@ -280,10 +339,14 @@ def _rescaled_round(s: _Round, cells, goal_mask, dist, system: System) -> _Round
     all_known = ~jnp.any(cells & ~trusted)
     correction = jnp.where(all_known, jnp.max(jnp.where(cells, jnp.abs(log_phi), 0.0)), jnp.inf)
     depth = jnp.where(overflowed, s.depth / 4.0, jnp.minimum(2.0 * s.depth, MAX_DEPTH))
-    return _Round(new_u, known, s.k + 1, correction, depth, ceiling, floor, ~jnp.any(trusted))
+    new = _Round(new_u, known, s.k + 1, correction, depth, ceiling, floor, ~jnp.any(trusted),
+                 jnp.array(False))
+    # an unsound round teaches nothing: its values and bounds are dropped
+    return jax.tree.map(lambda a, b: jnp.where(unsound, a, b),
+                        s._replace(k=s.k + 1, unsound=jnp.array(True)), new)
 
 
-def _complete(occ, goal_mask, goal, system, max_rounds):
+def _complete(occ, goal_mask, goal, system, max_rounds, lu):
     """log(psi) by rescaled solves (module docstring); returns (u, reachable, rounds, status)."""
     free = ~occ
     dist = geodesic_distance(free, goal)
@@ -292,23 +355,28 @@ def _complete(occ, goal_mask, goal, system, max_rounds):
     h, w = occ.shape
     inf = jnp.full((h, w), jnp.inf)
     s0 = _Round(jnp.zeros((h, w)), goal_mask, jnp.int32(0), jnp.float64(jnp.inf),
-                jnp.float64(FIRST_DEPTH), inf, -inf, jnp.array(False))
+                jnp.float64(FIRST_DEPTH), inf, -inf, jnp.array(False), jnp.array(False))
 
     def cond(s):
-        return (s.k < max_rounds) & ~(s.correction < DIRECT_LEVEL) & ~s.failed
+        return (s.k < max_rounds) & ~(s.correction < DIRECT_LEVEL) & ~s.failed & ~s.unsound
 
-    s = jax.lax.while_loop(cond, lambda s: _rescaled_round(s, cells, goal_mask, dist, system), s0)
+    s = jax.lax.while_loop(cond, lambda s: _rescaled_round(s, cells, goal_mask, dist, system, lu), s0)
     u = jnp.where(cells, s.u, jnp.where(goal_mask, 0.0, -jnp.inf))
-    status = jnp.select([s.correction < DIRECT_LEVEL, s.failed], [Status.CONVERGED, Status.NONFINITE],
-                        Status.MAX_ITERS).astype(jnp.int32)
+    status = jnp.select([s.correction < DIRECT_LEVEL, s.failed | s.unsound],
+                        [Status.CONVERGED, Status.NONFINITE], Status.MAX_ITERS).astype(jnp.int32)
     # a cell still unknown at the end has no value that can be trusted
     u = jnp.where(cells & ~s.known, jnp.nan, u)
-    return u, reach, s.k, s.correction, status
+    return u, reach, s.k, s.correction, status, s.unsound
 
 
-def solve_one(occupancy, goal, system: System, *, form: Formulation, max_rounds: int):
+def solve_one(occupancy, goal, system: System, *, form: Formulation, max_rounds: int,
+              lu: str = "klu"):
     """The direct solve of one (h, w) map: a dict of the per-map fields of a ``Solution``
-    (``potential`` in the formulation's variable; ``iterations`` counts factorizations)."""
+    (``potential`` in the formulation's variable; ``iterations`` counts factorizations), and
+    ``unsound``: a round failed the backward-error check (note 1a), to be solved again with
+    ``lu="superlu"``."""
+    if lu not in LU_BACKENDS:
+        raise ValueError(f"lu must be one of {LU_BACKENDS}, got {lu!r}")
     h, w = occupancy.shape
     rows = jax.lax.broadcasted_iota(jnp.int32, (h, w), 0)
     cols = jax.lax.broadcasted_iota(jnp.int32, (h, w), 1)
@@ -316,9 +384,13 @@ def solve_one(occupancy, goal, system: System, *, form: Formulation, max_rounds:
     occ = occupancy & ~goal_mask
     if form.never_underflows:
         # "log" and "extended" both hold log(psi) in Solution.potential
-        potential, reach, k, correction, status = _complete(occ, goal_mask, goal, system, max_rounds)
+        potential, reach, k, correction, status, unsound = _complete(occ, goal_mask, goal, system,
+                                                                     max_rounds, lu)
     else:
-        field = _linear(occ, goal_mask, form, system)
+        # A itself: symmetric, diagonally dominant, so KLU's threshold pivoting keeps the
+        # diagonal (checked against spsolve in the tests)
+        field = _linear(occ, goal_mask, form, system, lu)
+        unsound = jnp.array(False)
         reach = geodesic_distance(~occ, goal) >= 0
         potential = jnp.where(occ, form.wall, field)
         k, correction = jnp.int32(1), jnp.float64(0.0)
@@ -334,4 +406,5 @@ def solve_one(occupancy, goal, system: System, *, form: Formulation, max_rounds:
         best_iteration=k,
         status=status,
         stuck_cells=jnp.sum(stuck).astype(jnp.int32),
+        unsound=unsound,
     )
