@@ -171,7 +171,7 @@ def pass_costs(grid, goal, omega, repeats, n_sweeps):
     """ms per sweep of a sweep's pieces (module docstring), paper form, no stopping test."""
     form = formulations.PAPER
     occ, goal_mask = core.fixed_cells(jnp.asarray(grid), jnp.asarray(goal))
-    phi0 = core.init(jnp.asarray(grid), jnp.asarray(goal), form, 0).phi
+    phi0 = core.init(core.make_problem(jnp.asarray(grid), jnp.asarray(goal)), form, 0).phi
     h4, w4 = phi0[0].shape
     om = (jnp.float64(omega),) * len(lattice.CELLS)
 

@@ -31,6 +31,10 @@ def maps(quick):
             "ros/tb3_sandbox.yaml", "ros/depot.yaml", "ros/willow-full.pgm"]
         for f in files:
             out.append((f, np.asarray(hpf.load_map(SHARED / f))))
+    if not quick:
+        # buildings of open rooms joined by doors: where KLU's pivoting fails (direct method)
+        for seed in (0, 1):
+            out.append((f"building512-s{seed}", np.asarray(mapgen.structured_room(512, 512, seed))))
     sizes = [64] if quick else [256, 512]
     for n in sizes:
         for corridor in (1, 2, 4):

@@ -137,13 +137,14 @@ def solve(
         occ, goals, omega_used, omega_iters = plan.place(occ, goals, omega_used, omega_iters)
         fns = plan.wrap_solver(fns, BATCHED_ARGS)
     tol_, pat_ = jnp.float64(settings.tol), jnp.int32(settings.patience)
-    state = fns["init"](occ, goals)
+    problem = fns["problem"](occ, goals)
+    state = fns["init"](problem)
     if progress:
         report = _stderr_progress if progress is True else progress
-        state = _run_in_chunks(fns, state, occ, goals, omega_used, tol_, pat_, settings, report)
+        state = _run_in_chunks(fns, state, problem, omega_used, tol_, pat_, settings, report)
     else:
-        state = fns["run"](state, occ, goals, omega_used, tol_, pat_, jnp.int32(settings.max_iters))
-    out = fns["finish"](state, occ, goals, tol_, pat_)
+        state = fns["run"](state, problem, omega_used, tol_, pat_, jnp.int32(settings.max_iters))
+    out = fns["finish"](state, problem, tol_, pat_)
     out.update(goal=goals, omega=omega_used, omega_iterations=omega_iters)
     if plan is not None:
         out = plan.unpad(out)
@@ -199,10 +200,11 @@ def solve_problem(occupancy, goal, settings: SolverSettings | None = None) -> So
     else:
         w, its = jnp.float64(settings.omega), jnp.int32(0)
     tol, patience = jnp.float64(settings.tol), jnp.int32(settings.patience)
-    state = core.init(occupancy, goal, form, settings.history)
-    state = core.run(state, occupancy, goal, w, tol, patience, jnp.int32(settings.max_iters),
+    problem = core.make_problem(occupancy, goal)
+    state = core.init(problem, form, settings.history)
+    state = core.run(state, problem, w, tol, patience, jnp.int32(settings.max_iters),
                      method=settings.method, form=form, damp_walls=settings.damp_walls)
-    out = core.finish(state, occupancy, goal, tol, patience, form=form)
+    out = core.finish(state, problem, tol, patience, form=form)
     return Solution(method=settings.method, formulation=form.name, tol=settings.tol,
                     max_iters=settings.max_iters, patience=settings.patience, goal=goal, omega=w,
                     omega_iterations=its, **out)
@@ -287,7 +289,7 @@ def _omega(settings, occ, goals, batched):
 
 #: Per compiled piece, which arguments are per map (1) and which are shared (0): the vmap axes
 #: here, and which arguments a batch over devices splits (``sharding.BatchPlan.wrap_solver``).
-BATCHED_ARGS = dict(init=(1, 1), run=(1, 1, 1, 1, 0, 0, 0), finish=(1, 1, 1, 0, 0), done=(1, 0, 0, 0))
+BATCHED_ARGS = dict(problem=(1, 1), init=(1,), run=(1, 1, 1, 0, 0, 0), finish=(1, 1, 0, 0), done=(1, 0, 0, 0))
 
 
 @functools.lru_cache(maxsize=None)
@@ -295,6 +297,7 @@ def _compiled(method, form_name, history, damp_walls):
     """The jitted, vmapped pieces of a batched solve, one set per static configuration."""
     form = get_formulation(form_name)
     pieces = dict(
+        problem=core.make_problem,
         init=functools.partial(core.init, form=form, history=history),
         run=functools.partial(core.run, method=method, form=form, damp_walls=damp_walls),
         finish=functools.partial(core.finish, form=form),
@@ -304,12 +307,12 @@ def _compiled(method, form_name, history, damp_walls):
             for name, fn in pieces.items()}
 
 
-def _run_in_chunks(fns, state, occ, goals, omega, tol, patience, settings, report):
+def _run_in_chunks(fns, state, problem, omega, tol, patience, settings, report):
     limit, chunk = 0, 64
     while True:
         limit = min(limit + chunk, settings.max_iters)
         t0 = time.perf_counter()
-        state = fns["run"](state, occ, goals, omega, tol, patience, jnp.int32(limit))
+        state = fns["run"](state, problem, omega, tol, patience, jnp.int32(limit))
         finished = np.asarray(fns["done"](state, tol, patience, settings.max_iters))
         dt = time.perf_counter() - t0
         k = int(np.max(np.asarray(state.k)))

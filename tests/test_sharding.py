@@ -73,8 +73,9 @@ CODE = textwrap.dedent(
     plan = sharding.plan_for(occ_s)
     wrapped = plan.wrap_solver(fns, solve_mod.BATCHED_ARGS)
     g_s, om_s, oi_s = plan.place(goals, np.full(8, 1.85), np.zeros(8, np.int32))
-    state = wrapped["init"](occ_s, g_s)
-    hlo = wrapped["run"].lower(state, occ_s, g_s, om_s, 1e-16, np.int32(200), np.int32(10)).compile().as_text()
+    problem = wrapped["problem"](occ_s, g_s)
+    state = wrapped["init"](problem)
+    hlo = wrapped["run"].lower(state, problem, om_s, 1e-16, np.int32(200), np.int32(10)).compile().as_text()
     out["hlo_collectives"] = sorted(set(re.findall(r"all-reduce|all-gather|all-to-all|collective-permute", hlo)))
     # a 16x20 map is padded to 20x24 (at least one wall row and column), whose 16 sub-lattices
     # phi[a::4, b::4] are 5x6: 2 maps of them per device

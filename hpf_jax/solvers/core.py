@@ -1,9 +1,9 @@
-"""The solve of one map as three pure functions (vmapped and jitted by ``hpf_jax.solve``):
+"""The solve of one map as four pure functions (vmapped and jitted by ``hpf_jax.solve``):
 
-``init`` builds the Dirichlet problem and the loop carry, ``run`` advances the
-``lax.while_loop`` up to a sweep limit (so a caller can run it in chunks and show progress
-without changing the result), and ``finish`` decides the status once, after the loop, and
-measures the field's completeness.
+``make_problem`` builds the Dirichlet problem once (a ``Problem`` pytree), ``init`` the loop
+carry, ``run`` advances the ``lax.while_loop`` up to a sweep limit (so a caller can run it in
+chunks and show progress without changing the result), and ``finish`` decides the status
+once, after the loop, and measures the field's completeness.
 
 Stopping rule (1) ``change < tol``: CONVERGED. (2) The change has not reached a new minimum
 for ``patience`` sweeps and that minimum is at rounding level (below ``floor_level``):
@@ -68,6 +68,30 @@ def fixed_cells(occupancy, goal):
     return occ, goal_mask
 
 
+class Problem(NamedTuple):
+    """One map's Dirichlet problem on the solver's padded grid, built once by
+    ``make_problem`` and read by every step of the solve (a pytree: a batch of problems is a
+    Problem of stacked arrays). Method-agnostic: a method's masks are its view of ``free``."""
+
+    occupancy: jax.Array  # (h, w) bool: the map as given (its shape crops the result)
+    goal: jax.Array       # (2,) int32
+    occupied: jax.Array   # (hp, wp) bool: the map's walls and the padding frame
+    goal_mask: jax.Array  # (hp, wp) bool
+    reachable: jax.Array  # (hp, wp) bool: cells 4-connected to the goal through free cells
+
+    @property
+    def free(self):
+        """The unknowns: cells neither occupied nor the goal."""
+        return ~(self.occupied | self.goal_mask)
+
+
+def make_problem(occupancy, goal) -> Problem:
+    """The ``Problem`` of an (h, w) map (True = occupied) and its goal cell."""
+    goal = jnp.asarray(goal, jnp.int32)
+    occ, goal_mask = fixed_cells(occupancy, goal)
+    return Problem(jnp.asarray(occupancy, bool), goal, occ, goal_mask, reachable(~occ, goal_mask))
+
+
 class Carry(NamedTuple):
     """The ``lax.while_loop`` state of one map."""
 
@@ -84,10 +108,10 @@ class Carry(NamedTuple):
 RUNNING = -1
 
 
-def init(occupancy, goal, form: Formulation, history: int) -> Carry:
+def init(problem: Problem, form: Formulation, history: int) -> Carry:
     """The Dirichlet problem's starting field and the loop carry."""
-    occ, goal_mask = fixed_cells(occupancy, goal)
-    values = jnp.where(occ, form.wall, jnp.where(goal_mask, form.goal, form.init)).astype(jnp.float64)
+    values = jnp.where(problem.occupied, form.wall,
+                       jnp.where(problem.goal_mask, form.goal, form.init)).astype(jnp.float64)
     inf = jnp.array(jnp.inf, jnp.float64)
     hist = jnp.full((history,), jnp.nan, jnp.float64)
     return Carry(lattice.split(form.encode(values)), jnp.int32(0), inf, inf, jnp.int32(0), hist, jnp.array(True))
@@ -104,12 +128,11 @@ def stop_reason(c: Carry, tol, patience, max_iters, form: Formulation):
     ).astype(jnp.int32)
 
 
-def run(state: Carry, occupancy, goal, omega, tol, patience, limit, *, method: str, form: Formulation,
+def run(state: Carry, problem: Problem, omega, tol, patience, limit, *, method: str, form: Formulation,
         damp_walls: bool) -> Carry:
     """Sweep until a stop condition holds or ``limit`` sweeps are done in all."""
     meth = get_method(method)
-    occ, goal_mask = fixed_cells(occupancy, goal)
-    masks = methods.make_masks(lattice.split(~(occ | goal_mask)), meth)
+    masks = methods.make_masks(lattice.split(problem.free), meth)
     omega = jnp.asarray(omega, jnp.float64)
     if damp_walls:
         omega = methods.wall_damped_omega(masks.free, omega)
@@ -197,17 +220,15 @@ def stuck_mask(potential, passable, reach, goal_mask, form: Formulation):
     return reach & ~goal_mask & ~any_better
 
 
-def finish(state, occupancy, goal, tol, patience, form: Formulation):
+def finish(state, problem: Problem, tol, patience, form: Formulation):
     """Crop the field, decide the status, count stuck cells."""
-    h, w = occupancy.shape
-    occ, goal_mask = fixed_cells(occupancy, goal)
+    h, w = problem.occupancy.shape
     full = form.decode(lattice.merge(state.phi))
-    passable = ~occ
-    reach = reachable(passable, goal_mask)
-    stuck = stuck_mask(full, passable, reach, goal_mask, form)
+    reach = problem.reachable
+    stuck = stuck_mask(full, ~problem.occupied, reach, problem.goal_mask, form)
     return dict(
         potential=full[:h, :w],
-        occupied=occ[:h, :w],
+        occupied=problem.occupied[:h, :w],
         reachable=reach[:h, :w],
         iterations=state.k,
         change=state.change,

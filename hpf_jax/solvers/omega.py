@@ -114,11 +114,12 @@ class Operator:
     """
 
     def __init__(self, occupancy, goal, method):
-        occ, goal_mask = core.fixed_cells(occupancy, goal)
-        free = ~(occ | goal_mask)
+        problem = core.make_problem(occupancy, goal)
+        free = problem.free
         self.method = method
+        self.problem = problem
         self.free = jnp.stack(lattice.split(free))
-        self.start = jnp.stack(lattice.split(core.reachable(~occ, goal_mask) & free))
+        self.start = jnp.stack(lattice.split(problem.reachable & free))
         self.full = get_method(method).full
         self.groups = []  # (cells, ok mask); full-block methods: (cells, the group's pattern)
         for cells in _groups(method):
@@ -242,8 +243,7 @@ def spectral_radius(occupancy, goal, method, *, cycle=CYCLE, rtol=RTOL, max_step
     op = Operator(occupancy, goal, method)
     v0 = op.start.astype(jnp.float64)
     if start == "goal":
-        occ, goal_mask = core.fixed_cells(occupancy, goal)
-        near = jnp.stack(lattice.split(goal_mask.astype(jnp.float64)))
+        near = jnp.stack(lattice.split(op.problem.goal_mask.astype(jnp.float64)))
         nb = [sum(lattice.at(tuple(near), a, b, dr, dc) for dr, dc in _STEPS) for a, b in CELLS]
         v0 = jnp.where(op.free, jnp.stack(nb), 0.0)  # the goal's free neighbours
     n0 = jnp.sqrt(jnp.sum(v0 * op.b(v0)))
