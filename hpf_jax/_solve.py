@@ -232,26 +232,23 @@ def _solve_direct(settings, form, occ, goals, batched) -> Solution:
     rounds = min(settings.max_iters, direct.MAX_ROUNDS)
 
     def one_map(i):
-        args = (jax.device_put(occ[i:i + 1], cpu), jax.device_put(goals[i:i + 1], cpu), system)
+        args = (jax.device_put(occ[i], cpu), jax.device_put(goals[i], cpu), system)
         try:
-            part = jax.block_until_ready(_compiled_direct(form.name, rounds, "klu")(*args))
-            if not bool(part["unsound"][0]):
-                return part
+            return jax.block_until_ready(_compiled_direct(form.name, rounds, "klu")(*args))
         except jax.errors.JaxRuntimeError as e:
             if "klu" not in str(e).lower():
                 raise
-        # KLU pivoted off the diagonal (solvers/direct.py, note 1a): diagonal pivots only
+        # KLU called a factor singular (solvers/direct.py, note 1a): diagonal pivots throughout
         return jax.block_until_ready(_compiled_direct(form.name, rounds, "superlu")(*args))
 
-    # One map at a time through the same compiled batch-of-one function: under vmap every map
-    # of a batch runs as many rounds as the slowest (measured on room1's six goals: 30
-    # factorizations in place of 19, 1.5x the time), and klujax factorizes the maps of a
-    # vmapped call one after another anyway.
+    # One map at a time through the same compiled function: under vmap every map of a batch
+    # runs as many rounds as the slowest (measured on room1's six goals: 30 factorizations in
+    # place of 19, 1.5x the time), klujax factorizes the maps of a vmapped call one after
+    # another anyway, and a round's SuperLU rescue is a lax.cond, which vmap turns into both.
     with jax.default_device(cpu):
         system = jax.device_put(system, cpu)
         parts = [one_map(i) for i in range(occ_np.shape[0])]
-        out = parts[0] if len(parts) == 1 else {k: jnp.concatenate([p[k] for p in parts]) for k in parts[0]}
-    out.pop("unsound")
+        out = {k: jnp.stack([p[k] for p in parts]) for k in parts[0]}
     b = occ_np.shape[0]
     out.update(goal=goals, omega=jnp.full((b,), jnp.nan), omega_iterations=jnp.zeros((b,), jnp.int32),
                history=jnp.full((b, settings.history), jnp.nan))
@@ -265,8 +262,7 @@ def _solve_direct(settings, form, occ, goals, batched) -> Solution:
 def _compiled_direct(form_name, rounds, lu):
     from .solvers import direct
 
-    fn = functools.partial(direct.solve_one, form=get_formulation(form_name), max_rounds=rounds, lu=lu)
-    return jax.jit(jax.vmap(fn, in_axes=(0, 0, None)))
+    return jax.jit(functools.partial(direct.solve_one, form=get_formulation(form_name), max_rounds=rounds, lu=lu))
 
 
 def _omega(settings, occ, goals, batched):

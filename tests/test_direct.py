@@ -161,26 +161,23 @@ def test_system_is_cached_per_pattern():
     assert direct.system_for(other) is not a
 
 
-def test_klu_pivoting_off_the_diagonal_is_caught_and_solved_again():
+def test_klu_pivoting_off_the_diagonal_is_caught_and_solved_again(monkeypatch):
     """A building of open rooms joined by doors, goal in a corner: KLU's threshold pivoting
-    takes an off-diagonal pivot in the second round (the rescaled matrix is still far from
-    its final scaling) and its solve is garbage. The backward-error check catches it, and the
-    map is solved again with diagonal pivots: converged, complete, and the same field as the
-    extended form's sweeps."""
+    takes an off-diagonal pivot in an early round (the rescaled matrix is still far from its
+    final scaling) and that solve is garbage. The backward-error check catches it and the
+    round is factorized again with diagonal pivots: converged, complete, and the same field
+    as the extended form's sweeps."""
+    rescues = []
+    host = direct._superlu_host
+    monkeypatch.setattr(direct, "_superlu_host", lambda *a: (rescues.append(1), host(*a))[1])
     import hpf_jax._solve as solve_module
 
+    solve_module._compiled_direct.cache_clear()  # trace again, through the spy
     grid = mapgen.structured_room(192, 192, seed=0)
-    goal = (2, 2)
-    grid_j, goal_j = jax.numpy.asarray(grid[None]), jax.numpy.asarray([goal])
-    system = direct.system_for(~grid)
-    klu = solve_module._compiled_direct("extended", direct.MAX_ROUNDS, "klu")
-    try:
-        unsound = bool(klu(grid_j, goal_j, system)["unsound"][0])
-    except jax.errors.JaxRuntimeError as e:  # KLU may also call the garbage factor singular
-        unsound = "klu" in str(e).lower()
-    assert unsound
-    d = hpf.solve(grid, goal, method="direct", formulation="extended")
-    it = hpf.solve(grid, goal, method="sor", formulation="extended")
+    d = hpf.solve(grid, (2, 2), method="direct", formulation="extended")
+    solve_module._compiled_direct.cache_clear()
+    assert rescues
+    it = hpf.solve(grid, (2, 2), method="sor", formulation="extended")
     reach = np.asarray(d.reachable)
     assert d.status == hpf.Status.CONVERGED and int(d.stuck_cells) == 0
     assert log_units(np.asarray(d.potential)[reach], np.asarray(it.potential)[reach]) < 1e-10
@@ -188,18 +185,42 @@ def test_klu_pivoting_off_the_diagonal_is_caught_and_solved_again():
 
 @pytest.mark.parametrize("formulation", ["paper", "extended"])
 def test_diagonal_pivot_lu_equals_klu(formulation):
-    """The SuperLU backend (diagonal pivots only) gives KLU's fields on maps where KLU is sound."""
+    """The SuperLU backend (diagonal pivots in every round) gives KLU's fields."""
     import hpf_jax._solve as solve_module
 
     grids, goals = random_maps(3, (24, 28), seed=11, free_edges=True)
     for grid, goal in zip(grids, goals):
-        args = (jax.numpy.asarray(grid[None]), jax.numpy.asarray(goal[None]), direct.system_for(~grid))
+        args = (jax.numpy.asarray(grid), jax.numpy.asarray(goal), direct.system_for(~grid))
         a = solve_module._compiled_direct(formulation, direct.MAX_ROUNDS, "klu")(*args)
         b = solve_module._compiled_direct(formulation, direct.MAX_ROUNDS, "superlu")(*args)
-        reach = np.asarray(a["reachable"][0])
-        u, v = np.asarray(a["potential"][0])[reach], np.asarray(b["potential"][0])[reach]
+        reach = np.asarray(a["reachable"])
+        u, v = np.asarray(a["potential"])[reach], np.asarray(b["potential"])[reach]
         assert np.max(np.abs(u - v) / np.maximum(1.0, np.abs(u))) < 1e-12
-        assert int(b["status"][0]) == hpf.Status.CONVERGED and not bool(b["unsound"][0])
+        assert int(b["status"]) == hpf.Status.CONVERGED
+
+
+def test_a_map_klu_calls_singular_is_solved_with_diagonal_pivots(monkeypatch):
+    """KLU may also call the factor of an off-diagonal pivot singular, an error raised out of
+    the compiled loop: that map is solved again with SuperLU in every round, same field."""
+    import hpf_jax._solve as solve_module
+
+    grid = mapgen.structured_room(40, 48, seed=2)
+    goal = tuple(int(v) for v in np.argwhere(~grid)[60])
+    want = hpf.solve(grid, goal, method="direct", formulation="extended")
+    compiled = solve_module._compiled_direct
+
+    def klu_fails(form_name, rounds, lu):
+        if lu == "klu":
+            def fail(*args):
+                raise jax.errors.JaxRuntimeError("INTERNAL: klu_factor/z_factor failed (singular matrix?)")
+            return fail
+        return compiled(form_name, rounds, lu)
+
+    monkeypatch.setattr(solve_module, "_compiled_direct", klu_fails)
+    got = hpf.solve(grid, goal, method="direct", formulation="extended")
+    reach = np.asarray(want.reachable)
+    assert got.status == hpf.Status.CONVERGED and got.method == "direct"
+    assert log_units(np.asarray(got.potential)[reach], np.asarray(want.potential)[reach]) < 1e-12
 
 
 def test_backward_error_tells_a_sound_solve_from_garbage():

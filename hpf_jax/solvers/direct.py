@@ -30,9 +30,12 @@ field. Each round factorizes the rescaled matrix, solves, and corrects ``u <- u 
    factor) while a solve with diagonal pivots of the same matrix is accurate to rounding.
    So every KLU round is checked: its componentwise backward error
    ``max_i |M phi - b|_i / (|M| |phi| + |b|)_i`` over the cells it trusts (about 1e-15 on a
-   sound solve) must stay below ``BACKWARD_LIMIT``. A map whose KLU round fails the check, or
-   whose factorization KLU reports singular, is solved again from the start with SuperLU
-   (scipy) with diagonal pivots only, on the host (``lu="superlu"``): slower, never pivoting.
+   sound solve) must stay below ``BACKWARD_LIMIT``. A round that fails the check is
+   factorized again with SuperLU (scipy) with diagonal pivots only, on the host: slower,
+   never pivoting; the next round goes back to KLU (it is usually an early round, while the
+   guess is far off, that pivots). A map whose factorization KLU reports singular (an error
+   the compiled loop cannot catch) is solved again with SuperLU in every round
+   (``lu="superlu"``). Each factorization counts in ``Solution.iterations``.
 2. Where ``u`` is still far off, ``phi`` leaves float64's range: below ``PHI_MIN`` the cell is
    not known yet (it was not reached by the representable part of this solve); above
    ``PHI_MAX`` the guess was too deep. Unknown cells get a guess extrapolated from the known
@@ -79,8 +82,8 @@ PHI_MIN, PHI_MAX = 1e-280, 1e280
 DIRECT_LEVEL = 1e-6
 #: At most this many factorizations per map (``max_iters`` can only lower it).
 MAX_ROUNDS = 32
-#: A round whose componentwise backward error exceeds this was pivoted off the diagonal
-#: (note 1a); a sound round gives about 1e-15, an unsound one 1e-1 and more.
+#: A KLU round whose componentwise backward error exceeds this was pivoted off the diagonal
+#: (note 1a) and is factorized again; sound solves give about 1e-15, unsound ones 1e-1 and more.
 BACKWARD_LIMIT = 1e-10
 #: The two LU backends: "klu" (klujax, threshold pivoting, in the compiled program) and
 #: "superlu" (scipy on the host through a callback, diagonal pivots only).
@@ -286,7 +289,7 @@ class _Round(NamedTuple):
     ceiling: jax.Array    # (h, w) upper bound on log(psi) proven by underflow (inf: none)
     floor: jax.Array      # (h, w) lower bound proven by overflow (-inf: none)
     failed: jax.Array     # the last round gave no trusted cell at all
-    unsound: jax.Array    # the last round failed the backward-error check (note 1a)
+    unsound: jax.Array    # the last round failed the backward-error check with both LUs
 
 
 def _guess(s: _Round, dist, cells):
@@ -324,7 +327,16 @@ def _rescaled_round(s: _Round, cells, goal_mask, dist, system: System, lu: str) 
     # exp(-u) overflows for u < -709: but a cell next to the goal has u >= log(1/4)
     planes = jnp.stack(planes)
     phi = _lu_solve(planes, rhs, system, lu)
-    unsound = ~(_backward_error(planes, rhs, phi, cells) <= BACKWARD_LIMIT)
+    error = _backward_error(planes, rhs, phi, cells)
+    redo = ~(error <= BACKWARD_LIMIT) & (lu == "klu")
+
+    def diagonal_pivots(_):
+        again = _lu_solve(planes, rhs, system, "superlu")
+        return again, _backward_error(planes, rhs, again, cells)
+
+    phi, error = jax.lax.cond(redo, diagonal_pivots, lambda _: (phi, error), None)
+    factorizations = s.k + 1 + redo.astype(jnp.int32)
+    unsound = ~(error <= BACKWARD_LIMIT)
     finite = jnp.isfinite(phi)
     trusted = cells & finite & (phi >= PHI_MIN) & (phi <= PHI_MAX)
     low = cells & ~trusted & ~jnp.isnan(phi) & (phi < PHI_MIN)
@@ -339,11 +351,11 @@ def _rescaled_round(s: _Round, cells, goal_mask, dist, system: System, lu: str) 
     all_known = ~jnp.any(cells & ~trusted)
     correction = jnp.where(all_known, jnp.max(jnp.where(cells, jnp.abs(log_phi), 0.0)), jnp.inf)
     depth = jnp.where(overflowed, s.depth / 4.0, jnp.minimum(2.0 * s.depth, MAX_DEPTH))
-    new = _Round(new_u, known, s.k + 1, correction, depth, ceiling, floor, ~jnp.any(trusted),
+    new = _Round(new_u, known, factorizations, correction, depth, ceiling, floor, ~jnp.any(trusted),
                  jnp.array(False))
-    # an unsound round teaches nothing: its values and bounds are dropped
+    # an unsound round teaches nothing: its values and bounds are dropped, and the solve ends
     return jax.tree.map(lambda a, b: jnp.where(unsound, a, b),
-                        s._replace(k=s.k + 1, unsound=jnp.array(True)), new)
+                        s._replace(k=factorizations, unsound=jnp.array(True)), new)
 
 
 def _complete(occ, goal_mask, goal, system, max_rounds, lu):
@@ -366,15 +378,16 @@ def _complete(occ, goal_mask, goal, system, max_rounds, lu):
                         [Status.CONVERGED, Status.NONFINITE], Status.MAX_ITERS).astype(jnp.int32)
     # a cell still unknown at the end has no value that can be trusted
     u = jnp.where(cells & ~s.known, jnp.nan, u)
-    return u, reach, s.k, s.correction, status, s.unsound
+    return u, reach, s.k, s.correction, status
 
 
 def solve_one(occupancy, goal, system: System, *, form: Formulation, max_rounds: int,
               lu: str = "klu"):
     """The direct solve of one (h, w) map: a dict of the per-map fields of a ``Solution``
-    (``potential`` in the formulation's variable; ``iterations`` counts factorizations), and
-    ``unsound``: a round failed the backward-error check (note 1a), to be solved again with
-    ``lu="superlu"``."""
+    (``potential`` in the formulation's variable; ``iterations`` counts factorizations).
+    ``lu``: "klu" (a round that fails the check of note 1a is factorized again with SuperLU)
+    or "superlu" (every round). Not vmapped: the rescue is a ``lax.cond``, which under vmap
+    would run both branches."""
     if lu not in LU_BACKENDS:
         raise ValueError(f"lu must be one of {LU_BACKENDS}, got {lu!r}")
     h, w = occupancy.shape
@@ -384,13 +397,11 @@ def solve_one(occupancy, goal, system: System, *, form: Formulation, max_rounds:
     occ = occupancy & ~goal_mask
     if form.never_underflows:
         # "log" and "extended" both hold log(psi) in Solution.potential
-        potential, reach, k, correction, status, unsound = _complete(occ, goal_mask, goal, system,
-                                                                     max_rounds, lu)
+        potential, reach, k, correction, status = _complete(occ, goal_mask, goal, system, max_rounds, lu)
     else:
         # A itself: symmetric, diagonally dominant, so KLU's threshold pivoting keeps the
         # diagonal (checked against spsolve in the tests)
         field = _linear(occ, goal_mask, form, system, lu)
-        unsound = jnp.array(False)
         reach = geodesic_distance(~occ, goal) >= 0
         potential = jnp.where(occ, form.wall, field)
         k, correction = jnp.int32(1), jnp.float64(0.0)
@@ -406,5 +417,4 @@ def solve_one(occupancy, goal, system: System, *, form: Formulation, max_rounds:
         best_iteration=k,
         status=status,
         stuck_cells=jnp.sum(stuck).astype(jnp.int32),
-        unsound=unsound,
     )
