@@ -52,6 +52,10 @@ def maps(quick):
         for f in SHARED_FILES:
             grid = np.asarray(hpf.load_map(SHARED / f).grid)
             out.append((f, grid, central_goal(grid)))
+    if not quick:
+        # open rooms joined by doors, goal in a corner: KLU pivots off the diagonal in a round
+        g = np.asarray(mapgen.structured_room(512, 512, 0))
+        out.append(("building512-s0", g, (2, 2)))
     sizes = [64] if quick else [512]
     for n in sizes:
         for corridor in ((1,) if quick else (1, 2)):

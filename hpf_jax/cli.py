@@ -321,7 +321,7 @@ def estimate_seconds(free_cells: int, method: str, formulation: str, maps: int =
     prediction: the map's structure changes it several times over."""
     n = max(int(free_cells), 1)
     maps = max(int(maps), 1)
-    if method == "direct":
+    if not _iterative(method):
         rounds = 1 if formulation in ("paper", "flipped") else 3
         scale = rounds * (n / 512 ** 2) ** _DIRECT_POWER * maps
         return tuple(c * scale for c in _DIRECT_S_PER_LU)
@@ -492,7 +492,7 @@ def _solve(args, occ, goals, progress, label, devices=None):
     except ValueError as e:
         raise UsageError(str(e)) from None
     except jax.errors.JaxRuntimeError as e:  # e.g. a factorization that failed
-        other = "an iterative method, e.g. --method sor" if args.method == "direct" else "--method direct"
+        other = "an iterative method, e.g. --method sor" if not _iterative(args.method) else "--method direct"
         raise Failure(f"the {args.method} solve failed: {e} (try {other})") from None
     finally:
         progress.stop()
@@ -515,7 +515,7 @@ def _solve_record(args, m, goal):
 
 
 def _add_solution(rec, sol, seconds, status):
-    direct = sol.method == "direct"
+    direct = not _iterative(sol.method)
     rec.update({
         "method": sol.method,
         "formulation": sol.formulation,
@@ -533,22 +533,29 @@ def _add_solution(rec, sol, seconds, status):
 
 
 def _describe_solver(sol):
-    if sol.method == "direct":
-        return f"direct ({sol.formulation})"
+    if not _iterative(sol.method):
+        return f"{sol.method} ({sol.formulation})"
     return f"{sol.method} ({sol.formulation}), omega {float(sol.omega):.4g}"
 
 
 def _describe_settings(args):
     from .solvers import DEFAULT_OMEGA
 
-    if args.method == "direct":
-        return f"direct ({args.formulation})"
+    if not _iterative(args.method):
+        return f"{args.method} ({args.formulation})"
     omega = 1.0 if args.method == "gs" else (DEFAULT_OMEGA if args.omega is None else args.omega)
     return f"{args.method} ({args.formulation}), omega {omega if isinstance(omega, str) else f'{omega:.4g}'}"
 
 
+def _iterative(method) -> bool:
+    """A sweep method (the method table's family), as opposed to the factorizing one."""
+    from .solvers import get_method
+
+    return get_method(method).iterative
+
+
 def _steps_word(method):
-    return "factorizations" if method == "direct" else "sweeps"
+    return "sweeps" if _iterative(method) else "factorizations"
 
 
 def _print_json(record):
@@ -958,7 +965,7 @@ def cmd_demo(args):
     k = max(len(g) for g in groups)
     # one solve per distinct goal, all in one batch (same map, so the same shape)
     starts = np.array([[grp[min(i, len(grp) - 1)]["start"] for i in range(k)] for grp in groups])
-    history = 0 if args.method == "direct" else min(args.max_iters, 20_000)
+    history = 0 if not _iterative(args.method) else min(args.max_iters, 20_000)
     if not args.quiet:
         print(f"demo: {args.map} {m.shape[0]}x{m.shape[1]}, {len(pairs)} start/goal pairs, "
               f"{len(goals)} distinct goals solved as one batch with {args.method} ({args.formulation})",
@@ -1002,7 +1009,7 @@ def cmd_demo(args):
     def fmt(cells):
         return "  ".join(c.rjust(w) if j in right else c.ljust(w) for j, (c, w) in enumerate(zip(cells, widths)))
 
-    omega = "" if sol.method == "direct" else f"omega {float(np.asarray(sol.omega)[0]):.4g}, "
+    omega = "" if not _iterative(sol.method) else f"omega {float(np.asarray(sol.omega)[0]):.4g}, "
     print(f"{args.map} ({m.shape[0]}x{m.shape[1]}), {args.method}, {args.formulation} formulation, "
           f"{omega}{len(goals)} solves in {seconds:.1f} s")
     print(fmt(header))
@@ -1025,7 +1032,7 @@ def cmd_demo(args):
                    title=f"{args.map}: {len(rows)} planned paths (8-connected descent)")
     _save_figure(fig, paths_png)
     pictures = [field_png, paths_png]
-    if sol.method != "direct":  # the direct method has no sweeps to draw
+    if _iterative(sol.method):  # a factorizing method has no sweeps to draw
         conv_png = os.path.join(args.out, "hpf_demo_convergence.png")
         hist = np.asarray(sol.history)
         fig = plot_convergence({f"goal {g}": hist[i] for i, g in enumerate(goals)},

@@ -46,6 +46,12 @@ def _relative(d, a, b):
     return d / jnp.maximum(jnp.maximum(jnp.abs(a), jnp.abs(b)), 2.0 ** -1022)
 
 
+def better(a, b, descend: bool):
+    """True where value a is strictly closer to the goal than value b: lower in a field that
+    descends to its goal, higher in one that ascends to it."""
+    return a < b if descend else a > b
+
+
 @dataclasses.dataclass(frozen=True)
 class Formulation:
     """A linear formulation: fixed values, starting value, and the direction of the trace."""
@@ -112,7 +118,7 @@ class Formulation:
 
     def better(self, a, b):
         """True where value a is strictly better (closer to the goal) than value b."""
-        return a < b if self.descend else a > b
+        return better(a, b, self.descend)
 
 
 class _LogPotential:

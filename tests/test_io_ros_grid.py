@@ -133,7 +133,7 @@ def test_occupancy_grid_plans_in_world_metres():
     assert xy[0] == pytest.approx(start_xy) and xy[-1] == pytest.approx(goal_xy)
     back = np.stack(m.world_to_cell(xy[:, 0], xy[:, 1]), axis=1)
     assert np.array_equal(back, cells)
-    # many starts: a list of paths, as Path.cells gives
+    # many starts: a list of paths, one per start
     paths = hpf.trace(sol, [(h - 1, 0), (0, 0)])
     many = path_to_world(paths, m)
     assert isinstance(many, list) and len(many) == 2

@@ -70,16 +70,31 @@ def test_paths_are_valid(request, fixture, connectivity):
     starts = free_starts(room(), sol, 12)
     path = trace(sol, starts=starts, connectivity=connectivity)
     assert isinstance(path, Path) and len(path) == 12
-    for s, cells, st in zip(starts, path.cells, path.statuses):
+    for s, cells, st in zip(starts, path.all_cells, path.statuses):
         check_path(sol, cells, s, st, connectivity)
     assert np.all(path.reached)  # a small room: even the paper field does not underflow
     lengths = path.length_cells
-    for i, cells in enumerate(path.cells):
+    for i, cells in enumerate(path.all_cells):
         steps = np.abs(np.diff(cells, axis=0)).sum(axis=1)
         expected = np.sum(np.where(steps == 2, math.sqrt(2), 1.0))
         assert lengths[i] == pytest.approx(expected)
     if connectivity == 8:
-        assert any((np.abs(np.diff(c, axis=0)).sum(axis=1) == 2).any() for c in path.cells)
+        assert any((np.abs(np.diff(c, axis=0)).sum(axis=1) == 2).any() for c in path.all_cells)
+
+
+def test_accessors_have_one_type_each(room_log):
+    """cells and status belong to one path; a Path of many lists them (all_cells, statuses,
+    codes) or is indexed, and says so when asked for one."""
+    starts = free_starts(room(), room_log, 3)
+    many = trace(room_log, starts=starts)
+    with pytest.raises(TypeError, match=r"all_cells"):
+        many.cells
+    with pytest.raises(TypeError, match=r"statuses"):
+        many.status
+    assert all(np.array_equal(a, p.cells) for a, p in zip(many.all_cells, many))
+    assert [p.status for p in many] == many.statuses
+    assert all(isinstance(p.status, PathStatus) for p in many)
+    assert many.codes.shape == (3,)
 
 def test_single_path_fields(room_log):
     p = trace(room_log, start=(2, 2))
@@ -116,7 +131,7 @@ def test_unreachable_pocket(room_log):
     p = trace(room_log, start=POCKET)
     assert p.status is PathStatus.UNREACHABLE and p.cells.tolist() == [list(POCKET)]
     many = trace(room_log, starts=[POCKET, (2, 2)])
-    assert many.status.tolist() == [PathStatus.UNREACHABLE, PathStatus.REACHED]
+    assert many.codes.tolist() == [PathStatus.UNREACHABLE, PathStatus.REACHED]
 
 def test_max_steps(room_log):
     p = trace(room_log, start=(2, 2), max_steps=3)
@@ -129,10 +144,10 @@ def test_vmapped_equals_one_by_one(room_log):
     many = trace(room_log, starts=starts, max_steps=500)
     for i, s in enumerate(starts):
         one = trace(room_log, start=tuple(s), max_steps=500)
-        assert one.status == many.status[i]
-        np.testing.assert_array_equal(one.cells, many.cells[i])
+        assert one.status == many.codes[i]
+        np.testing.assert_array_equal(one.cells, many[i].cells)
         np.testing.assert_array_equal(one.buffer, many.buffer[i])
-    assert many[0].status == PathStatus(int(many.status[0]))
+    assert many[0].status == PathStatus(int(many.codes[0]))
     assert [p.status for p in many] == many.statuses
 
 def test_batched_triples_equal_one_by_one():
@@ -146,12 +161,12 @@ def test_batched_triples_equal_one_by_one():
     assert one_each.shape == (2,)
     for b in range(2):
         single = sol[b]
-        np.testing.assert_array_equal(one_each.cells[b], batch.cells[b][0])
+        np.testing.assert_array_equal(one_each[b].cells, batch[b][0].cells)
         for k in range(3):
             ref = trace(single, start=tuple(starts[b, k]), max_steps=400)
-            assert ref.status == batch.status[b, k]
-            np.testing.assert_array_equal(ref.cells, batch.cells[b][k])
-    assert batch.status[0, 2] == PathStatus.UNREACHABLE
+            assert ref.status == batch.codes[b, k]
+            np.testing.assert_array_equal(ref.cells, batch[b][k].cells)
+    assert batch.codes[0, 2] == PathStatus.UNREACHABLE
     assert batch.reached[1].all()
 
 @pytest.mark.parametrize("start, words", [

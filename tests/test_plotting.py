@@ -34,7 +34,7 @@ def test_plot_map(sol, tmp_path):
     img = ax.get_images()[0].get_array()
     assert img[10, 15] == 0 and img[2, 2] == 1  # obstacles black, free white (gray cmap)
     assert len(lines(ax, "path")) == 3
-    for k, cells in enumerate(paths.cells):
+    for k, cells in enumerate(paths.all_cells):
         ln = lines(ax, "path")[k]
         np.testing.assert_array_equal(ln.get_xdata(), cells[:, 1])
         np.testing.assert_array_equal(ln.get_ydata(), cells[:, 0])

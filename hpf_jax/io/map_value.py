@@ -203,14 +203,14 @@ def path_to_world(path_or_cells, occupancy_map: OccupancyMap):
     ``path_or_cells`` is a traced ``hpf_jax.Path`` (its ``cells``) or an ``(n, 2)`` array of
     ``(row, col)``. One path gives an ``(n, 2)`` float array (start first, ready for the
     poses of a ``nav_msgs/Path``); a Path of many paths gives a list of them (a list of
-    lists for a (B, K) batch), as ``Path.cells`` does. The map needs a resolution.
+    lists for a (B, K) batch). The map needs a resolution.
     """
-    if not hasattr(path_or_cells, "cells"):
+    if not (hasattr(path_or_cells, "buffer") and hasattr(path_or_cells, "codes")):  # not a Path
         return occupancy_map.cells_to_world(path_or_cells)
 
-    def convert(cells):
-        if isinstance(cells, list):  # many paths
-            return [convert(c) for c in cells]
-        return occupancy_map.cells_to_world(cells)
+    def convert(path):
+        if path.single:
+            return occupancy_map.cells_to_world(path.cells)
+        return [convert(p) for p in path]  # many paths: nested as the Path's shape
 
-    return convert(path_or_cells.cells)
+    return convert(path_or_cells)

@@ -22,6 +22,7 @@ import numpy as np
 
 from .. import sharding
 from .._cells import as_cells, check_cells
+from ..formulations import better
 
 __all__ = ["PathStatus", "Path", "trace", "stuck_mask", "validate_starts"]
 
@@ -110,19 +111,30 @@ class Path:
 
     # -- per path values
     @property
-    def cells(self):
-        """(n, 2) int array for one path (first the start, last the goal when reached);
-        a list of such arrays for many paths (a list of lists for a (B, K) batch)."""
-        if self.single:
-            return self.buffer[: int(self.lengths)].astype(np.int64)
-        return [p.cells for p in self]
+    def cells(self) -> np.ndarray:
+        """The (n, 2) int64 cells of one path: first the start, last the goal when reached.
+        A Path of many paths has no single answer: ``all_cells`` lists them, ``path[i]``
+        is one of them."""
+        if not self.single:
+            raise TypeError(f"a Path of shape {self.shape} holds many paths: use path.all_cells "
+                            "(a flat list) or path[i].cells")
+        return self.buffer[: int(self.lengths)].astype(np.int64)
 
     @property
-    def status(self):
-        """A ``PathStatus`` for one path, a numpy int array of codes for many."""
-        if self.single:
-            return PathStatus(int(self.codes))
-        return np.asarray(self.codes)
+    def all_cells(self) -> list:
+        """The (n, 2) cells of every path, flattened in row-major order (as ``statuses``)."""
+        n = self.buffer.shape[-2]
+        flat, lengths = np.reshape(self.buffer, (-1, n, 2)), np.ravel(self.lengths)
+        return [flat[i, : int(lengths[i])].astype(np.int64) for i in range(len(lengths))]
+
+    @property
+    def status(self) -> PathStatus:
+        """The ``PathStatus`` of one path. Of many: ``statuses`` (a flat list) or ``codes``
+        (an int array of the Path's shape)."""
+        if not self.single:
+            raise TypeError(f"a Path of shape {self.shape} has many statuses: use path.statuses "
+                            "(a flat list), path.codes (an array) or path[i].status")
+        return PathStatus(int(self.codes))
 
     @property
     def statuses(self) -> list:
@@ -190,9 +202,6 @@ def _trace_one(potential, free, reachable, goal, start, *, max_steps, connectivi
         inside = (r >= 0) & (r < h) & (c >= 0) & (c < w)
         return inside & free[jnp.clip(r, 0, h - 1), jnp.clip(c, 0, w - 1)]
 
-    def better(a, b):
-        return a < b if descend else a > b
-
     buf = jnp.full((max_steps + 1, 2), -1, jnp.int32).at[0].set(start)
     status0 = jnp.where(reachable[start[0], start[1]], _RUNNING, PathStatus.UNREACHABLE).astype(jnp.int32)
 
@@ -212,7 +221,7 @@ def _trace_one(potential, free, reachable, goal, start, *, max_steps, connectivi
         nbc = jnp.stack([jnp.clip(nbs[:, 0], 0, h - 1), jnp.clip(nbs[:, 1], 0, w - 1)], -1)
         vals = jnp.where(ok, potential[nbc[:, 0], nbc[:, 1]], worst)
         k = jnp.argmin(vals) if descend else jnp.argmax(vals)
-        improves = ok[k] & better(vals[k], potential[pos[0], pos[1]])
+        improves = ok[k] & better(vals[k], potential[pos[0], pos[1]], descend)
         at_goal = jnp.all(pos == goal)
         status = jnp.where(
             at_goal, PathStatus.REACHED,
