@@ -161,22 +161,56 @@ def test_system_is_cached_per_pattern():
     assert direct.system_for(other) is not a
 
 
+def log_residual(u, occupied, goal):
+    """max over reachable free cells (goal excluded) of |log(sum_j psi_j / (4 psi_i))|, psi =
+    exp(u): how far log(psi) is from satisfying the 5-point Laplace equation, in log units."""
+    h, w = u.shape
+    big = np.full((h + 2, w + 2), -np.inf)
+    big[1:-1, 1:-1] = np.where(occupied, -np.inf, u)
+    centre = big[1:-1, 1:-1]
+    nbs = [big[:-2, 1:-1], big[2:, 1:-1], big[1:-1, :-2], big[1:-1, 2:]]
+    cells = np.isfinite(centre) & ~occupied
+    cells[goal] = False
+    with np.errstate(all="ignore"):
+        r = np.log(sum(np.exp(n - centre) for n in nbs) / 4.0)
+    return float(np.max(np.abs(r[cells])))
+
+
 def test_klu_pivoting_off_the_diagonal_is_caught_and_solved_again(monkeypatch):
-    """A building of open rooms joined by doors, goal in a corner: KLU's threshold pivoting
-    takes an off-diagonal pivot in an early round (the rescaled matrix is still far from its
-    final scaling) and that solve is garbage. The backward-error check catches it and the
-    round is factorized again with diagonal pivots: converged, complete, and the same field
-    as the extended form's sweeps."""
-    rescues = []
-    host = direct._superlu_host
-    monkeypatch.setattr(direct, "_superlu_host", lambda *a: (rescues.append(1), host(*a))[1])
+    """A 512x512 building of open rooms joined by doors, goal in a corner: KLU's threshold
+    pivoting takes an off-diagonal pivot in an early round (the rescaled matrix is still far
+    from its final scaling), that solve is garbage and a later factor is called singular.
+    Checked by its backward error, the round is solved again: converged, complete, and
+    log(psi) satisfies the Laplace equation to rounding at every reachable cell."""
     import hpf_jax._solve as solve_module
 
-    solve_module._compiled_direct.cache_clear()  # trace again, through the spy
+    grid = np.asarray(mapgen.structured_room(512, 512, seed=0))
+    goal = (2, 2)
+    args = (jax.numpy.asarray(grid), jax.numpy.asarray(goal), direct.system_for(~grid))
+    monkeypatch.setattr(direct, "BACKWARD_LIMIT", np.inf)  # no check: no rescue
+    solve_module._compiled_direct.cache_clear()
+    try:
+        out = solve_module._compiled_direct("extended", direct.MAX_ROUNDS, "klu")(*args)
+        unchecked = int(out["status"]) == hpf.Status.CONVERGED and log_residual(
+            np.asarray(out["potential"]), grid, goal) < 1e-11
+    except jax.errors.JaxRuntimeError as e:
+        assert "klu" in str(e).lower()
+        unchecked = False
+    monkeypatch.undo()
+    solve_module._compiled_direct.cache_clear()
+    assert not unchecked
+
+    d = hpf.solve(grid, goal, method="direct", formulation="extended")
+    assert d.status == hpf.Status.CONVERGED and int(d.stuck_cells) == 0
+    assert np.min(np.asarray(d.potential)[np.asarray(d.reachable)]) < -1000  # beyond float64
+    assert log_residual(np.asarray(d.potential), grid, goal) < 1e-11
+
+
+def test_rescued_building_field_equals_the_iterative_one():
+    """A smaller building whose early KLU round is also spoiled: the same field as the
+    extended form's SOR sweeps, to 1e-10 in log units."""
     grid = mapgen.structured_room(192, 192, seed=0)
     d = hpf.solve(grid, (2, 2), method="direct", formulation="extended")
-    solve_module._compiled_direct.cache_clear()
-    assert rescues
     it = hpf.solve(grid, (2, 2), method="sor", formulation="extended")
     reach = np.asarray(d.reachable)
     assert d.status == hpf.Status.CONVERGED and int(d.stuck_cells) == 0

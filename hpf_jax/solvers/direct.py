@@ -30,11 +30,12 @@ field. Each round factorizes the rescaled matrix, solves, and corrects ``u <- u 
    factor) while a solve with diagonal pivots of the same matrix is accurate to rounding.
    So every KLU round is checked: its componentwise backward error
    ``max_i |M phi - b|_i / (|M| |phi| + |b|)_i`` over the cells it trusts (about 1e-15 on a
-   sound solve) must stay below ``BACKWARD_LIMIT``. A round that fails the check is
-   factorized again with SuperLU (scipy) with diagonal pivots only, on the host: slower,
-   never pivoting; the next round goes back to KLU (it is usually an early round, while the
-   guess is far off, that pivots). A map whose factorization KLU reports singular (an error
-   the compiled loop cannot catch) is solved again with SuperLU in every round
+   sound solve) must stay below ``BACKWARD_LIMIT``. A round that fails the check is solved
+   again by KLU with the cautious guess (``_cautious_guess``: no extrapolation, so beyond the
+   known cells the matrix is the plain one times a constant), and if that fails too, by
+   SuperLU (scipy) with diagonal pivots only, on the host: slower, never pivoting. The next
+   round goes back to the extrapolated guess. A map whose factorization KLU reports singular
+   (an error the compiled loop cannot catch) is solved again with SuperLU in every round
    (``lu="superlu"``). Each factorization counts in ``Solution.iterations``.
 2. Where ``u`` is still far off, ``phi`` leaves float64's range: below ``PHI_MIN`` the cell is
    not known yet (it was not reached by the representable part of this solve); above
@@ -309,8 +310,19 @@ def _guess(s: _Round, dist, cells):
     return jnp.where(known, s.u, jnp.where(cells, ext, 0.0))
 
 
-def _rescaled_round(s: _Round, cells, goal_mask, dist, system: System, lu: str) -> _Round:
-    u = _guess(s, dist, cells)
+def _cautious_guess(s: _Round, cells):
+    """Known values kept, every unknown cell at the deepest known value (below its proven
+    ceiling): no extrapolation. Beyond the known cells the rescaled matrix is then the plain
+    5-point matrix times a constant, whose pivots KLU keeps on the diagonal; ``phi``
+    underflows there, and the cells wait for the next round (about 640 log units further)."""
+    known = s.known & cells
+    u_f = jnp.min(jnp.where(known, s.u, jnp.inf))
+    u_f = jnp.where(jnp.any(known), u_f, 0.0)
+    return jnp.where(known, s.u, jnp.where(cells, jnp.minimum(u_f, s.ceiling), 0.0))
+
+
+def _rescaled_system(u, cells, goal_mask):
+    """Coefficient planes and right-hand side of ``(D^-1 A D) phi = D^-1 b``, D = diag(exp(u))."""
     planes = []
     for dr, dc in _OFFSETS:
         if (dr, dc) == (0, 0):
@@ -323,19 +335,35 @@ def _rescaled_round(s: _Round, cells, goal_mask, dist, system: System, lu: str) 
         planes.append(jnp.where(cells & nb_cells, -jnp.exp(diff), 0.0))
     goal_nb = sum(shift(goal_mask, dr, dc, False).astype(jnp.float64)
                   for dr, dc in _OFFSETS if (dr, dc) != (0, 0))
-    rhs = jnp.where(cells, goal_nb * jnp.exp(-jnp.maximum(u, -700.0)), jnp.where(goal_mask, 1.0, 0.0))
     # exp(-u) overflows for u < -709: but a cell next to the goal has u >= log(1/4)
-    planes = jnp.stack(planes)
-    phi = _lu_solve(planes, rhs, system, lu)
-    error = _backward_error(planes, rhs, phi, cells)
-    redo = ~(error <= BACKWARD_LIMIT) & (lu == "klu")
+    rhs = jnp.where(cells, goal_nb * jnp.exp(-jnp.maximum(u, -700.0)), jnp.where(goal_mask, 1.0, 0.0))
+    return jnp.stack(planes), rhs
 
-    def diagonal_pivots(_):
-        again = _lu_solve(planes, rhs, system, "superlu")
-        return again, _backward_error(planes, rhs, again, cells)
 
-    phi, error = jax.lax.cond(redo, diagonal_pivots, lambda _: (phi, error), None)
-    factorizations = s.k + 1 + redo.astype(jnp.int32)
+def _rescaled_round(s: _Round, cells, goal_mask, dist, system: System, lu: str) -> _Round:
+    def attempt(u, backend):
+        planes, rhs = _rescaled_system(u, cells, goal_mask)
+        phi = _lu_solve(planes, rhs, system, backend)
+        return phi, _backward_error(planes, rhs, phi, cells)
+
+    def keep(u, phi, error):
+        return lambda _: (u, phi, error)
+
+    u = _guess(s, dist, cells)
+    phi, error = attempt(u, lu)
+    factorizations = s.k + 1
+    if lu == "klu":
+        # note 1a: a spoiled KLU solve is done again by KLU on the cautious guess, and if
+        # that is spoiled too, by SuperLU with diagonal pivots
+        for rescue in ("cautious", "superlu"):
+            bad = ~(error <= BACKWARD_LIMIT)
+
+            def again(_, rescue=rescue, u=u):
+                v = _cautious_guess(s, cells) if rescue == "cautious" else u
+                return (v,) + attempt(v, "klu" if rescue == "cautious" else "superlu")
+
+            u, phi, error = jax.lax.cond(bad, again, keep(u, phi, error), None)
+            factorizations = factorizations + bad.astype(jnp.int32)
     unsound = ~(error <= BACKWARD_LIMIT)
     finite = jnp.isfinite(phi)
     trusted = cells & finite & (phi >= PHI_MIN) & (phi <= PHI_MAX)
