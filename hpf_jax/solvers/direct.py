@@ -47,7 +47,12 @@ field. Each round factorizes the rescaled matrix, solves, and corrects ``u <- u 
    (too deep a guess) shrinks ``depth`` 4x and keeps every value it could trust; one that
    does not doubles it.
 3. Converged: every reachable cell known and the last correction ``|log phi|`` below
-   ``DIRECT_LEVEL`` at every reachable cell. Cells not connected to the goal (enclosed
+   ``DIRECT_LEVEL`` at every reachable cell; or, on a field within float64's range, the
+   first round alone. That round solves the plain 5-point system (``u = 0``): symmetric and
+   diagonally dominant, so KLU keeps its pivots on the diagonal, and an M-matrix's LU with
+   diagonal pivots gives every value, however small, to a small relative error (note 1).
+   Measured on five shared maps of depth 30-550 log units, a further rescaled round changed
+   the field by at most 2e-13 (``benchmarks/RESULTS.md``); ``Solution.change`` is then 0. Cells not connected to the goal (enclosed
    pockets) are identity rows with psi = 0: log(psi) = -inf, as the iterative forms give.
 4. The unknowns are the free cells of the map (of any map of a batch: one pattern serves the
    batch, a cell occupied in one map is an identity row there). KLU's symbolic analysis (its
@@ -378,6 +383,9 @@ def _rescaled_round(s: _Round, cells, goal_mask, dist, system: System, lu: str) 
     floor = jnp.where(high, jnp.maximum(s.floor, u + _LOG_MAX), jnp.where(trusted, -jnp.inf, s.floor))
     all_known = ~jnp.any(cells & ~trusted)
     correction = jnp.where(all_known, jnp.max(jnp.where(cells, jnp.abs(log_phi), 0.0)), jnp.inf)
+    # note 3: the first round solves the plain system (u = 0), whose solve needs no check
+    # round when it reaches every cell
+    correction = jnp.where(all_known & (s.k == 0), 0.0, correction)
     depth = jnp.where(overflowed, s.depth / 4.0, jnp.minimum(2.0 * s.depth, MAX_DEPTH))
     new = _Round(new_u, known, factorizations, correction, depth, ceiling, floor, ~jnp.any(trusted),
                  jnp.array(False))
