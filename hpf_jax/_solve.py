@@ -116,9 +116,9 @@ def solve(
             # seen on a valid map; kept as the last resort): the sweeps compute the same
             # field without one.
             warnings.warn(
-                "method='direct' could not factorize the rescaled system of this map (its LU "
-                "overflowed on a field this deep); solving with method='sor' instead, same "
-                "formulation", RuntimeWarning, stacklevel=2)
+                "method='direct' could not factorize the rescaled system of this map (KLU and "
+                "SuperLU both failed); solving with method='sor' instead, same formulation",
+                RuntimeWarning, stacklevel=2)
             return solve(occupancy, goal, settings=settings.replace(method="sor"), progress=progress,
                          throw=throw, devices=devices)
         if throw:
@@ -244,7 +244,7 @@ def _solve_direct(settings, form, occ, goals, batched) -> Solution:
     # One map at a time through the same compiled function: under vmap every map of a batch
     # runs as many rounds as the slowest (measured on room1's six goals: 30 factorizations in
     # place of 19, 1.5x the time), klujax factorizes the maps of a vmapped call one after
-    # another anyway, and a round's SuperLU rescue is a lax.cond, which vmap turns into both.
+    # another anyway, and a round's rescues are lax.conds, which vmap would run every branch of.
     with jax.default_device(cpu):
         system = jax.device_put(system, cpu)
         parts = [one_map(i) for i in range(occ_np.shape[0])]

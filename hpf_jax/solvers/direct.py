@@ -52,8 +52,9 @@ field. Each round factorizes the rescaled matrix, solves, and corrects ``u <- u 
    diagonally dominant, so KLU keeps its pivots on the diagonal, and an M-matrix's LU with
    diagonal pivots gives every value, however small, to a small relative error (note 1).
    Measured on five shared maps of depth 30-550 log units, a further rescaled round changed
-   the field by at most 2e-13 (``benchmarks/RESULTS.md``); ``Solution.change`` is then 0. Cells not connected to the goal (enclosed
-   pockets) are identity rows with psi = 0: log(psi) = -inf, as the iterative forms give.
+   the field by at most 2e-13 (``benchmarks/RESULTS.md``); ``Solution.change`` is then 0.
+   Cells not connected to the goal (enclosed pockets) are identity rows with psi = 0:
+   log(psi) = -inf, as the iterative forms give.
 4. The unknowns are the free cells of the map (of any map of a batch: one pattern serves the
    batch, a cell occupied in one map is an identity row there). KLU's symbolic analysis (its
    fill-reducing ordering) depends on the pattern only, so it is computed once per pattern on
@@ -421,9 +422,9 @@ def solve_one(occupancy, goal, system: System, *, form: Formulation, max_rounds:
               lu: str = "klu"):
     """The direct solve of one (h, w) map: a dict of the per-map fields of a ``Solution``
     (``potential`` in the formulation's variable; ``iterations`` counts factorizations).
-    ``lu``: "klu" (a round that fails the check of note 1a is factorized again with SuperLU)
-    or "superlu" (every round). Not vmapped: the rescue is a ``lax.cond``, which under vmap
-    would run both branches."""
+    ``lu``: "klu" (a round that fails the check of note 1a is solved again, by KLU on the
+    cautious guess, then by SuperLU) or "superlu" (every round). Not vmapped: the rescues
+    are ``lax.cond``s, which under vmap would run every branch."""
     if lu not in LU_BACKENDS:
         raise ValueError(f"lu must be one of {LU_BACKENDS}, got {lu!r}")
     h, w = occupancy.shape
