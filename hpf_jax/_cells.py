@@ -41,6 +41,8 @@ def check_cells(cells: np.ndarray, occupied, *, name: str, batched: bool) -> Non
     if np.any(outside):
         i = int(np.argmax(outside))
         raise ValueError(f"{name} ({r[i]}, {c[i]}){where(i)} lies outside the {h}x{w} grid")
+    if not isinstance(occupied, np.ndarray) and all(d.platform == "cpu" for d in occupied.devices()):
+        occupied = np.asarray(occupied)  # already in host memory: a view, no JAX gather
     if isinstance(occupied, np.ndarray):
         hit = occupied[maps, r, c] if batched else occupied[r, c]
     else:

@@ -107,8 +107,7 @@ def solve(
         if devices is not None:
             raise ValueError("method='direct' runs on the CPU (klujax); devices= splits the iterative methods' batches")
         try:
-            sol = _solve_direct(settings, form, occ if batched else occ[None],
-                                goals if batched else goals[None], batched)
+            sol = _solve_direct(settings, form, occ, goals, batched)
         except jax.errors.JaxRuntimeError as e:
             if not any(name in str(e).lower() for name in ("klu", "superlu")):
                 raise
@@ -222,17 +221,19 @@ def _settings(settings, **given) -> SolverSettings:
 
 
 def _solve_direct(settings, form, occ, goals, batched) -> Solution:
-    """The direct method (``solvers/direct.py``) on a (B, H, W) batch, on the CPU device."""
+    """The direct method (``solvers/direct.py``) on one (H, W) map or a (B, H, W) batch, on
+    the CPU device."""
     from .solvers import direct
 
     cpu = jax.devices("cpu")[0]
     occ_np = np.asarray(occ)
     # one sparsity pattern for the batch: the cells free in any of its maps
-    system = direct.system_for(~np.all(occ_np, axis=0))
+    system = direct.system_for(~np.all(occ_np, axis=0) if batched else ~occ_np)
     rounds = min(settings.max_iters, direct.MAX_ROUNDS)
 
     def one_map(i):
-        args = (jax.device_put(occ[i], cpu), jax.device_put(goals[i], cpu), system)
+        o, g = (occ[i], goals[i]) if batched else (occ, goals)
+        args = (jax.device_put(o, cpu), jax.device_put(g, cpu), system)
         try:
             return jax.block_until_ready(_compiled_direct(form.name, rounds, "klu")(*args))
         except jax.errors.JaxRuntimeError as e:
@@ -247,13 +248,13 @@ def _solve_direct(settings, form, occ, goals, batched) -> Solution:
     # another anyway, and a round's rescues are lax.conds, which vmap would run every branch of.
     with jax.default_device(cpu):
         system = jax.device_put(system, cpu)
-        parts = [one_map(i) for i in range(occ_np.shape[0])]
-        out = {k: jnp.stack([p[k] for p in parts]) for k in parts[0]}
-    b = occ_np.shape[0]
-    out.update(goal=goals, omega=jnp.full((b,), jnp.nan), omega_iterations=jnp.zeros((b,), jnp.int32),
-               history=jnp.full((b, settings.history), jnp.nan))
-    if not batched:
-        out = {k: v[0] for k, v in out.items()}
+        parts = [one_map(i) for i in range(occ_np.shape[0] if batched else 1)]
+    # a single map's arrays are its Solution's as they come (no batch axis added and taken
+    # off again: on a small map those copies cost as much as the factorization)
+    out = {k: jnp.stack([p[k] for p in parts]) for k in parts[0]} if batched else parts[0]
+    lead = occ_np.shape[:1] if batched else ()
+    out.update(goal=goals, omega=jnp.full(lead, jnp.nan),
+               omega_iterations=jnp.zeros(lead, jnp.int32), history=jnp.full(lead + (settings.history,), jnp.nan))
     return Solution(method=settings.method, formulation=form.name, tol=settings.tol, max_iters=rounds,
                     patience=settings.patience, **out)
 
