@@ -2,10 +2,11 @@
 
 Implements Saudi, Sulaiman and Tanalol, "Path planning in structured environment using
 harmonic potential fields via block iterative method": point Gauss-Seidel, SOR and the two-
-and four-point block SOR methods, as jitted sweeps that solve one map or a batch under vmap.
+and four-point block SOR methods, as jitted sweeps that solve one map or a batch under vmap;
+beyond the paper, complete fields by rescaled sparse LU, and 3D voxel grids (``voxels``).
 """
 
-from . import io, mapgen
+from . import io, mapgen, voxels
 from .formulations import FORMULATIONS, get_formulation
 from .io import load_map
 from .paths import Path, PathStatus, Streamline, plan, streamline, trace
@@ -26,6 +27,7 @@ __all__ = [
     "load_map",
     "io",
     "mapgen",
+    "voxels",
     "Solution",
     "SolveError",
     "Status",

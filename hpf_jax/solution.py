@@ -65,7 +65,8 @@ class Solution:
 
     @property
     def batched(self) -> bool:
-        return np.ndim(self.potential) == 3
+        """A batch of maps (goals (B, 2)), as opposed to one map or one voxel grid."""
+        return np.ndim(self.goal) == 2
 
     def __len__(self) -> int:
         if not self.batched:

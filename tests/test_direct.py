@@ -265,19 +265,9 @@ def test_backward_error_tells_a_sound_solve_from_garbage():
     system = direct.system_for(~grid)
     goal_mask = np.zeros(grid.shape, bool)
     goal_mask[tuple(goal)] = True
-    free = cells = jax.numpy.asarray(~grid & ~goal_mask)
-    from hpf_jax.solvers.core import shift
-
-    planes, rhs = [], jax.numpy.zeros(grid.shape)
-    for dr, dc in direct._OFFSETS:
-        if (dr, dc) == (0, 0):
-            planes.append(jax.numpy.where(free, 4.0, 1.0))
-            continue
-        nb = shift(free, dr, dc, False)
-        planes.append(jax.numpy.where(free & nb, -1.0, 0.0))
-        rhs = rhs + jax.numpy.where(free & shift(jax.numpy.asarray(goal_mask), dr, dc, False), 1.0, 0.0)
-    planes = jax.numpy.stack(planes)
-    rhs = jax.numpy.where(free, rhs, jax.numpy.asarray(goal_mask, float))
+    cells = jax.numpy.asarray(~grid & ~goal_mask)
+    # u = 0: the plain flipped system
+    planes, rhs = direct._rescaled_system(jax.numpy.zeros(grid.shape), cells, jax.numpy.asarray(goal_mask))
     phi = direct._lu_solve(planes, rhs, system)
     assert float(direct._backward_error(planes, rhs, phi, cells)) < 1e-14
     bad = phi * (1.0 + 1e-3 * rng.standard_normal(grid.shape))

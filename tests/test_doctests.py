@@ -5,7 +5,7 @@ import importlib
 
 import pytest
 
-MODULES = ["hpf_jax._solve", "hpf_jax.solvers.settings"]
+MODULES = ["hpf_jax._solve", "hpf_jax.solvers.settings", "hpf_jax.voxels"]
 
 
 @pytest.mark.parametrize("name", MODULES)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import functools
+import itertools
 import math
 
 import jax
@@ -124,7 +125,7 @@ class Path:
     def all_cells(self) -> list:
         """The (n, 2) cells of every path, flattened in row-major order (as ``statuses``)."""
         n = self.buffer.shape[-2]
-        flat, lengths = np.reshape(self.buffer, (-1, n, 2)), np.ravel(self.lengths)
+        flat, lengths = np.reshape(self.buffer, (-1, n, self.buffer.shape[-1])), np.ravel(self.lengths)
         return [flat[i, : int(lengths[i])].astype(np.int64) for i in range(len(lengths))]
 
     @property
@@ -164,7 +165,7 @@ class Path:
         Euclidean length (a diagonal step counts sqrt(2))."""
         n = self.buffer.shape[-2]
         valid = np.arange(n)[None, :] < np.reshape(self.lengths, (-1, 1))
-        b = np.reshape(self.buffer, (-1, n, 2)).astype(np.float64)
+        b = np.reshape(self.buffer, (-1, n, self.buffer.shape[-1])).astype(np.float64)
         d = np.diff(b, axis=1)
         seg = np.sqrt(np.sum(d * d, axis=-1)) * (valid[:, 1:])
         out = np.reshape(seg.sum(axis=1), self.shape)
@@ -189,21 +190,47 @@ class Path:
 # ---------------------------------------------------------------- the JAX kernel
 
 
+def _steps(ndim: int, connectivity: int):
+    """The moves of a descent and, per move, the cells it must not cut through: (K, ndim)
+    offsets and (K, S, ndim) sub-moves (all-zero where a move has fewer than S). A move
+    changes 1 to ndim coordinates by one; connectivity 2 ndim allows the face moves only, 8
+    (2D) and 26 (3D) every move. A move along several axes needs every cell it brushes free:
+    each sub-move that keeps a nonempty proper subset of its changes (2D: both orthogonal
+    cells beside a diagonal step; 3D: the three face and three edge cells beside a corner
+    step)."""
+    if ndim == 2:
+        moves = list(_ORTHO) + (list(_DIAG) if connectivity == 8 else [])
+    else:
+        moves = [o for o in itertools.product((-1, 0, 1), repeat=ndim) if any(o)]
+        moves.sort(key=lambda o: (sum(map(abs, o)), o))  # face moves first
+        if connectivity == 2 * ndim:
+            moves = [o for o in moves if sum(map(abs, o)) == 1]
+    subs = []
+    for m in moves:
+        axes = [a for a in range(ndim) if m[a]]
+        subs.append([tuple(m[a] if a in keep else 0 for a in range(ndim))
+                     for r in range(1, len(axes)) for keep in itertools.combinations(axes, r)])
+    width = max(1, max(len(x) for x in subs))
+    subs = [x + [(0,) * ndim] * (width - len(x)) for x in subs]
+    return jnp.asarray(moves, jnp.int32), jnp.asarray(subs, jnp.int32)
+
+
 def _trace_one(potential, free, reachable, goal, start, *, max_steps, connectivity, descend):
-    h, w = potential.shape
-    offs = list(_ORTHO) + (list(_DIAG) if connectivity == 8 else [])
-    offs = jnp.asarray(offs, jnp.int32)
+    shape = potential.shape
+    ndim = len(shape)
+    offs, subs = _steps(ndim, connectivity)
     worst = jnp.inf if descend else -jnp.inf
     start = start.astype(jnp.int32)
     goal = goal.astype(jnp.int32)
+    upper = jnp.asarray(shape, jnp.int32) - 1
 
-    def free_at(rc):
-        r, c = rc[..., 0], rc[..., 1]
-        inside = (r >= 0) & (r < h) & (c >= 0) & (c < w)
-        return inside & free[jnp.clip(r, 0, h - 1), jnp.clip(c, 0, w - 1)]
+    def free_at(cells):
+        inside = jnp.all((cells >= 0) & (cells <= upper), axis=-1)
+        c = jnp.clip(cells, 0, upper)
+        return inside & free[tuple(c[..., a] for a in range(ndim))]
 
-    buf = jnp.full((max_steps + 1, 2), -1, jnp.int32).at[0].set(start)
-    status0 = jnp.where(reachable[start[0], start[1]], _RUNNING, PathStatus.UNREACHABLE).astype(jnp.int32)
+    buf = jnp.full((max_steps + 1, ndim), -1, jnp.int32).at[0].set(start)
+    status0 = jnp.where(reachable[tuple(start)], _RUNNING, PathStatus.UNREACHABLE).astype(jnp.int32)
 
     def cond(state):
         return state[3] == _RUNNING
@@ -211,17 +238,12 @@ def _trace_one(potential, free, reachable, goal, start, *, max_steps, connectivi
     def body(state):
         i, pos, buf, _ = state
         nbs = pos[None, :] + offs
-        ok = free_at(nbs)
-        if connectivity == 8:
-            # a diagonal step must not cut a corner: both orthogonal cells beside it free
-            d = offs[4:]
-            side_r = free_at(pos[None, :] + d * jnp.asarray([1, 0], jnp.int32))
-            side_c = free_at(pos[None, :] + d * jnp.asarray([0, 1], jnp.int32))
-            ok = ok.at[4:].set(ok[4:] & side_r & side_c)
-        nbc = jnp.stack([jnp.clip(nbs[:, 0], 0, h - 1), jnp.clip(nbs[:, 1], 0, w - 1)], -1)
-        vals = jnp.where(ok, potential[nbc[:, 0], nbc[:, 1]], worst)
+        # a move must not cut a corner: every cell it brushes free (``_steps``)
+        ok = free_at(nbs) & jnp.all(free_at(pos[None, None, :] + subs), axis=-1)
+        nbc = jnp.clip(nbs, 0, upper)
+        vals = jnp.where(ok, potential[tuple(nbc[:, a] for a in range(ndim))], worst)
         k = jnp.argmin(vals) if descend else jnp.argmax(vals)
-        improves = ok[k] & better(vals[k], potential[pos[0], pos[1]], descend)
+        improves = ok[k] & better(vals[k], potential[tuple(pos)], descend)
         at_goal = jnp.all(pos == goal)
         status = jnp.where(
             at_goal, PathStatus.REACHED,

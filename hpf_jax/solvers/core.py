@@ -210,13 +210,15 @@ def reachable(passable, goal_mask):
 
 
 def stuck_mask(potential, passable, reach, goal_mask, form: Formulation):
-    """Reachable free cells (goal excluded) with no strictly better passable 4-neighbour:
-    gradient descent (or ascent) started there cannot move."""
+    """Reachable free cells (goal excluded) with no strictly better passable face neighbour
+    (4 on a map, 6 in a voxel grid): gradient descent (or ascent) started there cannot move."""
+    from . import stencil
+
     worst = jnp.inf if form.descend else -jnp.inf
     p = jnp.where(passable, potential, worst)
     any_better = jnp.zeros(potential.shape, bool)
-    for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1)):
-        any_better = any_better | form.better(shift(p, dr, dc, worst), potential)
+    for off in stencil.neighbours(potential.ndim):
+        any_better = any_better | form.better(stencil.shift(p, off, worst), potential)
     return reach & ~goal_mask & ~any_better
 
 

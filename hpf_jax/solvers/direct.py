@@ -77,7 +77,8 @@ import numpy as np
 
 from ..formulations import Formulation
 from ..status import Status
-from .core import shift, stuck_mask
+from . import stencil
+from .core import stuck_mask
 
 #: phi outside [PHI_MIN, PHI_MAX] is not trusted (kept clear of float64's underflow and
 #: overflow, where the triangular solves lose their relative accuracy).
@@ -101,7 +102,6 @@ FIRST_DEPTH = 4000.0
 #: units (PHI_MIN to PHI_MAX), so a guess this deep needs its slope right to about 10 %.
 MAX_DEPTH = 64000.0
 _LOG_MIN, _LOG_MAX = math.log(PHI_MIN), math.log(PHI_MAX)
-_OFFSETS = ((-1, 0), (0, -1), (0, 0), (0, 1), (1, 0))  # column order of a row's entries
 
 
 # ---------------------------------------------------------------- the sparse backend
@@ -139,8 +139,8 @@ _SYMBOLIC_LIMIT = 16
 
 
 def system_for(unknown: np.ndarray) -> System:
-    """The pattern (and its symbolic analysis, computed once and cached) for the (h, w) bool
-    mask of unknown cells: every cell that is free in some map of a batch.
+    """The pattern (and its symbolic analysis, computed once and cached) for the bool mask of
+    unknown cells, (h, w) or (d, h, w): every cell that is free in some map of a batch.
 
     Why not the full grid of the map's shape (which would serve every map of that shape):
     walls cut a structured map into rooms joined by narrow doors, small separators that the
@@ -152,21 +152,22 @@ def system_for(unknown: np.ndarray) -> System:
     hit = _SYMBOLIC.get(key)
     if hit is not None and np.array_equal(hit[2], unknown):
         return hit[0]
-    h, w = unknown.shape
-    index = np.full((h, w), -1, np.int64)
+    shape = unknown.shape
+    index = np.full(shape, -1, np.int64)
     cells = np.flatnonzero(unknown)
     index.reshape(-1)[cells] = np.arange(len(cells))
-    r, c = np.divmod(cells, w)
+    coords = np.unravel_index(cells, shape)
+    offsets = stencil.offsets(len(shape))
     rows, cols, take = [], [], []
-    for k, (dr, dc) in enumerate(_OFFSETS):
-        rr, cc = r + dr, c + dc
-        inside = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
+    for k, off in enumerate(offsets):
+        moved = [x + d for x, d in zip(coords, off)]
+        inside = np.logical_and.reduce([(x >= 0) & (x < n) for x, n in zip(moved, shape)])
         nb = np.full(len(cells), -1, np.int64)
-        nb[inside] = index[rr[inside], cc[inside]]
+        nb[inside] = index[tuple(x[inside] for x in moved)]
         ok = nb >= 0
         rows.append(np.flatnonzero(ok))
         cols.append(nb[ok])
-        take.append(cells[ok] * len(_OFFSETS) + k)
+        take.append(cells[ok] * len(offsets) + k)
     rows, cols, take = (np.concatenate(x) for x in (rows, cols, take))
     order = np.lexsort((cols, rows))
     rows, cols, take = (x[order].astype(np.int32) for x in (rows, cols, take))
@@ -198,11 +199,11 @@ def _superlu_host(rows, cols, values, b):
 
 
 def _lu_solve(planes, rhs, system: System, lu: str = "klu"):
-    """Solve the 5-point system with coefficient planes (5, h, w) (entry towards each offset
-    of ``_OFFSETS``) and right-hand side (h, w) on the unknowns of ``system``: one numeric
+    """Solve the stencil's system with coefficient planes (5, h, w) or (7, d, h, w) (entry
+    towards each offset of ``stencil.offsets``) and right-hand side (h, w) or (d, h, w) on
+    the unknowns of ``system``: one numeric
     factorization with the system's symbolic analysis (KLU), or one with diagonal pivots
     (SuperLU, note 1a), and the triangular solves. Cells that are not unknowns come back 0."""
-    h, w = rhs.shape
     n = system.cells.shape[0]
     values = jnp.moveaxis(planes, 0, -1).reshape(-1)[system.take]
     b = rhs.reshape(-1)[system.cells]
@@ -216,7 +217,7 @@ def _lu_solve(planes, rhs, system: System, lu: str = "klu"):
         # under vmap klujax's batching rule stacks the maps.
         x = _klujax().solve_with_symbol_f64.bind(system.rows, system.cols, values[None, :],
                                                   b.reshape(1, n, 1), system.handle)
-    return jnp.zeros(h * w, x.dtype).at[system.cells].set(x.reshape(n)).reshape(h, w)
+    return jnp.zeros(rhs.size, x.dtype).at[system.cells].set(x.reshape(n)).reshape(rhs.shape)
 
 
 def _backward_error(planes, rhs, phi, cells):
@@ -226,34 +227,18 @@ def _backward_error(planes, rhs, phi, cells):
     value is not that of the solve)."""
     acc = jnp.zeros_like(phi)
     mag = jnp.abs(rhs)
-    for plane, (dr, dc) in zip(planes, _OFFSETS):
-        x = phi if (dr, dc) == (0, 0) else shift(phi, dr, dc, 0.0)
+    for plane, off in zip(planes, stencil.offsets(phi.ndim)):
+        x = stencil.shift(phi, off, 0.0)
         acc = acc + plane * x
         mag = mag + jnp.abs(plane * x)
     inside = (phi >= PHI_MIN) & (phi <= PHI_MAX)
     ok = cells & inside
-    for dr, dc in _OFFSETS:
-        ok = ok & (shift(inside, dr, dc, True) | ~shift(cells, dr, dc, False))
+    for off in stencil.neighbours(phi.ndim):
+        ok = ok & (stencil.shift(inside, off, True) | ~stencil.shift(cells, off, False))
     return jnp.max(jnp.where(ok, jnp.abs(acc - rhs) / jnp.where(mag > 0, mag, 1.0), 0.0))
 
 
 # ---------------------------------------------------------------- geodesic distance
-
-
-def _bfs_host(free, goal):
-    from scipy.sparse import csgraph, csr_matrix
-
-    free = np.asarray(free, bool)
-    h, w = free.shape
-    idx = np.arange(h * w).reshape(h, w)
-    right = idx[:, :-1][free[:, :-1] & free[:, 1:]]
-    down = idx[:-1, :][free[:-1, :] & free[1:, :]]
-    i = np.concatenate([right, down])
-    j = np.concatenate([right + 1, down + w])
-    g = csr_matrix((np.ones(len(i), np.int8), (i, j)), shape=(h * w, h * w))
-    start = int(goal[0]) * w + int(goal[1])
-    dist = csgraph.shortest_path(g, method="D", directed=False, unweighted=True, indices=start)
-    return np.where(np.isfinite(dist), dist, -1).astype(np.int32).reshape(h, w)
 
 
 def geodesic_distance(free, goal):
@@ -263,7 +248,7 @@ def geodesic_distance(free, goal):
     a search in JAX needs one loop step per cell of the longest path, 10^5 on a large maze.
     """
     out = jax.ShapeDtypeStruct(free.shape, jnp.int32)
-    return jax.pure_callback(_bfs_host, out, free, goal, vmap_method="sequential")
+    return jax.pure_callback(stencil.bfs_host, out, free, goal, vmap_method="sequential")
 
 
 # ---------------------------------------------------------------- the solves
@@ -274,14 +259,15 @@ def _linear(occ, goal_mask, form: Formulation, system: System, lu: str):
     free = ~(occ | goal_mask)
     fixed_value = jnp.where(goal_mask, form.goal, form.wall)
     planes, rhs = [], jnp.zeros(occ.shape, jnp.float64)
-    for dr, dc in _OFFSETS:
-        if (dr, dc) == (0, 0):
-            planes.append(jnp.where(free, 4.0, 1.0))
+    degree = 2.0 * occ.ndim  # 4 neighbours on a map, 6 in a voxel grid
+    for off in stencil.offsets(occ.ndim):
+        if not any(off):
+            planes.append(jnp.where(free, degree, 1.0))
             continue
-        nb_free = shift(free, dr, dc, False)
+        nb_free = stencil.shift(free, off, False)
         planes.append(jnp.where(free & nb_free, -1.0, 0.0))
         # a fixed neighbour (or the wall outside the map) moves to the right-hand side
-        nb_value = shift(fixed_value, dr, dc, form.wall)
+        nb_value = stencil.shift(fixed_value, off, form.wall)
         rhs = rhs + jnp.where(free & ~nb_free, nb_value, 0.0)
     rhs = jnp.where(free, rhs, fixed_value)
     return _lu_solve(jnp.stack(planes), rhs, system, lu)
@@ -330,17 +316,17 @@ def _cautious_guess(s: _Round, cells):
 def _rescaled_system(u, cells, goal_mask):
     """Coefficient planes and right-hand side of ``(D^-1 A D) phi = D^-1 b``, D = diag(exp(u))."""
     planes = []
-    for dr, dc in _OFFSETS:
-        if (dr, dc) == (0, 0):
-            planes.append(jnp.where(cells, 4.0, 1.0))
+    for off in stencil.offsets(u.ndim):
+        if not any(off):
+            planes.append(jnp.where(cells, 2.0 * u.ndim, 1.0))
             continue
-        nb_cells = shift(cells, dr, dc, False)
+        nb_cells = stencil.shift(cells, off, False)
         # |u_j - u_i| <= 700 always holds for guesses that are linear in the distance; the
         # clip only keeps a broken guess from turning the matrix into inf and NaN
-        diff = jnp.clip(shift(u, dr, dc, 0.0) - u, -700.0, 700.0)
+        diff = jnp.clip(stencil.shift(u, off, 0.0) - u, -700.0, 700.0)
         planes.append(jnp.where(cells & nb_cells, -jnp.exp(diff), 0.0))
-    goal_nb = sum(shift(goal_mask, dr, dc, False).astype(jnp.float64)
-                  for dr, dc in _OFFSETS if (dr, dc) != (0, 0))
+    goal_nb = sum(stencil.shift(goal_mask, off, False).astype(jnp.float64)
+                  for off in stencil.neighbours(u.ndim))
     # exp(-u) overflows for u < -709: but a cell next to the goal has u >= log(1/4)
     rhs = jnp.where(cells, goal_nb * jnp.exp(-jnp.maximum(u, -700.0)), jnp.where(goal_mask, 1.0, 0.0))
     return jnp.stack(planes), rhs
@@ -401,9 +387,8 @@ def _complete(occ, goal_mask, goal, system, max_rounds, lu):
     dist = geodesic_distance(free, goal)
     reach = dist >= 0
     cells = reach & ~goal_mask
-    h, w = occ.shape
-    inf = jnp.full((h, w), jnp.inf)
-    s0 = _Round(jnp.zeros((h, w)), goal_mask, jnp.int32(0), jnp.float64(jnp.inf),
+    inf = jnp.full(occ.shape, jnp.inf)
+    s0 = _Round(jnp.zeros(occ.shape), goal_mask, jnp.int32(0), jnp.float64(jnp.inf),
                 jnp.float64(FIRST_DEPTH), inf, -inf, jnp.array(False), jnp.array(False))
 
     def cond(s):
@@ -420,17 +405,14 @@ def _complete(occ, goal_mask, goal, system, max_rounds, lu):
 
 def solve_one(occupancy, goal, system: System, *, form: Formulation, max_rounds: int,
               lu: str = "klu"):
-    """The direct solve of one (h, w) map: a dict of the per-map fields of a ``Solution``
+    """The direct solve of one (h, w) map or (d, h, w) voxel grid: a dict of the per-map fields of a ``Solution``
     (``potential`` in the formulation's variable; ``iterations`` counts factorizations).
     ``lu``: "klu" (a round that fails the check of note 1a is solved again, by KLU on the
     cautious guess, then by SuperLU) or "superlu" (every round). Not vmapped: the rescues
     are ``lax.cond``s, which under vmap would run every branch."""
     if lu not in LU_BACKENDS:
         raise ValueError(f"lu must be one of {LU_BACKENDS}, got {lu!r}")
-    h, w = occupancy.shape
-    rows = jax.lax.broadcasted_iota(jnp.int32, (h, w), 0)
-    cols = jax.lax.broadcasted_iota(jnp.int32, (h, w), 1)
-    goal_mask = (rows == goal[0]) & (cols == goal[1])
+    goal_mask = stencil.at(occupancy.shape, goal)
     occ = occupancy & ~goal_mask
     if form.never_underflows:
         # "log" and "extended" both hold log(psi) in Solution.potential

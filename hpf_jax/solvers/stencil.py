@@ -1,0 +1,74 @@
+"""The face-neighbour stencil in any number of dimensions: 5 points on a 2D map, 7 in a 3D
+voxel grid. Used by the direct method and the 3D sweeps; the 2D sweeps work on the 4 x 4
+sub-lattices of ``lattice.py`` instead."""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+
+@functools.lru_cache(maxsize=None)
+def offsets(ndim: int) -> tuple:
+    """The stencil's offsets, the centre included, in row-major (lexicographic) order: the
+    column order of a row of the sparse system. 2D: (-1, 0), (0, -1), (0, 0), (0, 1), (1, 0)."""
+    unit = [tuple(s if a == axis else 0 for a in range(ndim)) for axis in range(ndim) for s in (-1, 1)]
+    return tuple(sorted(unit + [(0,) * ndim]))
+
+
+@functools.lru_cache(maxsize=None)
+def neighbours(ndim: int) -> tuple:
+    """The 2 ndim face neighbours' offsets, in the order of ``offsets``."""
+    return tuple(o for o in offsets(ndim) if any(o))
+
+
+def shift(x, off, fill):
+    """``y[i] = x[i + off]``, ``fill`` outside the grid (offsets of -1, 0 or 1 per axis)."""
+    shape = x.shape
+    x = jnp.pad(x, 1, constant_values=fill)
+    return x[tuple(slice(1 + d, 1 + d + n) for d, n in zip(off, shape))]
+
+
+def parity(shape):
+    """(sum of the coordinates) mod 2: the red (0) and black (1) colours of red-black order."""
+    total = sum(jax.lax.broadcasted_iota(jnp.int32, shape, a) for a in range(len(shape)))
+    return total % 2
+
+
+def at(shape, cell):
+    """The bool mask of one cell of a grid."""
+    mask = jnp.ones(shape, bool)
+    for a in range(len(shape)):
+        mask = mask & (jax.lax.broadcasted_iota(jnp.int32, shape, a) == cell[a])
+    return mask
+
+
+def graph(free: np.ndarray):
+    """The free cells' face-adjacency graph on flat indices, as a scipy CSR matrix."""
+    from scipy.sparse import csr_matrix
+
+    free = np.asarray(free, bool)
+    idx = np.arange(free.size).reshape(free.shape)
+    i, j = [], []
+    for axis in range(free.ndim):
+        lo = tuple(slice(None, -1) if a == axis else slice(None) for a in range(free.ndim))
+        hi = tuple(slice(1, None) if a == axis else slice(None) for a in range(free.ndim))
+        both = free[lo] & free[hi]
+        i.append(idx[lo][both])
+        j.append(idx[hi][both])
+    i, j = np.concatenate(i), np.concatenate(j)
+    return csr_matrix((np.ones(len(i), np.int8), (i, j)), shape=(free.size, free.size))
+
+
+def bfs_host(free, goal):
+    """Steps from ``goal`` to every cell through free face neighbours, -1 where unreachable
+    (a breadth-first search on the host, scipy.sparse.csgraph)."""
+    from scipy.sparse import csgraph
+
+    free = np.asarray(free, bool)
+    start = int(np.ravel_multi_index(tuple(int(v) for v in np.asarray(goal)), free.shape))
+    dist = csgraph.shortest_path(graph(free), method="D", directed=False, unweighted=True, indices=start)
+    return np.where(np.isfinite(dist), dist, -1).astype(np.int32).reshape(free.shape)

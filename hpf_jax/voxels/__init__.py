@@ -1,0 +1,26 @@
+"""Harmonic potential fields on 3D voxel grids (D, H, W), axis 0 the height: for aerial
+robots and 3D configuration spaces.
+
+A separate namespace from the 2D one, so that a (D, H, W) array is never mistaken for a batch
+of 2D maps (``hpf_jax.solve`` reads a 3-D array as a batch):
+
+- ``solve(grid, goal)``: Laplace's equation on the 7-point stencil; "direct" (sparse LU,
+  every formulation, complete fields far below float64's range in "extended" and "log") and
+  the red-black sweeps "gs" and "sor" ("paper" and "flipped").
+- ``trace(sol, start, connectivity=26)``: gradient descent with 6 or 26 neighbours.
+- ``worlds``: generated test worlds (``building``, ``forest``, ``maze``).
+
+>>> import jax; jax.config.update("jax_enable_x64", True)
+>>> from hpf_jax import voxels
+>>> grid = voxels.worlds.forest(8, 24, 24, seed=1)
+>>> sol = voxels.solve(grid, (4, 3, 3))
+>>> path = voxels.trace(sol, (4, 20, 20))
+>>> path.status.name, int(sol.stuck_cells)
+('REACHED', 0)
+"""
+
+from . import worlds
+from ._solve import METHODS, solve
+from ._trace import trace
+
+__all__ = ["solve", "trace", "worlds", "METHODS"]
