@@ -108,3 +108,13 @@ def test_direct(tmp_path):
     assert all(r["status"] == "CONVERGED" and r["stuck"] == 0 for r in data["rows"])
     assert all(r["agree"] < 1e-10 for r in data["rows"])
     assert data["many_goals"][0]["goals"] >= 1
+
+
+def test_voxels(tmp_path):
+    from benchmarks import voxels
+
+    payload = voxels.main(["--quick", "--out", str(tmp_path)])
+    data = _check(tmp_path, "voxels", payload,
+                  {"world", "method", "formulation", "status", "iterations", "stuck", "seconds", "path"})
+    direct = [r for r in data["rows"] if r["method"] == "direct"]
+    assert len(direct) == 3 and all(r["stuck"] == 0 and r["path"] == "REACHED" for r in direct)

@@ -13,11 +13,15 @@ from .._x64 import require_x64
 from ..formulations import get_formulation
 from ..solution import Solution
 from ..solvers import core, stencil
-from ..solvers.settings import DEFAULT_MAX_ITERS, DEFAULT_OMEGA, DEFAULT_PATIENCE, DEFAULT_TOL, default_method
+from ..solvers.settings import DEFAULT_MAX_ITERS, DEFAULT_PATIENCE, DEFAULT_TOL, default_method
 from . import _sweeps
 
 #: The methods in 3D: red-black point sweeps of the 7-point stencil, and the direct method.
 METHODS = ("gs", "sor", "direct")
+#: SOR's default omega in 3D. The 2D default (1.85) stagnates there: on generated 32^3 and
+#: 64^3 buildings in the flipped form, omega 1.8 and above never brought the relative change
+#: down (``benchmarks/RESULTS.md``), 1.7 reached the rounding floor.
+DEFAULT_OMEGA_3D = 1.7
 
 
 def solve(occupancy, goal, *, method: str | None = None, formulation: str = "extended", omega=None,
@@ -36,7 +40,8 @@ def solve(occupancy, goal, *, method: str | None = None, formulation: str = "ext
         "flipped" only in 3D so far).
       formulation: "paper", "flipped", "log" or "extended" as in 2D ("log" and "extended":
         log(psi), complete far below float64's range; with the direct method only).
-      omega: SOR's relaxation factor in (0, 2), default 1.85; "gs" is omega = 1.
+      omega: SOR's relaxation factor in (0, 2), default ``DEFAULT_OMEGA_3D`` (1.7); "gs" is
+        omega = 1.
       tol, max_iters, patience: the 2D solver's stopping rule (``max_iters`` counts sweeps,
         or factorizations for "direct").
       damp_walls: omega = 1 next to walls and the goal (default: in the relative forms).
@@ -64,7 +69,7 @@ def solve(occupancy, goal, *, method: str | None = None, formulation: str = "ext
             if omega not in (None, 1, 1.0):
                 raise ValueError("method 'gs' is SOR with omega = 1; pass method='sor' to use another omega")
             omega = 1.0
-        omega = DEFAULT_OMEGA if omega is None else float(omega)
+        omega = DEFAULT_OMEGA_3D if omega is None else float(omega)
         if not 0.0 < omega < 2.0:
             raise ValueError(f"omega must lie in (0, 2) (SOR diverges otherwise), got {omega!r}")
         damp = form.relative_change if damp_walls is None else bool(damp_walls)
