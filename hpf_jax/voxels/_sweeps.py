@@ -4,8 +4,8 @@ The 3D form of eq. (3)-(4): a free voxel's new value is the mean of its six face
 relaxed by omega, ``x <- x + omega (s / 6 - x)``. Voxels whose coordinates sum to an even
 number (red) are updated first from their black neighbours, then the black ones from the new
 red values: the two colours do not touch, so each half-sweep is one dense, masked update of
-the whole grid, and a batch of grids is that update under ``vmap``. Outside the grid lies an
-occupied frame, so voxels on the grid's faces are ordinary voxels.
+the whole grid (batches of grids, under ``vmap``, are not exposed yet). Outside the grid lies
+an occupied frame, so voxels on the grid's faces are ordinary voxels.
 
 The loop stops by the 2D solver's rule (``solvers/core.py``): the max-norm change between
 sweeps below ``tol``, the rounding floor, stagnation, ``max_iters``, or a NaN.
@@ -18,17 +18,18 @@ import jax.numpy as jnp
 
 from ..formulations import Formulation
 from ..solvers import core
-from ..solvers import stencil as _grid
+from ..solvers import stencil
 
 
 def init(occupied, goal_mask, form: Formulation):
     return jnp.where(occupied, form.wall, jnp.where(goal_mask, form.goal, form.init)).astype(jnp.float64)
 
 
-def sweep(x, red, black, omega_red, omega_black, form: Formulation):
-    """One red-black sweep: ``red`` and ``black`` are the free voxels of each colour."""
-    for mask, omega in ((red, omega_red), (black, omega_black)):
-        s = sum(_grid.shift(x, off, form.wall) for off in _grid.neighbours(x.ndim))
+def sweep(x, red, black, omega, form: Formulation):
+    """One red-black sweep: ``red`` and ``black`` are the free voxels of each colour;
+    ``omega`` a number or one per voxel."""
+    for mask in (red, black):
+        s = sum(stencil.shift(x, off, form.wall) for off in stencil.neighbours(x.ndim))
         x = jnp.where(mask, x + omega * (s / 6.0 - x), x)
     return x
 
@@ -37,15 +38,15 @@ def run(occupied, goal_mask, omega, tol, patience, max_iters, *, form: Formulati
         history: int = 0):
     """The loop of one grid: its ``core.Carry`` at the stop (``core.status_of`` reads it)."""
     free = ~(occupied | goal_mask)
-    red = free & (_grid.parity(free.shape) == 0)
+    red = free & (stencil.parity(free.shape) == 0)
     black = free & ~red
     omega = jnp.asarray(omega, jnp.float64)
     if damp_walls:
         # omega = 1 next to a wall or the goal, as the 2D relative forms do
         fixed = occupied | goal_mask
         near = jnp.zeros(free.shape, bool)
-        for off in _grid.neighbours(free.ndim):
-            near = near | _grid.shift(fixed, off, True)
+        for off in stencil.neighbours(free.ndim):
+            near = near | stencil.shift(fixed, off, True)
         omega = jnp.where(near, 1.0, omega)
     x0 = init(occupied, goal_mask, form)
     inf = jnp.array(jnp.inf, jnp.float64)
@@ -56,7 +57,7 @@ def run(occupied, goal_mask, omega, tol, patience, max_iters, *, form: Formulati
         return core.stop_reason(c, tol, patience, max_iters, form) == core.RUNNING
 
     def body(c):
-        new = sweep(c.phi, red, black, omega, omega, form)
+        new = sweep(c.phi, red, black, omega, form)
         change = jnp.max(form.change(c.phi, new))
         moving = jnp.any(form.arrived(c.phi, new)) if form.relative_change else jnp.array(False)
         improved = (change < c.best) | moving
