@@ -1,4 +1,6 @@
-"""The direct method: sparse LU factorizations of the 5-point system (KLU, through klujax).
+"""The direct method: sparse LU factorizations of the 5-point system (KLU, through klujax);
+on a (d, h, w) voxel grid the same with the 7-point stencil (``stencil.py``: 2 ndim
+neighbours, diagonal 2 ndim; the notes below say 4 for the 2D case).
 
 The linear formulations ("paper", "flipped") need one solve of the system of eq. (2): a row
 ``4 x_i - sum_j x_j = sum of the fixed neighbours' values`` per free cell, walls and the goal
@@ -25,9 +27,10 @@ field. Each round factorizes the rescaled matrix, solves, and corrects ``u <- u 
    unchanged, but not the sizes of the entries a pivoting rule compares. KLU uses threshold
    partial pivoting, and where ``u`` is still off by tens of log units a fill entry of the
    Schur complement can dwarf its diagonal, an off-diagonal pivot is taken, the sign
-   structure is lost and the solve returns garbage (measured on generated 512x512 buildings
-   of open rooms joined by doors: componentwise backward errors of 0.4-1, or a "singular"
-   factor) while a solve with diagonal pivots of the same matrix is accurate to rounding.
+   structure is lost and the solve returns garbage (measured on generated buildings of open
+   rooms joined by doors, ``benchmarks/RESULTS.md``: backward errors of order one, or a
+   "singular" factor) while a solve with diagonal pivots of the same matrix is accurate to
+   rounding.
    So every KLU round is checked: its componentwise backward error
    ``max_i |M phi - b|_i / (|M| |phi| + |b|)_i`` over the cells it trusts (about 1e-15 on a
    sound solve) must stay below ``BACKWARD_LIMIT``. A round that fails the check is solved
@@ -51,8 +54,8 @@ field. Each round factorizes the rescaled matrix, solves, and corrects ``u <- u 
    first round alone. That round solves the plain 5-point system (``u = 0``): symmetric and
    diagonally dominant, so KLU keeps its pivots on the diagonal, and an M-matrix's LU with
    diagonal pivots gives every value, however small, to a small relative error (note 1).
-   Measured on five shared maps of depth 30-550 log units, a further rescaled round changed
-   the field by at most 2e-13 (``benchmarks/RESULTS.md``); ``Solution.change`` is then 0.
+   A further rescaled round changes such a field at rounding level only (measured on shared
+   maps, ``benchmarks/RESULTS.md``); ``Solution.change`` is then 0.
    Cells not connected to the goal (enclosed pockets) are identity rows with psi = 0:
    log(psi) = -inf, as the iterative forms give.
 4. The unknowns are the free cells of the map (of any map of a batch: one pattern serves the
