@@ -148,3 +148,32 @@ def test_bad_input():
         voxels.trace(voxels.solve(walled, (0, 0, 0)), (1, 2, 3))
     with pytest.raises(TypeError, match="one voxel grid"):
         voxels.trace(hpf.solve(np.zeros((6, 6), bool), (1, 1)), (1, 1, 1))
+
+
+def test_binvox_by_the_format_and_round_trip(tmp_path):
+    """A file written byte by byte from the format (dims 2 3 4, y fastest, then z, then x;
+    one occupied voxel x=1, y=2, z=3) reads as grid[y, z, x]; a generated world survives a
+    write and a read; malformed files are refused naming what is wrong."""
+    nx, ny, nz = 2, 3, 4
+    hit = 1 * nz * ny + 3 * ny + 2  # x * NZ * NY + z * NY + y
+    total = nx * ny * nz
+    runs = bytes([0, hit, 1, 1, 0, total - hit - 1])
+    f = tmp_path / "one.binvox"
+    f.write_bytes(b"#binvox 1\ndim 2 3 4\ntranslate 0.5 0 -1\nscale 2.5\ndata\n" + runs)
+    grid, meta = voxels.load_binvox(f)
+    assert grid.shape == (ny, nz, nx) and grid.sum() == 1 and grid[2, 3, 1]
+    assert meta == dict(dims=(2, 3, 4), translate=(0.5, 0.0, -1.0), scale=2.5)
+
+    world = voxels.worlds.building(13, 30, 34, seed=2)
+    voxels.save_binvox(tmp_path / "w.binvox", world, scale=3.0)
+    back, meta = voxels.load_binvox(tmp_path / "w.binvox")
+    assert np.array_equal(back, world) and meta["dims"] == (34, 13, 30)
+
+    for data, words in [(b"#vox\n", "not a binvox file"),
+                        (b"#binvox 1\ndim 2 3 4\ndata\n" + bytes([0, 5]), "holds 5 voxels"),
+                        (b"#binvox 1\ndim 2 3 4\ndata\n" + bytes([2, 24]), "not 0 or 1"),
+                        (b"#binvox 1\ndim 2 x 4\ndata\n", "bad header")]:
+        (tmp_path / "bad.binvox").write_bytes(data)
+        with pytest.raises(ValueError, match=words) as e:
+            voxels.load_binvox(tmp_path / "bad.binvox")
+        assert "bad.binvox" in str(e.value)

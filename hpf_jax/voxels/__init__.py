@@ -9,6 +9,7 @@ of 2D maps (``hpf_jax.solve`` reads a 3-D array as a batch):
   the red-black sweeps "gs" and "sor" ("paper" and "flipped").
 - ``trace(sol, start, connectivity=26)``: gradient descent with 6 or 26 neighbours.
 - ``worlds``: generated test worlds (``building``, ``forest``, ``maze``).
+- ``load_binvox`` / ``save_binvox``: the binvox voxel format (``binvox.py``).
 
 >>> import jax; jax.config.update("jax_enable_x64", True)
 >>> from hpf_jax import voxels
@@ -21,6 +22,7 @@ of 2D maps (``hpf_jax.solve`` reads a 3-D array as a batch):
 
 from . import worlds
 from ._solve import METHODS, solve
+from .binvox import load_binvox, save_binvox
 from ._trace import trace
 
-__all__ = ["solve", "trace", "worlds", "METHODS"]
+__all__ = ["solve", "trace", "worlds", "load_binvox", "save_binvox", "METHODS"]
