@@ -273,6 +273,14 @@ class Results:
     def report(self) -> None:
         print(f"results written to {self.dir}: " + ", ".join(Path(f).name for f in self.files))
 
+    def write_all(self, payload: dict) -> dict:
+        """The usual ending of a benchmark: its JSON, the CSV of ``payload["rows"]``, the
+        report line; returns ``payload``."""
+        self.write_json(payload)
+        self.write_csv(payload["rows"])
+        self.report()
+        return payload
+
 
 def _csv_cell(v):
     if isinstance(v, (list, tuple, np.ndarray)):

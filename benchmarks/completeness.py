@@ -82,10 +82,7 @@ def main(argv=None) -> dict:
     common.print_table(rows, list(rows[0]), title="all")
     res = common.Results("completeness", args.out)
     payload = dict(machine=m, rows=rows)
-    res.write_json(payload)
-    res.write_csv(rows)
-    res.report()
-    return payload
+    return res.write_all(payload)
 
 
 if __name__ == "__main__":

@@ -153,10 +153,7 @@ def main(argv=None) -> dict:
     common.print_table(many, list(many[0]), title="many goals on one map: one batch against solves one by one")
     res = common.Results(NAME, args.out)
     payload = dict(benchmark=NAME, machine=m, settings=dict(repeats=repeats), rows=rows, many_goals=many)
-    res.write_json(payload)
-    res.write_csv(rows)
-    res.report()
-    return payload
+    return res.write_all(payload)
 
 
 if __name__ == "__main__":

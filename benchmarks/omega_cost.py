@@ -114,10 +114,7 @@ def main(argv=None) -> dict:
                     rows.append(row)
     common.print_table(rows, COLUMNS, title="omega='auto': the estimate against the sweeps it saves")
     payload = dict(benchmark=NAME, machine=m, settings=settings, rows=rows)
-    res.write_json(payload)
-    res.write_csv(rows)
-    res.report()
-    return payload
+    return res.write_all(payload)
 
 
 if __name__ == "__main__":

@@ -125,10 +125,7 @@ def main(argv=None) -> dict:
               "this checks that the batch is split and the results are unchanged; it is not a measurement "
               "of scaling.\n")
     payload = dict(benchmark=NAME, machine=m, settings=settings, rows=rows)
-    res.write_json(payload)
-    res.write_csv(rows)
-    res.report()
-    return payload
+    return res.write_all(payload)
 
 
 def argparse_hidden():

@@ -87,10 +87,7 @@ def main(argv=None) -> dict:
     res = common.Results("voxels", args.out)
     payload = dict(benchmark="voxels", machine=m, settings=dict(sizes=sizes, repeats=repeats, omega=args.omega,
                    max_iters=args.max_iters), rows=rows)
-    res.write_json(payload)
-    res.write_csv(rows)
-    res.report()
-    return payload
+    return res.write_all(payload)
 
 
 if __name__ == "__main__":

@@ -233,14 +233,7 @@ def _solve_direct(settings, form, occ, goals, batched) -> Solution:
 
     def one_map(i):
         o, g = (occ[i], goals[i]) if batched else (occ, goals)
-        args = (jax.device_put(o, cpu), jax.device_put(g, cpu), system)
-        try:
-            return jax.block_until_ready(_compiled_direct(form.name, rounds, "klu")(*args))
-        except jax.errors.JaxRuntimeError as e:
-            if "klu" not in str(e).lower():
-                raise
-        # KLU called a factor singular (solvers/direct.py, note 1a): diagonal pivots throughout
-        return jax.block_until_ready(_compiled_direct(form.name, rounds, "superlu")(*args))
+        return direct_map(form.name, rounds, o, g, system, cpu)
 
     # One map at a time through the same compiled function: under vmap every map of a batch
     # runs as many rounds as the slowest (measured on room1's six goals: 30 factorizations in
@@ -257,6 +250,19 @@ def _solve_direct(settings, form, occ, goals, batched) -> Solution:
                omega_iterations=jnp.zeros(lead, jnp.int32), history=jnp.full(lead + (settings.history,), jnp.nan))
     return Solution(method=settings.method, formulation=form.name, tol=settings.tol, max_iters=rounds,
                     patience=settings.patience, **out)
+
+
+def direct_map(form_name, rounds, occ, goal, system, cpu):
+    """One map or voxel grid by the direct method, on ``cpu``: the per-map fields of its
+    Solution. KLU first; where KLU calls a factor singular (an error raised out of the
+    compiled loop; ``solvers/direct.py``, note 1a), SuperLU with diagonal pivots throughout."""
+    args = (jax.device_put(occ, cpu), jax.device_put(goal, cpu), system)
+    try:
+        return jax.block_until_ready(_compiled_direct(form_name, rounds, "klu")(*args))
+    except jax.errors.JaxRuntimeError as e:
+        if "klu" not in str(e).lower():
+            raise
+    return jax.block_until_ready(_compiled_direct(form_name, rounds, "superlu")(*args))
 
 
 @functools.lru_cache(maxsize=None)

@@ -103,21 +103,14 @@ def _compiled_sweeps(form_name, damp):
 
 
 def _direct(occ, goal, form, max_iters, tol, patience):
-    from .._solve import _compiled_direct
+    from .._solve import direct_map
     from ..solvers import direct
 
     cpu = jax.devices("cpu")[0]
     rounds = min(int(max_iters), direct.MAX_ROUNDS)
-    system = direct.system_for(~occ)
     with jax.default_device(cpu):
-        args = (jax.device_put(jnp.asarray(occ), cpu), jax.device_put(jnp.asarray(goal, jnp.int32), cpu),
-                jax.device_put(system, cpu))
-        try:
-            out = jax.block_until_ready(_compiled_direct(form.name, rounds, "klu")(*args))
-        except jax.errors.JaxRuntimeError as e:
-            if "klu" not in str(e).lower():
-                raise
-            out = jax.block_until_ready(_compiled_direct(form.name, rounds, "superlu")(*args))
+        system = jax.device_put(direct.system_for(~occ), cpu)
+        out = direct_map(form.name, rounds, jnp.asarray(occ), jnp.asarray(goal, jnp.int32), system, cpu)
     return Solution(goal=jnp.asarray(goal, jnp.int32), omega=jnp.float64(jnp.nan), history=jnp.zeros((0,)),
                     omega_iterations=jnp.int32(0), method="direct", formulation=form.name, tol=tol,
                     max_iters=rounds, patience=patience, **out)
