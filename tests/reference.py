@@ -113,3 +113,17 @@ def random_map(rng, h, w, density=0.25, free_edges=False):
     free = np.argwhere(~occ)
     goal = tuple(int(v) for v in free[rng.integers(len(free))])
     return occ, goal
+
+
+def five_point_matrix(cells):
+    """(index of each cell, the dense 5-point matrix on ``cells``): 4 on the diagonal, -1
+    between 4-neighbours of the list; neighbours not in the list are fixed (left out)."""
+    cells = [tuple(int(v) for v in c) for c in cells]
+    idx = {c: i for i, c in enumerate(cells)}
+    a = 4.0 * np.eye(len(cells))
+    for (r, c), i in idx.items():
+        for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+            j = idx.get((r + dr, c + dc))
+            if j is not None:
+                a[i, j] = -1.0
+    return idx, a

@@ -286,14 +286,7 @@ def dense_full_jacobi(occ, goal, shape):
             comp[r, c] = True
             stack += [(r + dr, c + dc) for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1))]
     cells = [tuple(x) for x in np.argwhere(comp)]
-    idx = {c: i for i, c in enumerate(cells)}
-    n = len(cells)
-    a = 4.0 * np.eye(n)
-    for (r, c), i in idx.items():
-        for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1)):
-            j = idx.get((r + dr, c + dc))
-            if j is not None:
-                a[i, j] = -1.0
+    _, a = ref.five_point_matrix(cells)
     group = np.array([(r // shape[0]) * 10_000 + c // shape[1] for r, c in cells])
     b = np.where(group[:, None] == group[None, :], a, 0.0)
     return np.linalg.solve(b, b - a)

@@ -6,7 +6,7 @@ import pytest
 import hpf_jax as hpf
 from hpf_jax import mapgen
 from hpf_jax.solvers import omega as om
-from reference import random_map, with_border
+from reference import five_point_matrix, random_map, with_border
 
 METHODS = ("sor", "2-blsor", "4-blsor")
 
@@ -18,14 +18,8 @@ def dense_jacobi(occ, goal, method):
     free = ~occ
     free[goal] = False
     cells = [tuple(x) for x in np.argwhere(free)]
-    idx = {c: i for i, c in enumerate(cells)}
+    idx, a = five_point_matrix(cells)
     n = len(cells)
-    a = 4.0 * np.eye(n)
-    for (r, c), i in idx.items():
-        for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1)):
-            j = idx.get((r + dr, c + dc))
-            if j is not None:
-                a[i, j] = -1.0
     group = -np.ones(n, int)
     if method != "sor":
         sh = (1, 2) if method == "2-blsor" else (2, 2)
