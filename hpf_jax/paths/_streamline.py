@@ -26,7 +26,8 @@ __all__ = ["Streamline", "streamline"]
 
 
 class Streamline(NamedTuple):
-    """``points``: (n, 2) float (row, col), first the start, last the goal when reached;
+    """``points``: (n, 2) float (row, col) (from ``voxels.streamline``: (n, 3), (z, row, col)),
+    first the start, last the goal when reached;
     ``status``: a ``PathStatus``; ``resolution``: metres per cell or None."""
 
     points: np.ndarray

@@ -9,7 +9,10 @@ of 2D maps (``hpf_jax.solve`` reads a 3-D array as a batch):
   the red-black sweeps "gs" and "sor" ("paper" and "flipped").
 - ``trace(sol, start, connectivity=26)``: gradient descent with 6 or 26 neighbours.
 - ``worlds``: generated test worlds (``building``, ``forest``, ``maze``).
-- ``load_binvox`` / ``save_binvox``: the binvox voxel format (``binvox.py``).
+- ``streamline(sol, start)``: a smooth path along the trilinearly interpolated gradient.
+- ``load_binvox`` / ``save_binvox``: the binvox voxel format (``binvox.py``);
+  ``load_npy`` / ``save_npy``: (D, H, W) bool or 0/1 ``.npy`` arrays.
+- ``hpf_jax.voxels.plotting``: ``plot_slices`` and ``plot_3d`` (matplotlib, imported there).
 
 >>> import jax; jax.config.update("jax_enable_x64", True)
 >>> from hpf_jax import voxels
@@ -24,5 +27,8 @@ from . import worlds
 from ._solve import METHODS, solve
 from .binvox import load_binvox, save_binvox
 from ._trace import trace
+from ._streamline import streamline
+from ._npy import load_npy, save_npy
 
-__all__ = ["solve", "trace", "worlds", "load_binvox", "save_binvox", "METHODS"]
+__all__ = ["solve", "trace", "worlds", "load_binvox", "save_binvox", "METHODS", "streamline",
+           "load_npy", "save_npy"]

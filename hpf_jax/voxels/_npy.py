@@ -1,0 +1,64 @@
+"""(D, H, W) voxel grids as NumPy ``.npy`` files: ``load_npy`` and ``save_npy``."""
+
+from __future__ import annotations
+
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from ..io.errors import MapFormatError, read_bytes
+from ..io.numpy_io import NPY_MAGIC
+
+
+def load_npy(path) -> np.ndarray:
+    """A (D, H, W) bool voxel grid (True = occupied, axis 0 the height) from a ``.npy`` file.
+
+    The array must be 3-D and boolean, or integers holding only 0 and 1 (1 = occupied), with
+    at least one free voxel. Anything else raises ``MapFormatError`` (a ValueError) naming
+    the file and the problem: not a .npy file, a wrong number of dimensions, an empty array,
+    a wrong dtype, the first voxel holding a value other than 0 or 1, no free voxel. A
+    missing file is a ``FileNotFoundError`` naming the path.
+    """
+    data = read_bytes(path)
+    if not data.startswith(NPY_MAGIC):
+        raise MapFormatError(path, "not a .npy file (bad magic bytes)")
+    try:
+        arr = np.load(path, allow_pickle=False)
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
+        raise MapFormatError(path, f"cannot read .npy array ({exc})") from exc
+    if arr.ndim != 3:
+        hint = "; a 2-D map is read by hpf_jax.io.read_npy" if arr.ndim == 2 else ""
+        raise MapFormatError(path, f"expected a 3-D (D, H, W) voxel array, got shape {arr.shape}{hint}")
+    if arr.size == 0:
+        raise MapFormatError(path, f"empty voxel array of shape {arr.shape}")
+    if arr.dtype == np.bool_:
+        grid = arr
+    elif np.issubdtype(arr.dtype, np.integer):
+        bad = (arr != 0) & (arr != 1)
+        if bad.any():
+            z, r, c = map(int, np.argwhere(bad)[0])
+            raise MapFormatError(path, f"an integer voxel array must hold only 0 and 1, found "
+                                 f"{arr[z, r, c]} at voxel ({z}, {r}, {c})")
+        grid = arr.astype(bool)
+    else:
+        raise MapFormatError(path, f"expected a boolean (or 0/1 integer) voxel array, got dtype {arr.dtype}")
+    if grid.all():
+        raise MapFormatError(path, f"voxel grid has no free voxel (all {grid.size} occupied)")
+    return np.ascontiguousarray(grid, dtype=bool)
+
+
+def save_npy(path, grid) -> Path:
+    """Write a (D, H, W) voxel grid as a boolean ``.npy`` at exactly ``path`` (no suffix is
+    added); the argument order of ``save_binvox``. Bool or 0/1 integer grids are accepted."""
+    g = np.asarray(grid)
+    if g.ndim != 3:
+        raise ValueError(f"save_npy: a voxel grid must be 3-D (D, H, W), got shape {g.shape}")
+    if g.dtype != np.bool_:
+        if g.dtype.kind not in "iu" or not np.isin(g, (0, 1)).all():
+            raise ValueError(f"save_npy: expected a boolean or 0/1 integer voxel grid, got dtype {g.dtype}")
+        g = g.astype(bool)
+    p = Path(path)
+    with open(p, "wb") as fh:  # an open file: np.save does not append '.npy'
+        np.save(fh, np.ascontiguousarray(g), allow_pickle=False)
+    return p
