@@ -1,4 +1,4 @@
-"""The ``hpf-jax`` command line: ``plan``, ``solve``, ``scen`` and ``demo``.
+"""The ``hpf-jax`` command line: ``plan``, ``solve``, ``scen``, ``demo`` and ``voxels`` (3D).
 
 Errors are one line on stderr (``hpf-jax: error: ...``) with exit code 2 for usage or input
 errors (bad options, maps, cells, folders) and 1 when the work ran and failed (a solve that
@@ -150,7 +150,7 @@ def build_parser():
 
     p = _Parser(prog=PROG, description="Harmonic potential field path planning (JAX).")
     p.add_argument("--version", action="version", version=f"{PROG} {__version__}")
-    sub = p.add_subparsers(dest="command", metavar="{plan,solve,scen,demo}", parser_class=_Parser)
+    sub = p.add_subparsers(dest="command", metavar="{plan,solve,scen,demo,voxels}", parser_class=_Parser)
 
     sp = sub.add_parser("plan", help="solve a map and trace a path from a start to the goal")
     _add_map_and_goal(sp, units=True)
@@ -192,6 +192,7 @@ def build_parser():
     sd.add_argument("--out", default="hpf_demo", metavar="DIR", help="folder for the pictures (default ./hpf_demo)")
     sd.add_argument("--map", default="room1", help="project map whose pairs to plan (default room1)")
     add_solver_options(sd)
+    _add_voxels_parser(sub)
     return p
 
 
@@ -1053,7 +1054,161 @@ def cmd_demo(args):
     return 0
 
 
-COMMANDS = {"plan": cmd_plan, "solve": cmd_solve, "scen": cmd_scen, "demo": cmd_demo}
+# ---------------------------------------------------------------- voxels (3D)
+
+
+def _triple(text):
+    """Three integers "Z,R,C"."""
+    parts = str(text).replace(" ", "").split(",")
+    try:
+        if len(parts) != 3:
+            raise ValueError
+        return tuple(int(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected three integers Z,ROW,COL, got {text!r}") from None
+
+
+def _size(text):
+    """N (a cube) or D,H,W."""
+    parts = str(text).replace(" ", "").split(",")
+    try:
+        vals = tuple(int(p) for p in parts)
+    except ValueError:
+        vals = ()
+    if len(vals) == 1:
+        vals = vals * 3
+    if len(vals) != 3 or min(vals) < 3:
+        raise argparse.ArgumentTypeError(f"expected N or D,H,W, each at least 3, got {text!r}")
+    return vals
+
+
+def _add_voxels_parser(sub):
+    from .formulations import FORMULATIONS
+
+    sv = sub.add_parser(
+        "voxels", help="solve a 3D voxel grid, trace a path and draw it",
+        description="Solve a (D, H, W) voxel grid (axis 0 the height; a .npy or .binvox file, or a "
+        "generated world), trace a descent path and a streamline from the start to the goal, and "
+        "write slices.png, view3d.png and summary.json into the --out folder.")
+    sv.add_argument("grid", nargs="?", metavar="GRID", help="a .npy or .binvox voxel file (or give --world)")
+    sv.add_argument("--world", choices=["building", "forest", "maze"], help="a generated world instead of GRID")
+    sv.add_argument("--size", type=_size, default=(24, 24, 24), metavar="N|D,H,W",
+                    help="the generated world's size (default 24)")
+    sv.add_argument("--seed", type=int, default=0, help="the generated world's seed (default 0)")
+    sv.add_argument("--goal", type=_triple, metavar="Z,R,C", help="goal voxel (default: the first free voxel)")
+    sv.add_argument("--start", type=_triple, metavar="Z,R,C", help="start voxel (default: the last free voxel)")
+    sv.add_argument("--connectivity", type=int, choices=[6, 26], default=26, help="trace connectivity (default 26)")
+    sv.add_argument("--method", dest="voxel_method", choices=["direct", "gs", "sor"], default=None,
+                    help="3D solver (default: direct on the CPU, sor on an accelerator)")
+    sv.add_argument("--formulation", dest="voxel_formulation", choices=list(FORMULATIONS), default="extended",
+                    help="potential formulation (default extended; the sweeps run paper and flipped)")
+    sv.add_argument("--out", required=True, metavar="DIR", help="folder for the pictures and summary.json")
+    sv.add_argument("--json", action="store_true", help="print the summary as one JSON object to stdout")
+
+
+def _load_voxels(args):
+    import numpy as np
+
+    from .voxels import load_binvox, load_npy, worlds
+
+    if (args.grid is None) == (args.world is None):
+        raise UsageError("give a voxel file GRID or --world, not both" if args.grid else
+                         "give a voxel file GRID (.npy, .binvox) or --world")
+    if args.world:
+        try:
+            return getattr(worlds, args.world)(*args.size, seed=args.seed), f"{args.world} {'x'.join(map(str, args.size))}"
+        except ValueError as e:
+            raise UsageError(str(e)) from None
+    readers = {".npy": load_npy, ".binvox": lambda p: load_binvox(p)[0]}
+    reader = readers.get(os.path.splitext(args.grid)[1].lower())
+    if not os.path.isfile(args.grid):
+        raise UsageError(f"voxel grid {args.grid} not found" + (" (a folder)" if os.path.isdir(args.grid) else ""))
+    if reader is None:
+        raise UsageError(f"voxel grid {args.grid}: expected a .npy or .binvox file")
+    try:
+        grid = reader(args.grid)
+    except (ValueError, OSError) as e:
+        raise UsageError(str(e)) from None
+    if grid.all():
+        raise UsageError(f"voxel grid {args.grid} has no free voxel")
+    return np.asarray(grid, bool), os.path.basename(args.grid)
+
+
+def cmd_voxels(args):
+    import numpy as np
+
+    from . import voxels
+    from .status import Status
+
+    grid, name = _load_voxels(args)
+    free = np.argwhere(~grid)
+    if len(free) < 2:
+        raise UsageError(f"voxel grid {name} has one free voxel: nothing to plan (it needs two at least)")
+    goal = args.goal if args.goal is not None else tuple(int(v) for v in free[0])
+    start = args.start if args.start is not None else tuple(int(v) for v in free[-1])
+    shape = "x".join(map(str, grid.shape))
+    for what, cell in (("goal", goal), ("start", start)):
+        if not all(0 <= v < n for v, n in zip(cell, grid.shape)):
+            raise UsageError(f"{what} {cell} lies outside the {shape} voxel grid")
+        if grid[cell]:
+            raise UsageError(f"{what} {cell} lies on an occupied voxel")
+    if not _connected(grid, start, goal):
+        raise UsageError(f"start {start} and goal {goal} lie in separate free regions: no path exists")
+    _need_matplotlib("voxels")
+    try:
+        os.makedirs(args.out, exist_ok=True)
+    except OSError as e:
+        raise UsageError(f"cannot create {args.out}: {e.strerror or e}") from None
+    if not os.access(args.out, os.W_OK):
+        raise UsageError(f"--out {args.out}: folder is not writable")
+
+    t0 = time.perf_counter()
+    try:
+        sol = voxels.solve(grid, goal, method=args.voxel_method, formulation=args.voxel_formulation, throw=False)
+        np.asarray(sol.potential)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    seconds = time.perf_counter() - t0
+    status = Status(int(sol.status))
+    path = voxels.trace(sol, start, connectivity=args.connectivity)
+    line = voxels.streamline(sol, start)
+    from .voxels.plotting import plot_3d, plot_slices
+
+    pictures = {"slices": os.path.join(args.out, "slices.png"), "view3d": os.path.join(args.out, "view3d.png")}
+    title = f"{name}: {sol.method} ({sol.formulation}), {path.status.name}"
+    _save_figure(plot_slices(sol, [path, line], title=title), pictures["slices"])
+    _save_figure(plot_3d(sol, [path, line], title=title), pictures["view3d"])
+    rec = {"grid": name, "shape": list(grid.shape), "goal": list(goal), "start": list(start),
+           "method": sol.method, "formulation": sol.formulation, "status": status.name,
+           "iterations": int(sol.iterations), "stuck_cells": int(sol.stuck_cells), "seconds": round(seconds, 4),
+           "connectivity": args.connectivity, "path_status": path.status.name,
+           "path_cells": path.cells.tolist(), "path_length": path.length_cells,
+           "streamline_status": line.status.name, "streamline_length": line.length_cells,
+           "pictures": pictures}
+    summary = os.path.join(args.out, "summary.json")
+    try:
+        with open(summary, "w", encoding="utf-8") as fh:
+            json.dump(rec, fh, indent=1)
+    except OSError as e:
+        raise UsageError(f"cannot write {summary}: {e.strerror or e}") from None
+    if args.json:
+        _print_json(rec)
+    else:
+        print(f"{name}: {shape} voxels, goal {goal}, start {start}, {sol.method} ({sol.formulation})")
+        print(f"{status.name} after {rec['iterations']} {_steps_word(sol.method)} in {seconds:.2f} s, "
+              f"stuck voxels {rec['stuck_cells']}")
+        print(f"path ({args.connectivity} neighbours): {path.status.name}, {len(path.cells)} voxels, "
+              f"length {path.length_cells:.1f}; streamline: {line.status.name}, length {line.length_cells:.1f}")
+        print(f"written: {pictures['slices']}, {pictures['view3d']}, {summary}")
+    if not status.ok:
+        raise Failure(f"solve ended {status.name}: {status.message}")
+    if not path.reached:
+        raise Failure(f"path {path.status.name}: {path.status.message}")
+    return 0
+
+
+COMMANDS = {"plan": cmd_plan, "solve": cmd_solve, "scen": cmd_scen, "demo": cmd_demo,
+            "voxels": cmd_voxels}
 
 
 def main(argv=None) -> int:

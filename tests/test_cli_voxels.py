@@ -1,0 +1,54 @@
+"""``hpf-jax voxels``: one small run from a .npy file (summary, pictures, exit code), and the
+input errors answered before any solve."""
+
+import json
+import re
+
+import numpy as np
+import pytest
+
+from hpf_jax import voxels
+from hpf_jax.cli import main
+
+pytest.importorskip("matplotlib")
+
+
+def test_voxels_command_writes_pictures_and_summary(tmp_path, capsys):
+    grid = voxels.worlds.forest(6, 12, 12, seed=2)
+    f = voxels.save_npy(tmp_path / "forest.npy", grid)
+    out_dir = tmp_path / "out"
+    rc = main(["voxels", str(f), "--goal", "1,1,1", "--start", "4,10,10", "--connectivity", "6",
+               "--out", str(out_dir), "--json"])
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    rec = json.loads(out)
+    assert rec == json.loads((out_dir / "summary.json").read_text())
+    assert rec["shape"] == [6, 12, 12] and rec["grid"] == "forest.npy" and rec["method"] == "direct"
+    assert rec["status"] == "CONVERGED" and rec["stuck_cells"] == 0
+    assert rec["path_status"] == "REACHED" and rec["streamline_status"] == "REACHED"
+    cells = np.array(rec["path_cells"])
+    assert cells[0].tolist() == [4, 10, 10] and cells[-1].tolist() == [1, 1, 1]
+    assert np.all(np.abs(np.diff(cells, axis=0)).sum(axis=1) == 1)  # 6 neighbours: face steps
+    assert not grid[tuple(cells.T)].any()
+    assert rec["path_length"] == len(cells) - 1 and rec["streamline_length"] <= rec["path_length"]
+    for name in ("slices.png", "view3d.png"):
+        assert (out_dir / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["voxels", "--out", "{d}"], "give a voxel file GRID"),
+    (["voxels", "{d}/nothere.npy", "--out", "{d}"], "nothere.npy not found"),
+    (["voxels", "--world", "forest", "--size", "8", "--goal", "0,0,0", "--out", "{d}"],
+     r"goal \(0, 0, 0\) lies on an occupied voxel"),
+    (["voxels", "--world", "forest", "--size", "8", "--start", "9,1,1", "--out", "{d}"],
+     r"start \(9, 1, 1\) lies outside the 8x8x8 voxel grid"),
+    (["voxels", "--world", "maze", "--goal", "1,1", "--out", "{d}"], "expected three integers"),
+    (["voxels", "{d}/flat.npy", "--out", "{d}"], r"flat.npy: expected a 3-D \(D, H, W\) voxel array"),
+])
+def test_voxels_command_input_errors(tmp_path, capsys, argv, words):
+    np.save(tmp_path / "flat.npy", np.zeros((4, 4), bool))
+    rc = main([a.replace("{d}", str(tmp_path)) for a in argv])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert err.startswith("hpf-jax: error: ") and "Traceback" not in err
+    assert re.search(words, err), err
