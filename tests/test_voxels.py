@@ -135,10 +135,8 @@ def test_bad_input():
     walled[1, 2, 3] = True
     with pytest.raises(ValueError, match=r"goal \(1, 2, 3\) lies on an occupied voxel"):
         voxels.solve(walled, (1, 2, 3))
-    with pytest.raises(ValueError, match="'direct' only"):
-        voxels.solve(grid, (1, 1, 1), method="sor", formulation="extended")
     with pytest.raises(ValueError, match="unknown 3D method"):
-        voxels.solve(grid, (1, 1, 1), method="4-blsor")
+        voxels.solve(grid, (1, 1, 1), method="16-blsor")
     with pytest.raises(ValueError, match="no free voxel"):
         voxels.solve(np.ones((2, 2, 2), bool), (0, 0, 0))
     sol = voxels.solve(grid, (1, 1, 1))

@@ -16,43 +16,52 @@ from ..solvers import core, stencil
 from ..solvers.settings import DEFAULT_MAX_ITERS, DEFAULT_PATIENCE, DEFAULT_TOL, default_method
 from . import _sweeps
 
-#: The methods in 3D: red-black point sweeps of the 7-point stencil, and the direct method.
-METHODS = ("gs", "sor", "direct")
-#: SOR's default omega in 3D. The 2D default (1.85) stagnates there: on generated 32^3 and
-#: 64^3 buildings in the flipped form, omega 1.8 and above never brought the relative change
-#: down (``benchmarks/RESULTS.md``), 1.7 reached the rounding floor.
+#: The methods in 3D: the sweeps of ``_sweeps.METHODS`` (red-black point GS/SOR and block SOR
+#: of pairs, 2x2 squares and 2x2x2 cubes), and the direct method.
+METHODS = tuple(_sweeps.METHODS) + ("direct",)
+#: SOR's default omega in 3D, for the point and the block methods. The 2D default (1.85)
+#: stagnates there: on generated 32^3 and 64^3 buildings in the flipped form, point SOR at
+#: omega 1.8 and above never brought the relative change down (``benchmarks/RESULTS.md``),
+#: 1.7 reached the rounding floor.
 DEFAULT_OMEGA_3D = 1.7
 
 
 def solve(occupancy, goal, *, method: str | None = None, formulation: str = "extended", omega=None,
           tol: float = DEFAULT_TOL, max_iters: int = DEFAULT_MAX_ITERS, patience: int = DEFAULT_PATIENCE,
-          damp_walls: bool | None = None, throw: bool = True) -> Solution:
+          damp_walls: bool | None = None, throw: bool = True, batch: bool = False) -> Solution:
     """The harmonic potential field of a 3D voxel grid: Laplace's equation on its free voxels
     (7-point stencil), occupied voxels and the space outside the grid at the wall value, the
     goal voxel at the goal value. A separate entry point from ``hpf_jax.solve``, where a 3-D
-    array is a batch of 2D maps: here it is one voxel grid.
+    array is a batch of 2D maps: here it is one voxel grid, or with ``batch=True`` a batch.
 
     Args:
       occupancy: (D, H, W) bool (True = occupied) or 0/1 integers; axis 0 is the height.
-      goal: (3,) int voxel (z, row, col), free.
-      method: "direct" (sparse LU on the CPU, every formulation; the default on the CPU),
-        "sor" or "gs" (red-black sweeps; the default on an accelerator; "paper" and
-        "flipped" only in 3D so far).
+        With ``batch=True``: (B, D, H, W), B grids of one shape.
+      goal: (3,) int voxel (z, row, col), free; (B, 3) with ``batch=True``.
+      method: "direct" (sparse LU on the CPU; the default on the CPU), or a sweep method:
+        "sor" (the default on an accelerator) or "gs" (red-black point sweeps), "2-blsor"
+        (pairs along the last axis), "4-blsor" (2x2 squares in the (H, W) plane), "8-blsor"
+        (2x2x2 cubes): block SOR, each group's system solved exactly, the voxels of groups
+        touching a wall or the goal by point SOR. Every method runs every formulation.
       formulation: "paper", "flipped", "log" or "extended" as in 2D ("log" and "extended":
-        log(psi), complete far below float64's range; with the direct method only).
-      omega: SOR's relaxation factor in (0, 2), default ``DEFAULT_OMEGA_3D`` (1.7); "gs" is
-        omega = 1.
+        log(psi), complete far below float64's range).
+      omega: the relaxation factor in (0, 2), default ``DEFAULT_OMEGA_3D`` (1.7); "gs" is
+        omega = 1. ``omega="auto"`` is not available in 3D.
       tol, max_iters, patience: the 2D solver's stopping rule (``max_iters`` counts sweeps,
         or factorizations for "direct").
-      damp_walls: omega = 1 next to walls and the goal (default: in the relative forms).
-      throw: raise ``SolveError`` unless the solve ended CONVERGED or ROUNDING_FLOOR.
+      damp_walls: omega = 1 at voxels next to walls and the goal (default: in the relative forms).
+      throw: raise ``SolveError`` unless the solve ended CONVERGED or ROUNDING_FLOOR (in a
+        batch: unless every grid did; pass ``throw=False`` to read each grid's ``status``).
+      batch: read ``occupancy`` as a batch (B, D, H, W) and ``goal`` as (B, 3). The sweeps run
+        under ``jax.vmap`` of the one jitted loop (each grid keeps its own sweep count and
+        status, and equals the same grid solved alone); "direct" solves the grids one by one.
 
-    Returns a ``Solution`` whose arrays are (D, H, W); ``stuck_cells`` counts free voxels
-    with no strictly better face neighbour.
+    Returns a ``Solution`` whose arrays are (D, H, W) (with a leading B in a batch);
+    ``stuck_cells`` counts free voxels with no strictly better face neighbour.
     """
     require_x64()
-    occ = _as_grid(occupancy)
-    g = _as_goal(goal, occ)
+    occ = _as_grids(occupancy, batch)
+    g = _as_goals(goal, occ, batch)
     method = default_method() if method is None else str(method).lower()
     if method not in METHODS:
         raise ValueError(f"unknown 3D method {method!r}: choose one of {', '.join(map(repr, METHODS))}")
@@ -60,12 +69,13 @@ def solve(occupancy, goal, *, method: str | None = None, formulation: str = "ext
     if method == "direct":
         if omega is not None:
             raise ValueError(f"method 'direct' takes no omega, got {omega!r}")
-        sol = _direct(occ, g, form, max_iters, tol, patience)
+        sols = [_direct(o, x, form, max_iters, tol, patience) for o, x in zip(occ, g)]
+        sol = sols[0] if not batch else jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *sols)
     else:
-        if form.never_underflows:
-            raise ValueError(f"formulation {form.name!r} runs in 3D with method='direct' only so far; "
-                             "the 3D sweeps run 'paper' and 'flipped'")
-        if method == "gs":
+        if isinstance(omega, str):
+            raise ValueError(f"omega={omega!r} is not available in 3D: give a number in (0, 2) "
+                             f"(default {DEFAULT_OMEGA_3D})")
+        if not _sweeps.METHODS[method].relaxed:
             if omega not in (None, 1, 1.0):
                 raise ValueError("method 'gs' is SOR with omega = 1; pass method='sor' to use another omega")
             omega = 1.0
@@ -74,32 +84,43 @@ def solve(occupancy, goal, *, method: str | None = None, formulation: str = "ext
             raise ValueError(f"omega must lie in (0, 2) (SOR diverges otherwise), got {omega!r}")
         damp = form.relative_change if damp_walls is None else bool(damp_walls)
         sol = _sweep(occ, g, form, method, omega, tol, patience, max_iters, damp)
+        if not batch:
+            sol = sol[0]
     if throw:
         _raise_on_failure(sol)
     return sol
 
 
-def _sweep(occ, goal, form, method, omega, tol, patience, max_iters, damp):
-    fn = _compiled_sweeps(form.name, damp)
-    occ_j, goal_j = jnp.asarray(occ), jnp.asarray(goal, jnp.int32)
-    goal_mask = stencil.at(occ.shape, goal_j)
-    carry = fn(occ_j, goal_mask, jnp.float64(omega), jnp.float64(tol), jnp.int32(patience),
-               jnp.int32(max_iters))
-    reach = jnp.asarray(_reachable(occ, goal))
-    potential = carry.phi
-    stuck = core.stuck_mask(potential, ~occ_j, reach, goal_mask, form)
+def _sweep(occ, goals, form, method, omega, tol, patience, max_iters, damp):
+    """A batch (B, D, H, W) by the vmapped loop; a single grid runs as a batch of one, so that
+    it is the same compiled code as inside a batch."""
+    # "gs" is "sor" at omega = 1, a traced argument: one compiled loop serves both
+    fn = _compiled_sweeps("sor" if method == "gs" else method, form.name, damp)
+    reach = np.stack([_reachable(o, x) for o, x in zip(occ, goals)])
+    occ_j, goals_j = jnp.asarray(occ), jnp.asarray(goals, jnp.int32)
+    out = fn(occ_j, goals_j, jnp.asarray(reach), jnp.float64(omega), jnp.float64(tol), jnp.int32(patience),
+             jnp.int32(max_iters))
+    b = occ.shape[0]
     return Solution(
-        potential=potential, occupied=occ_j, reachable=reach, goal=goal_j, iterations=carry.k,
-        change=carry.change, best_change=carry.best, best_iteration=carry.best_k,
-        status=core.status_of(carry, jnp.float64(tol), jnp.int32(patience), form),
-        stuck_cells=jnp.sum(stuck).astype(jnp.int32), omega=jnp.float64(omega),
-        history=jnp.zeros((0,)), omega_iterations=jnp.int32(0), method=method,
-        formulation=form.name, tol=tol, max_iters=max_iters, patience=patience)
+        occupied=occ_j, reachable=jnp.asarray(reach), goal=goals_j, omega=jnp.full((b,), omega, jnp.float64),
+        history=jnp.zeros((b, 0)), omega_iterations=jnp.zeros((b,), jnp.int32), method=method,
+        formulation=form.name, tol=tol, max_iters=max_iters, patience=patience, **out)
+
+
+def _solve_one(occ, goal, reach, omega, tol, patience, max_iters, *, method, form, damp):
+    carry, potential = _sweeps.run(occ, goal, omega, tol, patience, max_iters, method=method, form=form,
+                                   damp_walls=damp)
+    goal_mask = stencil.at(occ.shape, goal)
+    stuck = core.stuck_mask(potential, ~occ, reach, goal_mask, form)
+    return dict(potential=potential, iterations=carry.k, change=carry.change, best_change=carry.best,
+                best_iteration=carry.best_k, status=core.status_of(carry, tol, patience, form),
+                stuck_cells=jnp.sum(stuck).astype(jnp.int32))
 
 
 @functools.lru_cache(maxsize=None)
-def _compiled_sweeps(form_name, damp):
-    return jax.jit(functools.partial(_sweeps.run, form=get_formulation(form_name), damp_walls=damp))
+def _compiled_sweeps(method, form_name, damp):
+    one = functools.partial(_solve_one, method=method, form=get_formulation(form_name), damp=damp)
+    return jax.jit(jax.vmap(one, in_axes=(0, 0, 0, None, None, None, None)))
 
 
 def _direct(occ, goal, form, max_iters, tol, patience):
@@ -124,13 +145,39 @@ def _reachable(occ, goal):
     return labels == labels[tuple(goal)]
 
 
-def _as_grid(occupancy) -> np.ndarray:
+def _as_grids(occupancy, batch) -> np.ndarray:
+    """(B, D, H, W) bool: the batch, or the single grid as a batch of one."""
+    x = np.asarray(occupancy)
+    if batch:
+        if x.ndim != 4:
+            raise ValueError(f"batch=True takes a batch of voxel grids (B, D, H, W), got shape {x.shape}")
+        if x.shape[0] == 0:
+            raise ValueError("the batch of voxel grids is empty")
+        return np.stack([_as_grid(g, f" {i}") for i, g in enumerate(x)])
+    if x.ndim == 4:
+        raise ValueError(f"a 4-D array {x.shape} is a batch of voxel grids: pass batch=True "
+                         "(goals (B, 3)) to solve it as one")
+    return _as_grid(x, "")[None]
+
+
+def _as_goals(goal, occ, batch) -> np.ndarray:
+    """(B, 3) int goals, checked against each grid."""
+    g = np.asarray(goal)
+    if batch:
+        if g.shape != (occ.shape[0], 3):
+            raise ValueError(f"batch=True takes one goal (z, row, col) per grid, shape ({occ.shape[0]}, 3), "
+                             f"got {g.shape}")
+        return np.stack([_as_goal(x, o, f" of grid {i}") for i, (x, o) in enumerate(zip(g, occ))])
+    return _as_goal(goal, occ[0], "")[None]
+
+
+def _as_grid(occupancy, which) -> np.ndarray:
     x = np.asarray(occupancy)
     if x.ndim != 3:
         raise ValueError(f"a voxel grid must be 3-D (D, H, W), got shape {x.shape}"
                          + ("; a 2D map goes to hpf_jax.solve" if x.ndim == 2 else ""))
     if x.size == 0:
-        raise ValueError(f"voxel grid is empty (shape {x.shape})")
+        raise ValueError(f"voxel grid{which} is empty (shape {x.shape})")
     if x.dtype == bool:
         out = x
     elif x.dtype.kind in "iu" and np.isin(x, (0, 1)).all():
@@ -138,18 +185,18 @@ def _as_grid(occupancy) -> np.ndarray:
     else:
         raise ValueError(f"a voxel grid must be boolean (True = occupied) or 0/1 integers, got dtype {x.dtype}")
     if out.all():
-        raise ValueError("voxel grid has no free voxel")
+        raise ValueError(f"voxel grid{which} has no free voxel")
     return out
 
 
-def _as_goal(goal, occ) -> np.ndarray:
+def _as_goal(goal, occ, which) -> np.ndarray:
     g = np.asarray(goal)
     if g.shape != (3,) or g.dtype.kind not in "iu":
         raise ValueError(f"a voxel grid's goal must be three integers (z, row, col), got {goal!r}"
                          + (" (a 2D goal: this grid is 3-D)" if g.shape == (2,) else ""))
     d, h, w = occ.shape
     if not all(0 <= int(v) < n for v, n in zip(g, occ.shape)):
-        raise ValueError(f"goal {tuple(int(v) for v in g)} lies outside the {d}x{h}x{w} voxel grid")
+        raise ValueError(f"goal{which} {tuple(int(v) for v in g)} lies outside the {d}x{h}x{w} voxel grid")
     if occ[tuple(g)]:
-        raise ValueError(f"goal {tuple(int(v) for v in g)} lies on an occupied voxel")
+        raise ValueError(f"goal{which} {tuple(int(v) for v in g)} lies on an occupied voxel")
     return g.astype(np.int64)

@@ -1,68 +1,255 @@
-"""Gauss-Seidel and SOR in red-black order on the 7-point stencil of a (D, H, W) voxel grid.
+"""The 3D sweep methods on the 7-point stencil of a (D, H, W) voxel grid, in every formulation.
 
-The 3D form of eq. (3)-(4): a free voxel's new value is the mean of its six face neighbours,
-relaxed by omega, ``x <- x + omega (s / 6 - x)``. Voxels whose coordinates sum to an even
-number (red) are updated first from their black neighbours, then the black ones from the new
-red values: the two colours do not touch, so each half-sweep is one dense, masked update of
-the whole grid (batches of grids, under ``vmap``, are not exposed yet). Outside the grid lies
-an occupied frame, so voxels on the grid's faces are ordinary voxels.
+Layout: the grid is padded with occupied voxels to even sizes with at least one padded layer
+at the high end of each axis (``pad_shape``) and held as 8 interleaved sub-lattices, voxel
+(2 I + a, 2 J + b, 2 K + c) at [I, J, K] of sub-lattice (a, b, c) = ``x[..., a::2, b::2, c::2]``.
+A neighbour of a sub-lattice is another sub-lattice, rolled by one along an axis when the
+offset leaves the 2 x 2 x 2 tile; the roll wraps, and what it wraps to is the padded layer,
+occupied: that is the Dirichlet frame of all six sides, as ``solvers/lattice.py`` does in 2D.
+A formulation's channels (the extended form's mantissa and exponent) lead and pass through.
 
-The loop stops by the 2D solver's rule (``solvers/core.py``): the max-norm change between
-sweeps below ``tol``, the rounding floor, stagnation, ``max_iters``, or a NaN.
+Passes, each from the current values (exact Gauss-Seidel order) and then written:
+
+* ``"gs"`` / ``"sor"``: red voxels (a + b + c even: four whole sub-lattices), then black;
+  the 3D form of eq. (3)-(4), ``x <- x + omega (s / 6 - x)``.
+* block methods (``METHODS[name].group``, the grouped axes): the groups are the pairs along
+  the last axis ("2-blsor"), the 2 x 2 squares in the (H, W) plane ("4-blsor") or the
+  2 x 2 x 2 cubes ("8-blsor") with even corners, coloured in a checkerboard of groups:
+  colour = (sum over the axes of coordinate // group size) mod 2, so two groups of one colour
+  never touch. Colour 0 then colour 1, every group of the colour solving its block system
+  exactly (``_blocks.py``) where all its voxels are free; then the free voxels of no such
+  group by the red-black point pass (the paper's algorithm, section 5.2, carried over).
+  A group pass computes every group of the sub-lattices it touches and keeps those of its
+  colour by a mask: half its arithmetic is thrown away (the point pass throws none), the
+  price of a layout of 8 sub-lattices instead of 64.
+
+Every update goes through ``form.update`` (``formulations.py``), so every method runs in
+every formulation: the block formulas have positive weights. The loop stops by the 2D
+solver's rule (``core.stop_reason``), the status is decided once after it (``core.status_of``).
 """
 
 from __future__ import annotations
+
+import dataclasses
+import functools
+import itertools
+from typing import Callable
 
 import jax
 import jax.numpy as jnp
 
 from ..formulations import Formulation
-from ..solvers import core
-from ..solvers import stencil
+from ..solvers import core, stencil
+from . import _blocks
+
+CELLS = tuple(itertools.product(range(2), repeat=3))
+RED = tuple(c for c in CELLS if sum(c) % 2 == 0)
+BLACK = tuple(c for c in CELLS if sum(c) % 2 == 1)
+STEPS = stencil.neighbours(3)
 
 
-def init(occupied, goal_mask, form: Formulation):
-    return jnp.where(occupied, form.wall, jnp.where(goal_mask, form.goal, form.init)).astype(jnp.float64)
+@dataclasses.dataclass(frozen=True)
+class Method3D:
+    """One 3D sweep method: ``group`` says which axes a group spans (None: a point method),
+    ``block`` solves the group's system (``_blocks.py``)."""
+
+    name: str
+    summary: str
+    group: tuple | None = None
+    block: Callable = _blocks.point
+    relaxed: bool = True
+
+    @property
+    def blocks(self) -> bool:
+        return self.group is not None
 
 
-def sweep(x, red, black, omega, form: Formulation):
-    """One red-black sweep: ``red`` and ``black`` are the free voxels of each colour;
-    ``omega`` a number or one per voxel."""
-    for mask in (red, black):
-        s = sum(stencil.shift(x, off, form.wall) for off in stencil.neighbours(x.ndim))
-        x = jnp.where(mask, x + omega * (s / 6.0 - x), x)
+METHODS = {
+    m.name: m
+    for m in (
+        Method3D("gs", "red-black Gauss-Seidel (omega = 1)", relaxed=False),
+        Method3D("sor", "red-black SOR"),
+        Method3D("2-blsor", "block SOR, pairs of voxels along the last axis (W)", (False, False, True),
+                 _blocks.pair_block),
+        Method3D("4-blsor", "block SOR, 2x2 squares in the (H, W) plane", (False, True, True),
+                 _blocks.square_block),
+        Method3D("8-blsor", "block SOR, 2x2x2 cubes", (True, True, True), _blocks.cube_block),
+    )
+}
+
+
+def pad_shape(shape):
+    """The solver's grid: one layer more than the grid on each axis, rounded up to even."""
+    return tuple(2 * (-(-(n + 1) // 2)) for n in shape)
+
+
+def index(cell):
+    a, b, c = cell
+    return 4 * a + 2 * b + c
+
+
+def split(full):
+    """(..., D, H, W), even sizes -> the 8 sub-lattices (..., D/2, H/2, W/2), index 4a + 2b + c."""
+    return tuple(full[..., a::2, b::2, c::2] for a, b, c in CELLS)
+
+
+def merge(subs):
+    """Inverse of ``split``."""
+    *lead, d2, h2, w2 = subs[0].shape
+    n = len(lead)
+    stacked = jnp.stack(subs, axis=n).reshape(*lead, 2, 2, 2, d2, h2, w2)
+    order = tuple(range(n)) + (n + 3, n, n + 4, n + 1, n + 5, n + 2)
+    return stacked.transpose(order).reshape(*lead, 2 * d2, 2 * h2, 2 * w2)
+
+
+def at(subs, cell, off):
+    """The values at offset ``off`` (one step per axis at most) from the voxels of sub-lattice
+    ``cell``."""
+    moved = [p + d for p, d in zip(cell, off)]
+    x = subs[index(tuple(m % 2 for m in moved))]
+    for axis, m in enumerate(moved):
+        tile = m // 2  # -1, 0 or +1: the tile the neighbour lies in
+        if tile:
+            x = jnp.roll(x, -tile, axis=axis - 3)
     return x
 
 
-def run(occupied, goal_mask, omega, tol, patience, max_iters, *, form: Formulation, damp_walls: bool,
+def group_bases(group):
+    """One base cell per class of groups: the sub-lattice offsets on the ungrouped axes (the
+    grouped axes' at 0). A class's groups are stacked over the 8-cell tiles."""
+    choices = [(0,) if g else (0, 1) for g in group]
+    return tuple(itertools.product(*choices))
+
+
+def group_cells(base, group):
+    """The cells of a class's groups, in block order (row-major over the grouped axes)."""
+    axes = [i for i, g in enumerate(group) if g]
+    cells = []
+    for offs in _blocks.corners(len(axes)):
+        cell = list(base)
+        for i, o in zip(axes, offs):
+            cell[i] = o
+        cells.append(tuple(cell))
+    return tuple(cells)
+
+
+def inside(cell, off, group):
+    """Whether the neighbour at ``off`` lies in the same group as ``cell``."""
+    return all(d == 0 or (g and 0 <= p + d <= 1) for p, d, g in zip(cell, off, group))
+
+
+@dataclasses.dataclass(frozen=True)
+class Masks:
+    """Per sub-lattice masks of one problem."""
+
+    free: tuple    # free voxels (not occupied, not the goal)
+    point: tuple   # voxels of the point passes: all free voxels, or those of no block group
+    group: dict    # base -> (2, tiles) bool: that class's group is all free and of colour 0, 1
+
+
+def make_masks(free, method: Method3D):
+    if not method.blocks:
+        return Masks(free=free, point=free, group={})
+    d2, h2, w2 = free[0].shape
+    tiles = jnp.zeros((d2, h2, w2), jnp.int32)
+    for axis, g in enumerate(method.group):
+        if g:
+            tiles = tiles + jax.lax.broadcasted_iota(jnp.int32, (d2, h2, w2), axis)
+    group, grouped = {}, list(jnp.zeros_like(f) for f in free)
+    for base in group_bases(method.group):
+        cells = group_cells(base, method.group)
+        ok = functools.reduce(jnp.logical_and, [free[index(c)] for c in cells])
+        # colour: the grouped axes' tile indices plus the ungrouped axes' own offsets
+        shift = sum(p for p, g in zip(base, method.group) if not g)
+        group[base] = jnp.stack([ok & ((tiles + shift) % 2 == colour) for colour in (0, 1)])
+        for c in cells:
+            grouped[index(c)] = grouped[index(c)] | ok
+    point = tuple(f & ~g for f, g in zip(free, grouped))
+    return Masks(free=free, point=point, group=group)
+
+
+def _replace(subs, updates):
+    out = list(subs)
+    for cell, x in updates.items():
+        out[index(cell)] = x
+    return tuple(out)
+
+
+def _point_pass(phi, mask, cells, form, omega):
+    updates = {}
+    for cell in cells:
+        i = index(cell)
+        (new,) = form.update((phi[i],), [[at(phi, cell, off) for off in STEPS]], _blocks.point, (omega[i],))
+        updates[cell] = jnp.where(mask[i], new, phi[i])
+    return _replace(phi, updates)
+
+
+def _group_pass(phi, masks, method: Method3D, colour, form, omega):
+    updates = {}
+    for base in group_bases(method.group):
+        cells = group_cells(base, method.group)
+        outside = [[at(phi, c, off) for off in STEPS if not inside(c, off, method.group)] for c in cells]
+        olds = tuple(phi[index(c)] for c in cells)
+        new = form.update(olds, outside, method.block, tuple(omega[index(c)] for c in cells))
+        ok = masks.group[base][colour]
+        for c, o, n in zip(cells, olds, new):
+            updates[c] = jnp.where(ok, n, o)
+    return _replace(phi, updates)
+
+
+def sweep(phi, masks, method: Method3D, form, omega):
+    """One sweep of ``method``; phi and omega are tuples of 8 sub-lattices."""
+    if method.blocks:
+        # the two colours' passes are one loop body (the same code, another mask): XLA
+        # compiles it once, which halves the compile time of the block methods
+        phi = jax.lax.fori_loop(0, 2, lambda colour, p: _group_pass(p, masks, method, colour, form, omega), phi)
+    phi = _point_pass(phi, masks.point, RED, form, omega)
+    return _point_pass(phi, masks.point, BLACK, form, omega)
+
+
+def problem(occupancy, goal):
+    """The padded occupied voxels and the goal mask of a (D, H, W) grid and its (3,) goal."""
+    shape = pad_shape(occupancy.shape)
+    occ = jnp.pad(occupancy, [(0, p - n) for p, n in zip(shape, occupancy.shape)], constant_values=True)
+    return occ, stencil.at(shape, goal)
+
+
+def run(occupancy, goal, omega, tol, patience, max_iters, *, method: str, form: Formulation, damp_walls: bool,
         history: int = 0):
-    """The loop of one grid: its ``core.Carry`` at the stop (``core.status_of`` reads it)."""
-    free = ~(occupied | goal_mask)
-    red = free & (stencil.parity(free.shape) == 0)
-    black = free & ~red
+    """The loop of one grid: (``core.Carry`` at the stop, the decoded field cropped to the grid)."""
+    meth = METHODS[method]
+    occupied, goal_mask = problem(occupancy, goal)
+    fixed = occupied | goal_mask
+    masks = make_masks(split(~fixed), meth)
     omega = jnp.asarray(omega, jnp.float64)
     if damp_walls:
-        # omega = 1 next to a wall or the goal, as the 2D relative forms do
-        fixed = occupied | goal_mask
-        near = jnp.zeros(free.shape, bool)
-        for off in stencil.neighbours(free.ndim):
-            near = near | stencil.shift(fixed, off, True)
-        omega = jnp.where(near, 1.0, omega)
-    x0 = init(occupied, goal_mask, form)
+        # omega = 1 at the voxels with a face neighbour that is a wall or the goal
+        fixed_subs = split(fixed)
+        omega = tuple(
+            jnp.where(functools.reduce(jnp.logical_or, [at(fixed_subs, c, off) for off in STEPS]), 1.0, omega)
+            for c in CELLS)
+    else:
+        omega = (omega,) * len(CELLS)
+    values = jnp.where(occupied, form.wall, jnp.where(goal_mask, form.goal, form.init)).astype(jnp.float64)
     inf = jnp.array(jnp.inf, jnp.float64)
-    c0 = core.Carry(x0, jnp.int32(0), inf, inf, jnp.int32(0), jnp.full((history,), jnp.nan),
-                    jnp.array(True))
+    c0 = core.Carry(split(form.encode(values)), jnp.int32(0), inf, inf, jnp.int32(0),
+                    jnp.full((history,), jnp.nan), jnp.array(True))
 
     def cond(c):
         return core.stop_reason(c, tol, patience, max_iters, form) == core.RUNNING
 
     def body(c):
-        new = sweep(c.phi, red, black, omega, form)
-        change = jnp.max(form.change(c.phi, new))
-        moving = jnp.any(form.arrived(c.phi, new)) if form.relative_change else jnp.array(False)
+        new = sweep(c.phi, masks, meth, form, omega)
+        change = jnp.max(functools.reduce(jnp.maximum, [form.change(o, n) for o, n in zip(c.phi, new)]))
+        if form.relative_change:
+            moving = jnp.any(functools.reduce(jnp.logical_or, [form.arrived(o, n) for o, n in zip(c.phi, new)]))
+        else:
+            moving = jnp.array(False)
         improved = (change < c.best) | moving
         hist = c.history.at[c.k].set(change, mode="drop") if history else c.history
         return core.Carry(new, c.k + 1, change, jnp.where(improved, change, c.best),
                           jnp.where(improved, c.k + 1, c.best_k), hist, moving)
 
-    return jax.lax.while_loop(cond, body, c0)
+    out = jax.lax.while_loop(cond, body, c0)
+    d, h, w = occupancy.shape
+    return out, form.decode(merge(out.phi))[..., :d, :h, :w]

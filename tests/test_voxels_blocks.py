@@ -1,0 +1,152 @@
+"""The 3D block methods ("2-blsor", "4-blsor", "8-blsor"), every 3D sweep in every formulation,
+and batches of voxel grids: against scipy's spsolve of the 7-point system on small random
+grids, the block inverses against numpy.linalg.solve, a batch against its grids alone, and
+bad input.
+
+One grid shape throughout, so each (method, formulation) compiles once; "gs" and "sor" share
+their compiled loop (omega is an argument)."""
+
+import numpy as np
+import pytest
+
+import hpf_jax as hpf
+from hpf_jax import voxels
+from hpf_jax.voxels import _blocks
+from test_voxels import random_grid, reference
+
+SHAPE = (4, 6, 8)
+BLOCKS = ("2-blsor", "4-blsor", "8-blsor")
+
+
+def grids(seed, n=2):
+    rng = np.random.default_rng(seed)
+    return [random_grid(rng, SHAPE, density=0.1) for _ in range(n)]
+
+
+def all_free_groups(grid, goal, size):
+    """How many groups of ``size`` voxels (even corners) are all free: the block passes' work."""
+    free = ~np.asarray(grid, bool)
+    free[goal] = False
+    d, h, w = (n - n % s for n, s in zip(free.shape, size))
+    tiles = free[:d, :h, :w].reshape(d // size[0], size[0], h // size[1], size[1], w // size[2], size[2])
+    return int(tiles.all(axis=(1, 3, 5)).sum())
+
+
+SIZES = {"2-blsor": (1, 1, 2), "4-blsor": (1, 2, 2), "8-blsor": (2, 2, 2)}
+
+
+@pytest.mark.parametrize("n, block, den, by_distance", [
+    (1, _blocks.pair_block, 35, (6, 1)),
+    (2, _blocks.square_block, 96, (17, 3, 1)),
+    (3, _blocks.cube_block, 315, (58, 11, 4, 2)),
+])
+def test_block_inverses(n, block, den, by_distance):
+    """The closed-form inverse (entries by Hamming distance over the denominator) is the
+    inverse of 6 I - A, and the block formula solves the system as numpy.linalg.solve does."""
+    a = _blocks.group_matrix(n)
+    corners = _blocks.corners(n)
+    closed = np.array([[by_distance[sum(p != q for p, q in zip(x, y))] for y in corners] for x in corners]) / den
+    np.testing.assert_allclose(closed @ a, np.eye(2 ** n), rtol=0, atol=1e-15)
+    rng = np.random.default_rng(n)
+    for scale in (1.0, 1e-200):
+        b = rng.random((2 ** n, 5)) * scale
+        want = np.linalg.solve(a, b)
+        got = np.array(block(*b))
+        np.testing.assert_allclose(got, want, rtol=1e-15, atol=0)
+
+
+@pytest.mark.parametrize("method", BLOCKS)
+@pytest.mark.parametrize("formulation", ["paper", "flipped"])
+def test_block_methods_equal_spsolve(method, formulation):
+    form = hpf.get_formulation(formulation)
+    for grid, goal in grids(11):
+        assert all_free_groups(grid, goal, SIZES[method]) >= 3
+        want = reference(grid, goal, form.wall, form.goal)
+        sol = voxels.solve(grid, goal, method=method, formulation=formulation, tol=1e-15)
+        reach = np.asarray(sol.reachable)
+        np.testing.assert_allclose(np.asarray(sol.potential)[reach], want[reach], rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("method", ("gs", "sor") + BLOCKS)
+@pytest.mark.parametrize("formulation", ["log", "extended"])
+def test_complete_forms_by_sweeps_equal_spsolve(method, formulation):
+    """log(psi) against the log of the reference where that is representable (gs and sor
+    share one compiled loop)."""
+    for grid, goal in grids(12):
+        psi = reference(grid, goal, 0.0, 1.0)
+        sol = voxels.solve(grid, goal, method=method, formulation=formulation, tol=1e-15)
+        assert int(sol.stuck_cells) == 0
+        reach = np.asarray(sol.reachable) & (psi > 1e-300)
+        assert reach.sum() > 0.5 * (~grid).sum()
+        np.testing.assert_allclose(np.asarray(sol.potential)[reach], np.log(psi[reach]), rtol=1e-12, atol=1e-12)
+
+
+def test_extended_is_flipped_bit_for_bit():
+    """Where psi is representable the extended form runs the flipped iteration exactly: the
+    same sweeps and bit-identical changes (its potential, log psi, is decoded from a mantissa
+    and an exponent, so it equals log of the flipped one to rounding only)."""
+    grid, goal = grids(13, 1)[0]
+    ext = voxels.solve(grid, goal, method="8-blsor", formulation="extended", tol=1e-15)
+    flip = voxels.solve(grid, goal, method="8-blsor", formulation="flipped", tol=1e-15)
+    assert int(ext.iterations) == int(flip.iterations)
+    assert float(ext.change) == float(flip.change) and float(ext.best_change) == float(flip.best_change)
+    reach = np.asarray(flip.reachable)
+    np.testing.assert_allclose(np.asarray(ext.potential)[reach], np.log(np.asarray(flip.potential)[reach]),
+                               rtol=1e-15, atol=0)
+
+
+def test_batch_equals_each_grid_alone():
+    """A batch under vmap against each grid alone (a grid alone is a batch of one): bit for
+    bit, the same sweeps and statuses."""
+    pairs = grids(14, 3)
+    occ = np.stack([g for g, _ in pairs])
+    goals = np.array([x for _, x in pairs])
+    batch = voxels.solve(occ, goals, method="8-blsor", formulation="extended", batch=True, tol=1e-15)
+    assert batch.batched and len(batch) == 3 and np.shape(batch.potential) == (3,) + SHAPE
+    for i, (grid, goal) in enumerate(pairs):
+        alone = voxels.solve(grid, goal, method="8-blsor", formulation="extended", tol=1e-15)
+        one = batch[i]
+        assert int(one.iterations) == int(alone.iterations) and int(one.status) == int(alone.status)
+        np.testing.assert_array_equal(np.asarray(one.potential), np.asarray(alone.potential))
+        np.testing.assert_array_equal(np.asarray(one.goal), goal)
+
+
+def test_batch_statuses_are_per_grid():
+    """throw=False keeps each grid's own status and sweep count: a sweep limit that one grid
+    meets and the others not (a lone free voxel beside the goal is exact after one sweep,
+    omega = 1 there, and converged after the second)."""
+    easy = np.ones(SHAPE, bool)
+    easy[1, 1, 1:3] = False
+    (g1, x1), (g2, x2) = grids(15, 2)
+    occ = np.stack([g1, easy, g2])
+    goals = np.array([x1, (1, 1, 1), x2])
+    kw = dict(method="8-blsor", formulation="extended", batch=True, max_iters=5)
+    sol = voxels.solve(occ, goals, throw=False, **kw)
+    assert [s.name for s in map(hpf.Status, np.asarray(sol.status))] == ["MAX_ITERS", "CONVERGED", "MAX_ITERS"]
+    assert np.asarray(sol.iterations).tolist() == [5, 2, 5]
+    with pytest.raises(hpf.SolveError, match=r"MAX_ITERS \(maps \[0, 2\] of 3\)"):
+        voxels.solve(occ, goals, **kw)
+
+
+def test_bad_input():
+    grid = np.zeros(SHAPE, bool)
+    with pytest.raises(ValueError, match="is a batch of voxel grids: pass batch=True"):
+        voxels.solve(grid[None], (1, 1, 1))
+    with pytest.raises(ValueError, match=r"batch=True takes a batch of voxel grids \(B, D, H, W\)"):
+        voxels.solve(grid, (1, 1, 1), batch=True)
+    with pytest.raises(ValueError, match=r"one goal \(z, row, col\) per grid, shape \(2, 3\)"):
+        voxels.solve(np.stack([grid, grid]), [(1, 1, 1)], batch=True)
+    walled = grid.copy()
+    walled[1, 2, 3] = True
+    with pytest.raises(ValueError, match=r"goal of grid 1 \(1, 2, 3\) lies on an occupied voxel"):
+        voxels.solve(np.stack([grid, walled]), [(1, 2, 3), (1, 2, 3)], batch=True)
+    with pytest.raises(ValueError, match="voxel grid 1 has no free voxel"):
+        voxels.solve(np.stack([grid, np.ones(SHAPE, bool)]), [(1, 1, 1), (0, 0, 0)], batch=True)
+    with pytest.raises(ValueError, match="not available in 3D"):
+        voxels.solve(grid, (1, 1, 1), method="8-blsor", omega="auto")
+    with pytest.raises(ValueError, match=r"omega must lie in \(0, 2\)"):
+        voxels.solve(grid, (1, 1, 1), method="4-blsor", omega=2.0)
+    with pytest.raises(ValueError, match="unknown 3D method '16-blsor'"):
+        voxels.solve(grid, (1, 1, 1), method="16-blsor")
+    with pytest.raises(ValueError, match="the cube block takes 8"):
+        _blocks.cube_block(1.0, 2.0)
