@@ -245,8 +245,9 @@ def test_slices_along_another_axis_and_a_streamline(building):
     grid, sol, path = building
     line = voxels.streamline(sol, path.cells[0])
     level = int(path.cells[0, 2])
-    fig = plot_slices(sol, [path, line], axis=2, levels=level)
+    fig = plot_slices(sol, [path, line], axis=2, levels=level, labels=["descent", "streamline"])
     ax = fig.axes[0]
+    assert [d.get_label() for d in by_gid(ax, "path-projection")] == ["descent, projected", "streamline, projected"]
     assert ax.get_xlabel() == "row" and ax.get_ylabel() == "z" and ax.get_title() == f"col = {level}"
     assert ax.get_ylim()[0] < ax.get_ylim()[1]  # z upward
     np.testing.assert_array_equal(np.asarray(ax.get_images()[0].get_array()) == 0, grid[:, :, level])

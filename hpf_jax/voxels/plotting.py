@@ -95,8 +95,14 @@ def _default_levels(n, paths, goal, axis, count=4):
     return sorted(set(want))
 
 
+def _name(i, n, labels):
+    if labels is not None and i < len(labels):
+        return str(labels[i])
+    return "path" if n == 1 else f"path {i + 1}"
+
+
 def plot_slices(sol, paths=None, *, levels=None, axis: int = 0, ncols: int | None = None, ax=None,
-                title=None):
+                title=None, labels=None):
     """Slices of the solved field, one panel per level along ``axis``, with the occupied
     voxels and the path(s) projected onto every slice.
 
@@ -121,6 +127,7 @@ def plot_slices(sol, paths=None, *, levels=None, axis: int = 0, ncols: int | Non
       ncols: panels per row (default up to 4).
       ax: draw one level into this axes (its figure is returned).
       title: the figure's title.
+      labels: legend labels for the paths, in order.
 
     Returns the ``matplotlib.figure.Figure``; its first axes are the panels, in level order,
     then the colour bar.
@@ -178,7 +185,7 @@ def plot_slices(sol, paths=None, *, levels=None, axis: int = 0, ncols: int | Non
             if not len(pts):
                 continue
             color = PATH_COLORS[i % len(PATH_COLORS)]
-            name = "path" if len(plist) == 1 else f"path {i + 1}"
+            name = _name(i, len(plist), labels)
             a.plot(pts[:, v_], pts[:, u], "--", color=color, linewidth=1.0, alpha=0.8,
                    label=f"{name}, projected", gid="path-projection")
             here = np.floor(pts[:, axis] + 0.5).astype(np.int64) == level
@@ -241,7 +248,7 @@ def surface_voxels(occupied, *, boundary: bool = False) -> np.ndarray:
 
 
 def plot_3d(sol, paths=None, *, max_voxels: int = MAX_VOXELS, boundary: bool = False, ax=None,
-            title=None, elev: float = 28.0, azim: float = -60.0):
+            title=None, elev: float = 28.0, azim: float = -60.0, labels=None):
     """A 3D view (mpl_toolkits.mplot3d) of path(s) among the occupied voxels.
 
     Drawing every occupied voxel would hide the paths and take long, so only the surface
@@ -261,6 +268,7 @@ def plot_3d(sol, paths=None, *, max_voxels: int = MAX_VOXELS, boundary: bool = F
       boundary: draw the surface voxels on the grid's faces too.
       ax: an existing 3D axes (``projection="3d"``) to draw into.
       elev, azim: the view angles, degrees.
+      labels: legend labels for the paths, in order.
 
     Returns the ``matplotlib.figure.Figure``.
     """
@@ -288,7 +296,7 @@ def plot_3d(sol, paths=None, *, max_voxels: int = MAX_VOXELS, boundary: bool = F
             label=f"occupied surface voxels ({shown}" + (f" of {total})" if shown < total else ")"))
     for i, (pts, _) in enumerate(plist):
         if len(pts):
-            name = "path" if len(plist) == 1 else f"path {i + 1}"
+            name = _name(i, len(plist), labels)
             ax.plot(pts[:, 2], pts[:, 1], pts[:, 0], "-", color=PATH_COLORS[i % len(PATH_COLORS)],
                     linewidth=2.4, label=name, gid="path")
     if plist and len(plist[0][0]):
