@@ -1084,6 +1084,7 @@ def _size(text):
 
 def _add_voxels_parser(sub):
     from .formulations import FORMULATIONS
+    from .voxels import METHODS as VOXEL_METHODS
 
     sv = sub.add_parser(
         "voxels", help="solve a 3D voxel grid, trace a path and draw it",
@@ -1098,10 +1099,10 @@ def _add_voxels_parser(sub):
     sv.add_argument("--goal", type=_triple, metavar="Z,R,C", help="goal voxel (default: the first free voxel)")
     sv.add_argument("--start", type=_triple, metavar="Z,R,C", help="start voxel (default: the last free voxel)")
     sv.add_argument("--connectivity", type=int, choices=[6, 26], default=26, help="trace connectivity (default 26)")
-    sv.add_argument("--method", dest="voxel_method", choices=["direct", "gs", "sor"], default=None,
+    sv.add_argument("--method", dest="voxel_method", choices=list(VOXEL_METHODS), default=None,
                     help="3D solver (default: direct on the CPU, sor on an accelerator)")
     sv.add_argument("--formulation", dest="voxel_formulation", choices=list(FORMULATIONS), default="extended",
-                    help="potential formulation (default extended; the sweeps run paper and flipped)")
+                    help="potential formulation (default extended)")
     sv.add_argument("--out", required=True, metavar="DIR", help="folder for the pictures and summary.json")
     sv.add_argument("--json", action="store_true", help="print the summary as one JSON object to stdout")
 
@@ -1195,7 +1196,8 @@ def cmd_voxels(args):
         _print_json(rec)
     else:
         print(f"{name}: {shape} voxels, goal {goal}, start {start}, {sol.method} ({sol.formulation})")
-        print(f"{status.name} after {rec['iterations']} {_steps_word(sol.method)} in {seconds:.2f} s, "
+        steps = "factorizations" if sol.method == "direct" else "sweeps"
+        print(f"{status.name} after {rec['iterations']} {steps} in {seconds:.2f} s, "
               f"stuck voxels {rec['stuck_cells']}")
         print(f"path ({args.connectivity} neighbours): {path.status.name}, {len(path.cells)} voxels, "
               f"length {path.length_cells:.1f}; streamline: {line.status.name}, length {line.length_cells:.1f}")

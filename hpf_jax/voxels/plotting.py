@@ -35,9 +35,10 @@ def _voxel_solution(sol, who):
     occ = np.asarray(sol.occupied, bool)
     goal = np.asarray(sol.goal)
     if occ.ndim != 3 or goal.shape != (3,):
-        what = "a batch of 2D maps" if goal.ndim == 2 else f"a {occ.ndim}-D map"
+        what = {(2, 1): "a 2D map's", (3, 2): "a batch of 2D maps",
+                (4, 2): "a batch of voxel grids (index it: sol[i])"}.get((occ.ndim, goal.ndim), f"of a {occ.ndim}-D array")
         raise TypeError(f"{who} takes the Solution of one voxel grid (voxels.solve); this Solution is "
-                        f"{what} (draw 2D maps with hpf_jax.plotting)")
+                        f"{what} (2D maps are drawn by hpf_jax.plotting)")
     return occ, goal
 
 
