@@ -4,9 +4,12 @@ robots and 3D configuration spaces.
 A separate namespace from the 2D one, so that a (D, H, W) array is never mistaken for a batch
 of 2D maps (``hpf_jax.solve`` reads a 3-D array as a batch):
 
-- ``solve(grid, goal)``: Laplace's equation on the 7-point stencil; "direct" (sparse LU,
-  every formulation, complete fields far below float64's range in "extended" and "log") and
-  the red-black sweeps "gs" and "sor" ("paper" and "flipped").
+- ``solve(grid, goal)``: Laplace's equation on the 7-point stencil, every method in every
+  formulation (complete fields far below float64's range in "extended" and "log"): "direct"
+  (sparse LU), the red-black sweeps "gs" and "sor", and block SOR of pairs along the last
+  axis ("2-blsor"), 2x2 squares in the (H, W) plane ("4-blsor") and 2x2x2 cubes
+  ("8-blsor"). ``solve(grids, goals, batch=True)``: a batch (B, D, H, W) with goals (B, 3),
+  the sweeps under ``jax.vmap``.
 - ``trace(sol, start, connectivity=26)``: gradient descent with 6 or 26 neighbours.
 - ``worlds``: generated test worlds (``building``, ``forest``, ``maze``).
 - ``streamline(sol, start)``: a smooth path along the trilinearly interpolated gradient.

@@ -46,7 +46,9 @@ def solve(occupancy, goal, *, method: str | None = None, formulation: str = "ext
       formulation: "paper", "flipped", "log" or "extended" as in 2D ("log" and "extended":
         log(psi), complete far below float64's range).
       omega: the relaxation factor in (0, 2), default ``DEFAULT_OMEGA_3D`` (1.7); "gs" is
-        omega = 1. ``omega="auto"`` is not available in 3D.
+        omega = 1. ``omega="auto"`` is not available in 3D. (Measured: "2-blsor" stagnated at
+        1.7 on a generated 64^3 building in the relative forms and reached the rounding floor
+        at 1.6; ``benchmarks/RESULTS.md`` section 9b.)
       tol, max_iters, patience: the 2D solver's stopping rule (``max_iters`` counts sweeps,
         or factorizations for "direct").
       damp_walls: omega = 1 at voxels next to walls and the goal (default: in the relative forms).
