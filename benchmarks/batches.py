@@ -57,6 +57,12 @@ def distinct_maps(n: int, h: int, w: int, cache_dir) -> np.ndarray:
     return arr
 
 
+def _base_map(name):
+    from hpf_jax.io import load_map, project_map_names
+
+    return project_map(name).grid if name in project_map_names() else load_map(name).grid
+
+
 def main(argv=None) -> dict:
     p = common.parser(NAME, "Maps per second against the batch size.", repeats=3)
     p.add_argument("--sizes", default=None, help="batch sizes (default 1,4,16,64,256; 1,2,4 with --quick)")
@@ -66,6 +72,9 @@ def main(argv=None) -> dict:
     p.add_argument("--omega", default="1.85")
     p.add_argument("--converge-max", type=int, default=None, help="largest batch also solved to convergence (default 16; 2 with --quick)")
     p.add_argument("--kinds", default="goals,maps")
+    p.add_argument("--map", default=None, help="the base map of the 'goals' kind: a project map's name or a map "
+                   "file (default room1; small64 with --quick)")
+    p.add_argument("--no-fixed", action="store_true", help="skip the fixed-sweep table (to convergence only)")
     args = p.parse_args(argv)
     repeats = common.repeats_of(args)
     sizes = [int(s) for s in (common.split_list(args.sizes) or (["1", "2", "4"] if args.quick else ["1", "4", "16", "64", "256"]))]
@@ -75,9 +84,9 @@ def main(argv=None) -> dict:
     kinds = common.split_list(args.kinds)
     m = common.machine()
     res = common.Results(NAME, args.out)
-    base = project_map("small64" if args.quick else "room1").grid
+    base = _base_map(args.map or ("small64" if args.quick else "room1"))
     h, w = base.shape
-    settings = dict(shape=[h, w], sizes=sizes, sweeps=sweeps, method=args.method, formulation=args.formulation,
+    settings = dict(map=args.map or ("small64" if args.quick else "room1"), shape=[h, w], sizes=sizes, sweeps=sweeps, method=args.method, formulation=args.formulation,
                     omega=omega, converge_max=conv_max, repeats=repeats, kinds=kinds)
     common.print_header(NAME, m, settings)
     bmax = max(sizes)
@@ -94,7 +103,7 @@ def main(argv=None) -> dict:
     rows, conv_rows = [], []
     for kind, (grids, goals) in batches.items():
         here = []
-        for b in sizes:
+        for b in ([] if args.no_fixed else sizes):
             occ, g = np.ascontiguousarray(grids[:b]), goals[:b]
             common.progress(f"{kind}: batch {b}, {sweeps} sweeps")
             fixed = dict(kw, tol=1e-300, patience=2 ** 30)
@@ -108,11 +117,12 @@ def main(argv=None) -> dict:
         c1 = here[0]["ms_per_map"] if here and here[0]["batch"] == 1 else None
         for r in here:
             r["cost_per_map_vs_b1"] = (r["ms_per_map"] / c1) if c1 else None
-        common.print_table(here, [("batch", "B"), ("seconds", "s (median)"), ("maps_per_s", "maps/s"),
-                                  ("ms_per_map", "ms/map"), ("us_per_map_sweep", "us/map/sweep"),
-                                  ("ns_per_cell", "ns/cell"), ("cost_per_map_vs_b1", "cost/map vs B=1"),
-                                  ("compile_s", "compile s")],
-                           f"{kind}: {h}x{w}, {sweeps} fixed sweeps, {args.method} {args.formulation} omega {omega}")
+        if here:
+            common.print_table(here, [("batch", "B"), ("seconds", "s (median)"), ("maps_per_s", "maps/s"),
+                                      ("ms_per_map", "ms/map"), ("us_per_map_sweep", "us/map/sweep"),
+                                      ("ns_per_cell", "ns/cell"), ("cost_per_map_vs_b1", "cost/map vs B=1"),
+                                      ("compile_s", "compile s")],
+                               f"{kind}: {h}x{w}, {sweeps} fixed sweeps, {args.method} {args.formulation} omega {omega}")
         rows.extend(here)
 
         here = []

@@ -11,7 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import sharding
+from . import _batch, sharding
 from ._cells import as_cells, check_cells
 from ._x64 import require_x64
 from .formulations import get_formulation
@@ -34,6 +34,7 @@ def solve(
     patience: int | None = None,
     history: int | None = None,
     damp_walls=None,
+    check_every: int | None = None,
     settings: SolverSettings | None = None,
     progress=None,
     throw: bool = True,
@@ -62,8 +63,13 @@ def solve(
       formulation: "paper" (walls 1, goal 0), "flipped" (walls 0, goal 1), "log" (log of
         flipped) or "extended" (flipped with an unbounded exponent, the default: a complete
         field); see ``hpf_jax.formulations``.
-      patience: sweeps without a new smallest change before stopping at the rounding floor.
+      patience: the least number of sweeps without a record (a change a quarter below the
+        last record) before stopping at the rounding floor; the window grows to 1/40 of the
+        sweeps done (``solvers/core.py``).
       history: record the change of the first ``history`` sweeps in ``Solution.history``.
+      check_every: run the stopping test every this many sweeps (default 8, or 1 with a
+        ``history``): the test costs about as much as a sweep, and a solve ends at most
+        ``check_every - 1`` sweeps after a test every sweep would have stopped it.
       damp_walls: relax cells next to a wall or the goal with omega = 1 (see
         ``methods.wall_damped_omega``). None: on for "flipped", "log" and "extended", whose relative
         stopping rule needs it; off for "paper", which then is exactly the paper's method.
@@ -96,7 +102,7 @@ def solve(
     require_x64()
     settings = _settings(settings, method=method, omega=omega, tol=tol, max_iters=max_iters,
                          formulation=formulation, patience=patience, history=history,
-                         damp_walls=damp_walls)
+                         damp_walls=damp_walls, check_every=check_every)
     occ = as_occupancy(occupancy)
     batched = occ.ndim == 3
     check_free(occ)
@@ -130,19 +136,25 @@ def solve(
     if not batched:
         occ, goals = occ[None], goals[None]
     omega_used, omega_iters = _omega(settings, occ, goals, batched)
-    fns = _compiled(settings.method, form.name, settings.history, settings.damp_walls)
+    fns = _compiled(settings.method, form.name, settings.history, settings.damp_walls, settings.check_every)
     plan = sharding.plan_for(occ, devices) if batched else None
     if plan is not None:
         occ, goals, omega_used, omega_iters = plan.place(occ, goals, omega_used, omega_iters)
         fns = plan.wrap_solver(fns, BATCHED_ARGS)
     tol_, pat_ = jnp.float64(settings.tol), jnp.int32(settings.patience)
     problem = fns["problem"](occ, goals)
-    state = fns["init"](problem)
-    if progress:
-        report = _stderr_progress if progress is True else progress
-        state = _run_in_chunks(fns, state, problem, omega_used, tol_, pat_, settings, report)
+    report = (_stderr_progress if progress is True else progress) if progress else None
+    if plan is not None:
+        # Sharded: every device sweeps its share of the batch in one vmapped loop.
+        state = fns["init"](problem)
+        limit = jnp.full(problem.goal.shape[:1], settings.max_iters, jnp.int32)
+        state = _run_in_chunks(fns, state, problem, omega_used, tol_, pat_, settings, report) if report else \
+            fns["run"](state, problem, omega_used, tol_, pat_, limit)
     else:
-        state = fns["run"](state, problem, omega_used, tol_, pat_, jnp.int32(settings.max_iters))
+        cells = int(np.prod(problem.occupied.shape[1:]))
+        width = _batch.default_width(int(occ.shape[0]), cells, form.channels)
+        state = _batch.run_pool(fns, problem, omega_used, tol_, pat_, settings.max_iters, settings.check_every,
+                                width, report)
     out = fns["finish"](state, problem, tol_, pat_)
     out.update(goal=goals, omega=omega_used, omega_iterations=omega_iters)
     if plan is not None:
@@ -202,7 +214,8 @@ def solve_problem(occupancy, goal, settings: SolverSettings | None = None) -> So
     problem = core.make_problem(occupancy, goal)
     state = core.init(problem, form, settings.history)
     state = core.run(state, problem, w, tol, patience, jnp.int32(settings.max_iters),
-                     method=settings.method, form=form, damp_walls=settings.damp_walls)
+                     method=settings.method, form=form, damp_walls=settings.damp_walls,
+                     check_every=settings.check_every)
     out = core.finish(state, problem, tol, patience, form=form)
     return Solution(method=settings.method, formulation=form.name, tol=settings.tol,
                     max_iters=settings.max_iters, patience=settings.patience, goal=goal, omega=w,
@@ -292,17 +305,17 @@ def _omega(settings, occ, goals, batched):
 
 #: Per compiled piece, which arguments are per map (1) and which are shared (0): the vmap axes
 #: here, and which arguments a batch over devices splits (``sharding.BatchPlan.wrap_solver``).
-BATCHED_ARGS = dict(problem=(1, 1), init=(1,), run=(1, 1, 1, 0, 0, 0), finish=(1, 1, 0, 0), done=(1, 0, 0, 0))
+BATCHED_ARGS = dict(problem=(1, 1), init=(1,), run=(1, 1, 1, 0, 0, 1), finish=(1, 1, 0, 0), done=(1, 0, 0, 0))
 
 
 @functools.lru_cache(maxsize=None)
-def _compiled(method, form_name, history, damp_walls):
+def _compiled(method, form_name, history, damp_walls, check_every):
     """The jitted, vmapped pieces of a batched solve, one set per static configuration."""
     form = get_formulation(form_name)
     pieces = dict(
         problem=core.make_problem,
         init=functools.partial(core.init, form=form, history=history),
-        run=functools.partial(core.run, method=method, form=form, damp_walls=damp_walls),
+        run=functools.partial(core.run, method=method, form=form, damp_walls=damp_walls, check_every=check_every),
         finish=functools.partial(core.finish, form=form),
         done=functools.partial(core.done, form=form),
     )
@@ -311,11 +324,15 @@ def _compiled(method, form_name, history, damp_walls):
 
 
 def _run_in_chunks(fns, state, problem, omega, tol, patience, settings, report):
-    limit, chunk = 0, 64
+    # Chunks are whole multiples of the test interval, so the tests fall on the same sweeps
+    # as in one run and the result is the same.
+    every = settings.check_every
+    limit, chunk = 0, -(-64 // every) * every
+    n = problem.goal.shape[0]
     while True:
         limit = min(limit + chunk, settings.max_iters)
         t0 = time.perf_counter()
-        state = fns["run"](state, problem, omega, tol, patience, jnp.int32(limit))
+        state = fns["run"](state, problem, omega, tol, patience, jnp.full((n,), limit, jnp.int32))
         finished = np.asarray(fns["done"](state, tol, patience, settings.max_iters))
         dt = time.perf_counter() - t0
         k = int(np.max(np.asarray(state.k)))
@@ -327,6 +344,7 @@ def _run_in_chunks(fns, state, problem, omega, tol, patience, settings, report):
             return state
         # Aim at about half a second per chunk.
         chunk = int(min(max(chunk * 0.5 / max(dt, 1e-3), 16), 1 << 20))
+        chunk = -(-chunk // every) * every
 
 
 def _stderr_progress(k, change):

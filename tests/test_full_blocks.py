@@ -269,7 +269,7 @@ def test_sweep_counts_match_lexicographic_order(method):
     occ = ref.with_border(occ)
     goal = tuple(int(v) for v in np.argwhere(~occ)[40])
     lex = lexicographic_full(occ, goal, table.get_method(method).group, 1.6, 1e-11)
-    sol = hpf.solve(occ, goal, method=method, omega=1.6, tol=1e-11, formulation="paper")
+    sol = hpf.solve(occ, goal, method=method, omega=1.6, tol=1e-11, formulation="paper", check_every=1)
     assert int(sol.status) == hpf.Status.CONVERGED
     assert abs(int(sol.iterations) - lex) <= 0.10 * lex, (method, int(sol.iterations), lex)
 

@@ -27,7 +27,8 @@ def test_sweep_counts_match_lexicographic_order(method, omega):
     tol = 1e-11
     for occ, goal in rooms():
         lex, _ = ref.lexicographic(occ, goal, method, omega, tol)
-        sol = hpf.solve(occ, goal, method=method, omega=omega if method != "gs" else None, tol=tol, formulation="paper")
+        sol = hpf.solve(occ, goal, method=method, omega=omega if method != "gs" else None, tol=tol, formulation="paper",
+                        check_every=1)  # the exact sweep of convergence
         assert int(sol.status) == hpf.Status.CONVERGED
         mine = int(sol.iterations)
         assert abs(mine - lex) <= 0.10 * lex, (method, occ.shape, mine, lex)

@@ -53,7 +53,7 @@ CODE = textwrap.dedent(
         return (np.array_equal(p.buffer, q.buffer) and np.array_equal(p.lengths, q.lengths)
                 and np.array_equal(p.codes, q.codes))
 
-    kw = dict(method="sor", formulation="paper", throw=False)
+    kw = dict(method="sor", formulation="paper", throw=False, check_every=1)  # distinct sweep counts per map
 
     # 1. caller-sharded input, 8 maps on 4 devices
     mesh = Mesh(np.array(jax.devices()), ("maps",))
@@ -69,13 +69,13 @@ CODE = textwrap.dedent(
     out["caller_shards"] = sorted(
         (s.device.id, list(s.data.shape)) for s in sol.potential.addressable_shards)
     # the compiled sweep loop: per-device shapes (2 maps each) and no communication in it
-    fns = solve_mod._compiled("sor", "paper", 0, False)
+    fns = solve_mod._compiled("sor", "paper", 0, False, 8)
     plan = sharding.plan_for(occ_s)
     wrapped = plan.wrap_solver(fns, solve_mod.BATCHED_ARGS)
-    g_s, om_s, oi_s = plan.place(goals, np.full(8, 1.85), np.zeros(8, np.int32))
+    g_s, om_s, oi_s, lim_s = plan.place(goals, np.full(8, 1.85), np.zeros(8, np.int32), np.full(8, 10, np.int32))
     problem = wrapped["problem"](occ_s, g_s)
     state = wrapped["init"](problem)
-    hlo = wrapped["run"].lower(state, problem, om_s, 1e-16, np.int32(200), np.int32(10)).compile().as_text()
+    hlo = wrapped["run"].lower(state, problem, om_s, 1e-16, np.int32(200), lim_s).compile().as_text()
     out["hlo_collectives"] = sorted(set(re.findall(r"all-reduce|all-gather|all-to-all|collective-permute", hlo)))
     # a 16x20 map is padded to 20x24 (at least one wall row and column), whose 16 sub-lattices
     # phi[a::4, b::4] are 5x6: 2 maps of them per device
@@ -96,26 +96,26 @@ CODE = textwrap.dedent(
     out["all6_trace_equal"] = same_path(hpf.trace(sol6, starts[:6], devices="all"), hpf.trace(ref6, starts[:6]))
     out["int2_equal"] = same(hpf.solve(occ[:6], goals[:6], devices=2, **kw), ref6)
 
-    # 3. one map that does not converge within max_iters spoils nothing
+    # 3. the maps that do not converge within max_iters (the slowest: one sweep short of
+    # their count) spoil nothing
     its = np.asarray(ref6.iterations)
-    worst = int(np.argmax(its))
-    others = np.delete(its, worst)
-    limit = (int(others.max()) + int(its[worst])) // 2
+    limit = int(its.max()) - 1
+    cut = [int(i) for i in np.flatnonzero(its > limit)]
     out["bad_limit"] = [limit, its.tolist()]
     bad_ref = hpf.solve(occ[:6], goals[:6], max_iters=limit, **kw)
     bad = hpf.solve(occ[:6], goals[:6], max_iters=limit, devices="all", **kw)
     st = np.asarray(bad.status)
     out["bad_equal"] = same(bad, bad_ref)
-    out["bad_worst_status"] = Status(int(st[worst])).name
-    out["bad_others_ok"] = bool(np.all(np.delete(np.asarray(bad.ok), worst)))
+    out["bad_worst_status"] = sorted({Status(int(st[i])).name for i in cut})
+    out["bad_others_ok"] = bool(np.all(np.delete(np.asarray(bad.ok), cut))) and len(cut) < 6
     out["bad_others_equal_converged"] = all(
         np.array_equal(np.asarray(bad.potential[i]), np.asarray(ref6.potential[i]))
-        for i in range(6) if i != worst)
+        for i in range(6) if i not in cut)
     try:
-        hpf.solve(occ[:6], goals[:6], method="sor", formulation="paper", max_iters=limit, devices="all")
+        hpf.solve(occ[:6], goals[:6], max_iters=limit, devices="all", **{**kw, "throw": True})
         out["bad_raises"] = False
     except hpf.SolveError as e:
-        out["bad_raises"] = f"maps [{worst}]" in str(e)
+        out["bad_raises"] = f"maps {cut}" in str(e)
 
     # a single map ignores devices=
     one = hpf.solve(occ[0], tuple(goals[0]), devices="all", **kw)
@@ -166,6 +166,6 @@ def test_batch_not_divisible_by_the_device_count(report):
 
 def test_one_bad_map_does_not_spoil_the_others(report):
     assert report["bad_equal"], report["bad_limit"]
-    assert report["bad_worst_status"] == "MAX_ITERS", report["bad_limit"]
+    assert report["bad_worst_status"] == ["MAX_ITERS"], report["bad_limit"]
     assert report["bad_others_ok"] and report["bad_others_equal_converged"]
     assert report["bad_raises"]

@@ -6,6 +6,7 @@ import pytest
 
 import hpf_jax as hpf
 from hpf_jax import mapgen
+from hpf_jax.solvers import core
 
 
 @pytest.fixture(scope="module")
@@ -22,8 +23,11 @@ def test_sor_stops_at_rounding_floor_by_itself(room64):
     goal = free_goal(room64)
     sol = hpf.solve(room64, goal, method="sor", omega=1.85, tol=1e-16, max_iters=100_000, formulation="paper")
     assert int(sol.status) == hpf.Status.ROUNDING_FLOOR
-    # Well before max_iters: the floor is reached and then `patience` sweeps without progress.
-    assert int(sol.iterations) == int(sol.best_iteration) + sol.patience
+    # Well before max_iters: the floor is reached, and the stop comes one window of at least
+    # `patience` sweeps (tested every 8) after the last record, so at most that long after
+    # the smallest change.
+    window = max(sol.patience, int(sol.iterations) // core.WINDOW_SHARE)
+    assert 0 < int(sol.iterations) - int(sol.best_iteration) < window + 8
     assert int(sol.iterations) < 10_000
     # The floor is a few ulps of 1.0 (docs/paper-notes.md).
     assert 1e-16 <= float(sol.best_change) < 1e-14

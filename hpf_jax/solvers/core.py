@@ -5,16 +5,18 @@ carry, ``run`` advances the ``lax.while_loop`` up to a sweep limit (so a caller 
 chunks and show progress without changing the result), and ``finish`` decides the status
 once, after the loop, and measures the field's completeness.
 
-Stopping rule (1) ``change < tol``: CONVERGED. (2) The change has not reached a new minimum
-for ``patience`` sweeps and that minimum is at rounding level (below ``floor_level``):
-ROUNDING_FLOOR; above it, STAGNATED once the whole second half of the run brought no new
-minimum (see ``stalled``). For omega > 1 the max-norm change
+Stopping rule, tested every ``check_every`` sweeps (``run``): (1) ``change < tol``:
+CONVERGED. (2) No *record* (a change a quarter below the last record, ``RECORD_DROP``) for a
+window of ``patience`` sweeps, or ``k / WINDOW_SHARE`` when longer, and the smallest change at
+rounding level (below ``floor_level``): ROUNDING_FLOOR; above it, STAGNATED once the whole
+second half of the run brought no record (see ``stalled``). For omega > 1 the max-norm change
 in float64 never falls below about 1.4e-15; it cycles at a few ulps for ever, so (1) alone
 would never end. (3) ``max_iters`` sweeps: MAX_ITERS. (4) A NaN change: NONFINITE.
 """
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -35,6 +37,19 @@ from .table import get_method
 #: one-cell corridor) stalls at 1e-7 or above (``benchmarks/RESULTS.md``).
 FLOOR_LEVEL = 1e-10
 RELATIVE_FLOOR_LEVEL = 1e-8
+#: A record is a change below the last record by this factor. Why not any new smallest
+#: change: at the floor the change is rounding noise, and a noisy sequence keeps setting new
+#: minima by a hair, so "no new minimum for ``patience`` sweeps" came hundreds of sweeps
+#: after the floor was reached (room1, extended SOR: floor near sweep 2,370, stop at 2,704).
+#: A drop by a quarter is what steady convergence gives within a few tests even on the
+#: slowest map measured (the authors' room: a decade in about 300 sweeps near its floor),
+#: and what noise rarely does.
+RECORD_DROP = 1.25
+#: The floor's window grows with the run: at least ``k / WINDOW_SHARE`` sweeps without a
+#: record, so a slow map (whose change falls a decade in hundreds of sweeps) is not
+#: mistaken for one at its floor. Windows of k / 30 and shorter stopped SOR on the
+#: authors' room at a change of 1e-9, 10^5 above its floor (recorded histories, replayed).
+WINDOW_SHARE = 40
 
 
 def floor_level(form: Formulation) -> float:
@@ -97,11 +112,44 @@ class Carry(NamedTuple):
 
     phi: tuple            # the 16 sub-lattices of the formulation's state
     k: jax.Array          # sweeps done
-    change: jax.Array     # the last sweep's max-norm change
-    best: jax.Array       # the smallest change so far ...
+    change: jax.Array     # the last tested sweep's max-norm change
+    best: jax.Array       # the smallest change since the last arrival ...
     best_k: jax.Array     # ... and the sweep that first reached it
     history: jax.Array    # the change of the first len(history) sweeps (NaN after the end)
-    moving: jax.Array     # the last sweep had arrivals (``formulations``)
+    moving: jax.Array     # the last tested sweeps had arrivals (``formulations``)
+    #: The change at the last *record*: a drop below the previous record by ``RECORD_DROP``
+    #: (or an arrival) ...
+    record: jax.Array | None = None
+    record_k: jax.Array | None = None   # ... and its sweep; the stall is counted from here
+
+
+def start(phi, history: int) -> Carry:
+    """The carry before the first sweep (``history``: sweeps to record)."""
+    inf = jnp.array(jnp.inf, jnp.float64)
+    zero = jnp.int32(0)
+    return Carry(phi, zero, inf, inf, zero, jnp.full((history,), jnp.nan, jnp.float64), jnp.array(True),
+                 inf, zero)
+
+
+def advance(c: Carry, new, k, change, moving) -> Carry:
+    """The carry after a tested sweep: ``new`` the field, ``k`` the sweeps done, ``change``
+    that sweep's max-norm change, ``moving`` whether cells arrived since the last test. The
+    bookkeeping of the stopping rule, shared by the 2D and the 3D loops."""
+    record, record_k = _record(c)
+    rec = (change < record / RECORD_DROP) | moving
+    low = (change < c.best) | moving
+    hist = c.history
+    if hist.shape[0]:
+        hist = hist.at[k - 1].set(change, mode="drop")
+    return Carry(new, k, change, jnp.where(low, change, c.best), jnp.where(low, k, c.best_k), hist, moving,
+                 jnp.where(rec, change, record), jnp.where(rec, k, record_k))
+
+
+def _record(c: Carry):
+    # A carry built without the record fields counts every new smallest change as a record.
+    if c.record is None:
+        return c.best * RECORD_DROP, c.best_k
+    return c.record, c.record_k
 
 
 #: ``stop_reason`` of a loop that has not stopped yet.
@@ -112,15 +160,13 @@ def init(problem: Problem, form: Formulation, history: int) -> Carry:
     """The Dirichlet problem's starting field and the loop carry."""
     values = jnp.where(problem.occupied, form.wall,
                        jnp.where(problem.goal_mask, form.goal, form.init)).astype(jnp.float64)
-    inf = jnp.array(jnp.inf, jnp.float64)
-    hist = jnp.full((history,), jnp.nan, jnp.float64)
-    return Carry(lattice.split(form.encode(values)), jnp.int32(0), inf, inf, jnp.int32(0), hist, jnp.array(True))
+    return start(lattice.split(form.encode(values)), history)
 
 
 def stop_reason(c: Carry, tol, patience, max_iters, form: Formulation):
     """Why the loop stops: a ``Status`` code, or ``RUNNING``. The one statement of the stopping
     rule (module docstring), read by the loop's condition, by ``done`` and by the final status."""
-    floor, stuck = stalled(c.k, c.best, c.best_k, patience, form)
+    floor, stuck = stalled(c, patience, form)
     return jnp.select(
         [jnp.isnan(c.change), (c.change < tol) & ~c.moving, floor, stuck, c.k >= max_iters],
         [Status.NONFINITE, Status.CONVERGED, Status.ROUNDING_FLOOR, Status.STAGNATED, Status.MAX_ITERS],
@@ -129,8 +175,8 @@ def stop_reason(c: Carry, tol, patience, max_iters, form: Formulation):
 
 
 def run(state: Carry, problem: Problem, omega, tol, patience, limit, *, method: str, form: Formulation,
-        damp_walls: bool) -> Carry:
-    """Sweep until a stop condition holds or ``limit`` sweeps are done in all."""
+        damp_walls: bool, check_every: int = 1) -> Carry:
+    """Sweep until a stop condition holds or ``limit`` sweeps are done in all (``loop``)."""
     meth = get_method(method)
     masks = methods.make_masks(lattice.split(problem.free), meth)
     omega = jnp.asarray(omega, jnp.float64)
@@ -138,26 +184,49 @@ def run(state: Carry, problem: Problem, omega, tol, patience, limit, *, method: 
         omega = methods.wall_damped_omega(masks.free, omega)
     else:
         omega = (omega,) * len(lattice.CELLS)
+    return loop(state, lambda phi: methods.sweep(phi, masks, meth, form, omega), tol, patience, limit,
+                form=form, check_every=check_every)
 
-    def cond(c):
+
+def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_every: int = 1) -> Carry:
+    """The ``lax.while_loop`` of ``sweep`` (a function of ``Carry.phi``, a tuple of arrays in
+    any dimension) to its stop, shared by the 2D and the 3D solvers.
+
+    The stopping test runs every ``check_every`` sweeps (on the sweep counts that are
+    multiples of it, and on every sweep of a last stretch shorter than ``check_every`` before
+    ``limit``); the sweeps between are bare. The test is the max-norm change of the tested
+    sweep, so CONVERGED means the same as with a test every sweep; a solve just ends up to
+    ``check_every - 1`` sweeps later. Why: the test reads both the old and the new field and
+    reduces over all of it, and measured on a 270 x 330 map it cost twice a bare point SOR
+    sweep (``benchmarks/RESULTS.md``). Arrivals (``Carry.moving``) are counted over all the
+    sweeps since the last test, so a front that moves is never missed between tests.
+    """
+
+    def running(c):
         return stop_reason(c, tol, patience, limit, form) == RUNNING
 
-    def body(c):
-        new = methods.sweep(c.phi, masks, meth, form, omega)
-        change = jnp.max(jnp.stack([jnp.max(form.change(o, n)) for o, n in zip(c.phi, new)]))
-        if form.relative_change:
-            moving = jnp.any(jnp.stack([jnp.any(form.arrived(o, n)) for o, n in zip(c.phi, new)]))
-        else:
-            moving = jnp.array(False)
-        improved = (change < c.best) | moving
-        best = jnp.where(improved, change, c.best)
-        best_k = jnp.where(improved, c.k + 1, c.best_k)
-        hist = c.history
-        if hist.shape[0]:
-            hist = hist.at[c.k].set(change, mode="drop")
-        return Carry(new, c.k + 1, change, best, best_k, hist, moving)
+    def tested(bare):
+        """``bare`` sweeps without the test, then one with it."""
 
-    return jax.lax.while_loop(cond, body, state)
+        def body(c):
+            phi = c.phi
+            if bare:
+                phi = jax.lax.fori_loop(0, bare, lambda i, p: sweep(p), phi)
+            new = sweep(phi)
+            change = jnp.max(functools.reduce(jnp.maximum, [form.change(o, n) for o, n in zip(phi, new)]))
+            if form.relative_change:
+                moving = jnp.any(functools.reduce(
+                    jnp.logical_or, [form.arrived(o, n) for o, n in zip(c.phi, new)]))
+            else:
+                moving = jnp.array(False)
+            return advance(c, new, c.k + (bare + 1), change, moving)
+
+        return body
+
+    if check_every > 1:
+        state = jax.lax.while_loop(lambda c: running(c) & (c.k + check_every <= limit),
+                                   tested(check_every - 1), state)
+    return jax.lax.while_loop(running, tested(0), state)
 
 
 def done(state: Carry, tol, patience, max_iters, *, form: Formulation):
@@ -165,16 +234,20 @@ def done(state: Carry, tol, patience, max_iters, *, form: Formulation):
     return stop_reason(state, tol, patience, max_iters, form) != RUNNING
 
 
-def stalled(k, best, best_k, patience, form: Formulation):
-    """(at the rounding floor, stagnated). The floor: no new smallest change for `patience`
-    sweeps with that change at rounding level. Stagnation, above that level, needs the whole
-    second half of the run (and at least `patience` sweeps) without a new smallest change:
-    the relative changes of the complete formulations plateau for hundreds of sweeps while
-    the front of values fills far rooms, and that is progress, not stagnation."""
-    idle = k - best_k
+def stalled(c: Carry, patience, form: Formulation):
+    """(at the rounding floor, stagnated), from the sweeps since the last record.
+
+    The floor: no record for ``window`` sweeps (``patience``, or ``k / WINDOW_SHARE`` when
+    that is longer) and the smallest change at rounding level. Stagnation, above that level,
+    needs the whole second half of the run (and at least ``patience`` sweeps) without a
+    record: the relative changes of the complete formulations plateau for hundreds of sweeps
+    while the front of values fills far rooms, and that is progress, not stagnation."""
+    _, record_k = _record(c)
+    idle = c.k - record_k
     level = floor_level(form)
-    floor = (idle >= patience) & (best <= level)
-    stuck = (idle >= patience) & (idle >= k // 2) & (best > level)
+    window = jnp.maximum(patience, c.k // WINDOW_SHARE)
+    floor = (idle >= window) & (c.best <= level)
+    stuck = (idle >= patience) & (idle >= c.k // 2) & (c.best > level)
     return floor, stuck
 
 

@@ -14,7 +14,9 @@ DEFAULT_OMEGA = 1.85  # the paper's choice (section 6)
 #: The paper's tolerance on the max-norm change between sweeps.
 DEFAULT_TOL = 1e-16
 DEFAULT_MAX_ITERS = 200_000
-DEFAULT_PATIENCE = 200
+DEFAULT_PATIENCE = 64
+#: Sweeps per stopping test (``core.run``); 1 where a ``history`` of every sweep is asked for.
+DEFAULT_CHECK_EVERY = 8
 #: The recommended formulation: complete ("log" is too, and slower per sweep); the paper's
 #: "paper" form goes flat far from the goal and strands paths there (``docs/paper-notes.md``).
 DEFAULT_FORMULATION = "extended"
@@ -42,10 +44,14 @@ class SolverSettings:
       1.85 (the paper's), and "gs" is always omega = 1.
     - ``tol``: stop when the max-norm change between sweeps is below it (default 1e-16).
     - ``max_iters``: hard limit on sweeps (for "direct": on factorizations, at most
-      ``direct.MAX_ROUNDS``). ``patience``: sweeps without a new smallest change
-      after which the solve stops at the rounding floor (or reports stagnation).
+      ``direct.MAX_ROUNDS``). ``patience``: the least number of sweeps without a record (a
+      change a quarter below the last record, ``core.RECORD_DROP``) after which the solve
+      stops at the rounding floor (or reports stagnation).
     - ``formulation``: "paper", "flipped", "log" or "extended" (see ``hpf_jax.formulations``).
     - ``history``: record the change of the first ``history`` sweeps (0: none).
+    - ``check_every``: run the stopping test every this many sweeps (the sweeps between are
+      bare, so a solve ends up to ``check_every - 1`` sweeps after the per-sweep rule would
+      have stopped it); None gives 8, or 1 with a ``history`` (every sweep recorded).
     - ``damp_walls``: omega = 1 at cells next to a wall or the goal; None: True for the
       relative formulations ("flipped", "log", "extended"), False for "paper".
 
@@ -67,6 +73,7 @@ class SolverSettings:
     formulation: str = DEFAULT_FORMULATION
     history: int = 0
     damp_walls: object = None
+    check_every: int | None = None
 
     @classmethod
     def paper(cls, method: str = "4-blsor", **overrides) -> "SolverSettings":
@@ -100,7 +107,9 @@ class SolverSettings:
         if not (np.isfinite(tol) and tol > 0):
             raise ValueError(f"tol must be a positive finite number, got {self.tol!r}")
         object.__setattr__(self, "tol", float(tol))
-        for name, low in (("max_iters", 1), ("patience", 1), ("history", 0)):
+        if self.check_every is None:
+            object.__setattr__(self, "check_every", 1 if self.history else DEFAULT_CHECK_EVERY)
+        for name, low in (("max_iters", 1), ("patience", 1), ("history", 0), ("check_every", 1)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < low:
                 raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")

@@ -1,0 +1,88 @@
+"""How a batch of maps is swept: a pool of ``width`` slots, each map in a slot until it stops,
+then the next map in its place.
+
+Why not one vmapped loop over the whole batch: a vmapped ``while_loop`` sweeps every map until
+the slowest is done (a finished map is frozen by a select, but its sweep is still computed),
+and a batch whose state does not fit in the cache streams from memory on every sweep. Both
+made a batch cost more than its maps solved one by one on the CPU (``benchmarks/RESULTS.md``).
+In the pool a map leaves its slot at the end of the chunk in which it stops, and ``width``
+is chosen so that the slots' state fits in a core's cache.
+
+The result of every map is the same, bit for bit, as when it is solved alone: a map's sweeps
+do not depend on its slot mates (vmap is elementwise over maps), and the chunks end on
+multiples of the stopping test's interval, so the tests fall on the same sweeps.
+"""
+
+from __future__ import annotations
+
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+#: The slots' state should fit in this many bytes (a share of a core's L2 cache on the CPU).
+CACHE_BYTES = 1 << 20
+#: The most slots on the CPU: beyond it the per-sweep cost of small maps no longer falls.
+MAX_WIDTH = 64
+
+
+def default_width(n_maps: int, cells: int, channels: int) -> int:
+    """Slots for ``n_maps`` maps of ``cells`` padded cells each, ``channels`` float64 values a
+    cell: on an accelerator all maps at once (its throughput needs wide batches); on the CPU
+    as many as keep the state within ``CACHE_BYTES``, at least one."""
+    if jax.default_backend() != "cpu":
+        return n_maps
+    return int(max(1, min(n_maps, MAX_WIDTH, CACHE_BYTES // (8 * cells * channels))))
+
+
+def _take(tree, idx):
+    idx = jnp.asarray(idx)
+    return jax.tree.map(lambda x: x[idx], tree)
+
+
+def run_pool(fns, problem, omega, tol, patience, max_iters: int, check_every: int, width: int, report=None):
+    """Sweep every map of the batched ``problem`` to its stop; the stacked final carries.
+
+    ``fns`` are the vmapped pieces of ``_solve._compiled`` (``init``, ``run`` with a per-map
+    sweep limit, ``done``); ``omega`` has one value per map. ``report(k, change)`` (or None)
+    is called after each chunk with the most sweeps done and the largest change of the maps
+    still running."""
+    n = int(problem.goal.shape[0])
+    width = max(1, min(int(width), n))
+    finals = [None] * n
+    pending = list(range(n))
+    slots = [pending.pop(0) for _ in range(width)]
+    state = fns["init"](_take(problem, slots))
+    # One chunk per map when nobody watches and no slot can be refilled early; otherwise
+    # chunks of about half a second, whole multiples of the test interval.
+    chunk = max_iters if (report is None and width == 1) else -(-64 // check_every) * check_every
+    while True:
+        sub_problem, sub_omega = _take(problem, slots), omega[np.asarray(slots)]
+        k = np.asarray(state.k)
+        limit = jnp.asarray(np.minimum(k.astype(np.int64) + chunk, max_iters), jnp.int32)
+        t0 = time.perf_counter()
+        state = fns["run"](state, sub_problem, sub_omega, tol, patience, limit)
+        finished = np.asarray(fns["done"](state, tol, patience, max_iters)) | (np.asarray(state.k) >= max_iters)
+        dt = time.perf_counter() - t0
+        if report is not None:
+            live = ~finished
+            change = np.asarray(state.change)
+            report(int(np.max(np.asarray(state.k))), float(np.max(change[live] if live.any() else change)))
+        for j in np.flatnonzero(finished):
+            if slots[j] is not None and finals[slots[j]] is None:
+                finals[slots[j]] = _take(state, j)
+        refill = [j for j in np.flatnonzero(finished) if pending]
+        if refill:
+            new = [pending.pop(0) for _ in refill]
+            fresh = fns["init"](_take(problem, new))
+            idx = jnp.asarray(refill)
+            state = jax.tree.map(lambda s, f: s.at[idx].set(f), state, fresh)
+            for j, m in zip(refill, new):
+                slots[j] = m
+        if all(f is not None for f in finals):
+            break
+        if report is not None or width > 1:
+            chunk = int(min(max(chunk * 0.5 / max(dt, 1e-3), 16), 1 << 20))
+            chunk = -(-chunk // check_every) * check_every
+    return jax.tree.map(lambda *xs: jnp.stack(xs), *finals)
