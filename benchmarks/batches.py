@@ -10,9 +10,12 @@ Room1-sized problems (270 x 330), two kinds of batch:
 
 First with a fixed number of sweeps (``max_iters=--sweeps``, tol 1e-300, patience 2**30,
 throw=False), so the comparison is per-sweep throughput: maps/s, ms per map, and the cost per
-map relative to B = 1. Then to convergence (tol 1e-16, throw=False) for the small batches
-(B <= --converge-max): the batch runs until its slowest map stops, so it is set beside the
-same maps solved one at a time.
+map relative to B = 1. Then to convergence (tol 1e-16, throw=False) for the batches
+B <= --converge-max, set beside the same maps solved one at a time. A batch runs as a pool of
+slots (``hpf_jax._batch``: as many maps at once as fit in the cache, each replaced by the next
+as it stops); ``--also-wide`` times it too as one vmapped loop over all its maps, the
+accelerator's way, in which every map is swept until the slowest stops ("idle %" is the share
+of such sweeps spent on maps already done). ``--map`` sets the base map of the ``goals`` kind.
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 import hpf_jax as hpf  # noqa: E402
-from hpf_jax import mapgen  # noqa: E402
+from hpf_jax import _batch, mapgen  # noqa: E402
 from hpf_jax.io import project_map  # noqa: E402
 
 from . import common  # noqa: E402
@@ -57,6 +60,17 @@ def distinct_maps(n: int, h: int, w: int, cache_dir) -> np.ndarray:
     return arr
 
 
+def _cells(occ):
+    from hpf_jax.solvers.core import pad_shape
+
+    hp, wp = pad_shape(*occ.shape[-2:])
+    return hp * wp
+
+
+def _channels(formulation):
+    return hpf.formulations.get_formulation(formulation).channels
+
+
 def _base_map(name):
     from hpf_jax.io import load_map, project_map_names
 
@@ -75,6 +89,8 @@ def main(argv=None) -> dict:
     p.add_argument("--map", default=None, help="the base map of the 'goals' kind: a project map's name or a map "
                    "file (default room1; small64 with --quick)")
     p.add_argument("--no-fixed", action="store_true", help="skip the fixed-sweep table (to convergence only)")
+    p.add_argument("--also-wide", action="store_true", help="also time each batch to convergence as one vmapped "
+                   "loop over all its maps (the accelerator's way), beside the default pool of slots")
     args = p.parse_args(argv)
     repeats = common.repeats_of(args)
     sizes = [int(s) for s in (common.split_list(args.sizes) or (["1", "2", "4"] if args.quick else ["1", "4", "16", "64", "256"]))]
@@ -139,13 +155,30 @@ def main(argv=None) -> dict:
                                       warmup=(lambda: hpf.solve(occ[i], g[i], max_iters=1, **kw)) if i == 0 else None)
                 alone += ti["median_s"]
             ok = int(np.sum(sol.ok))
+            wide = None
+            if args.also_wide and b > 1:
+                # the same batch as one vmapped loop over all its maps (what an accelerator runs)
+                saved = _batch.default_width
+                _batch.default_width = lambda n, cells, channels: n
+                try:
+                    tw = common.time_call(lambda: hpf.solve(occ, g, **kw), repeats=repeats,
+                                          warmup=lambda: hpf.solve(occ, g, max_iters=1, **kw))
+                finally:
+                    _batch.default_width = saved
+                same = all(np.array_equal(np.asarray(getattr(tw["result"], f)), np.asarray(getattr(sol, f)))
+                           for f in ("potential", "iterations", "status"))
+                wide = dict(one_loop_s=tw["median_s"], one_loop_over_one_by_one=tw["median_s"] / alone,
+                            one_loop_equal=same)
             here.append(dict(kind=kind, batch=b, seconds=t["median_s"], maps_per_s=b / t["median_s"],
+                             width=_batch.default_width(b, _cells(occ), _channels(args.formulation)),
+                             **(wide or {}),
                              one_by_one_s=alone, batch_over_one_by_one=t["median_s"] / alone if alone else None,
                              max_iterations=int(its.max()), mean_iterations=float(its.mean()),
                              wasted_sweeps_pct=100.0 * (1 - its.mean() / its.max()), ok=ok))
         if here:
-            common.print_table(here, [("batch", "B"), ("seconds", "batch s"), ("maps_per_s", "maps/s"),
+            common.print_table(here, [("batch", "B"), ("width", "slots"), ("seconds", "batch s"), ("maps_per_s", "maps/s"),
                                       ("one_by_one_s", "one by one s"), ("batch_over_one_by_one", "batch/one-by-one"),
+                                      ("one_loop_over_one_by_one", "one loop/one-by-one"),
                                       ("max_iterations", "max sweeps"), ("mean_iterations", "mean sweeps"),
                                       ("wasted_sweeps_pct", "idle %"), ("ok", "ok")],
                                f"{kind}: to convergence (tol 1e-16); idle % = sweeps spent on maps already done")

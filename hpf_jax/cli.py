@@ -121,7 +121,7 @@ def add_solver_options(sp):
     g.add_argument("--max-iters", type=_positive_int, default=d["max_iters"],
                    help=f"most sweeps (direct: factorizations) (default {d['max_iters']})")
     g.add_argument("--patience", type=_positive_int, default=d["patience"],
-                   help=f"sweeps without progress before stopping at the rounding floor (default {d['patience']})")
+                   help=f"least sweeps without progress before stopping at the rounding floor (default {d['patience']})")
     g.add_argument("--devices", type=_devices, default=d["devices"], metavar="all|N",
                    help="split a batch of maps over devices, 'all' or a number (iterative methods "
                    f"{', '.join(SWEEP_METHODS)} only; a single map runs on one device)")

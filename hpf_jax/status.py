@@ -28,12 +28,12 @@ _MESSAGES = {
         "Converged to rounding level: the change stopped decreasing at rounding level (a few "
         "units in the last place for the paper's absolute change, below 1e-10; below 1e-8 for "
         "the relative changes of the other formulations, where omega near 2 amplifies "
-        "rounding) and stayed there for `patience` sweeps, so `tol` cannot be reached in this "
+        "rounding) and fell no further for `patience` sweeps or more, so `tol` cannot be reached in this "
         "precision (typical for omega > 1 and tol = 1e-16). `best_change` says how accurate "
         "the field is; raise `tol` above it to stop earlier."
     ),
     Status.STAGNATED: (
-        "Stagnated: the change stopped decreasing for `patience` sweeps while still far above "
+        "Stagnated: the change stopped decreasing for half the run while still far above "
         "rounding level, so the iteration is not converging. Try a smaller omega, or "
         "omega='auto', or a larger `patience` if the convergence is merely slow and uneven."
     ),
