@@ -50,6 +50,8 @@ RECORD_DROP = 1.25
 #: mistaken for one at its floor. Windows of k / 30 and shorter stopped SOR on the
 #: authors' room at a change of 1e-9, 10^5 above its floor (recorded histories, replayed).
 WINDOW_SHARE = 40
+#: Stagnation needs at least this many times ``patience`` sweeps without a record.
+STAGNATION_PATIENCE = 4
 
 
 def floor_level(form: Formulation) -> float:
@@ -239,15 +241,17 @@ def stalled(c: Carry, patience, form: Formulation):
 
     The floor: no record for ``window`` sweeps (``patience``, or ``k / WINDOW_SHARE`` when
     that is longer) and the smallest change at rounding level. Stagnation, above that level,
-    needs the whole second half of the run (and at least ``patience`` sweeps) without a
-    record: the relative changes of the complete formulations plateau for hundreds of sweeps
-    while the front of values fills far rooms, and that is progress, not stagnation."""
+    needs the whole second half of the run (and at least ``STAGNATION_PATIENCE`` times
+    ``patience`` sweeps) without a record: the relative changes of the complete formulations
+    plateau for hundreds of sweeps while the front of values fills far rooms, and SOR's
+    change can stall early in a run before its steady decay; that is progress, not
+    stagnation."""
     _, record_k = _record(c)
     idle = c.k - record_k
     level = floor_level(form)
     window = jnp.maximum(patience, c.k // WINDOW_SHARE)
     floor = (idle >= window) & (c.best <= level)
-    stuck = (idle >= patience) & (idle >= c.k // 2) & (c.best > level)
+    stuck = (idle >= STAGNATION_PATIENCE * patience) & (idle >= c.k // 2) & (c.best > level)
     return floor, stuck
 
 

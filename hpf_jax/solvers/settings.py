@@ -14,6 +14,10 @@ DEFAULT_OMEGA = 1.85  # the paper's choice (section 6)
 #: The paper's tolerance on the max-norm change between sweeps.
 DEFAULT_TOL = 1e-16
 DEFAULT_MAX_ITERS = 200_000
+#: The least window of the floor rule (``core.stalled``). Replayed on recorded histories, 32
+#: would stop solves that reach their floor within a few hundred sweeps about 10 % after it
+#: (64: 20-40 %), but it stopped a made-up slow decay (a decade per 300 sweeps, at 1e-8 by
+#: sweep 600) far above its floor (``tests/test_stop_rule.py``).
 DEFAULT_PATIENCE = 64
 #: Sweeps per stopping test (``core.run``); 1 where a ``history`` of every sweep is asked for.
 DEFAULT_CHECK_EVERY = 8
