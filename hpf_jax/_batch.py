@@ -72,7 +72,7 @@ def run_pool(fns, problem, omega, tol, patience, max_iters: int, check_every: in
         for j in np.flatnonzero(finished):
             if slots[j] is not None and finals[slots[j]] is None:
                 finals[slots[j]] = _take(state, j)
-        refill = [j for j in np.flatnonzero(finished) if pending]
+        refill = [int(j) for j in np.flatnonzero(finished)][:len(pending)]
         if refill:
             new = [pending.pop(0) for _ in refill]
             fresh = fns["init"](_take(problem, new))

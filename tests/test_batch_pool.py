@@ -1,0 +1,42 @@
+"""A batch runs as a pool of slots (``hpf_jax._batch``): with fewer slots than maps, each map
+that stops hands its slot to the next, and every map's result is the one it gets alone."""
+
+import numpy as np
+import pytest
+
+import hpf_jax as hpf
+from hpf_jax import _batch, mapgen
+
+FIELDS = ("potential", "iterations", "status", "best_change", "best_iteration", "stuck_cells")
+
+
+@pytest.fixture(scope="module")
+def maps():
+    # maps of different depths: goals near and far, so the maps stop at different sweeps
+    grid = mapgen.structured_room(40, 48, seed=5)
+    free = np.argwhere(~grid)
+    goals = free[np.linspace(0, len(free) - 1, 5).astype(int)]
+    return np.broadcast_to(grid, (5,) + grid.shape), goals
+
+
+@pytest.mark.parametrize("width", [1, 2])
+def test_pool_equals_each_map_alone(maps, width, monkeypatch):
+    grids, goals = maps
+    kw = dict(method="sor", formulation="extended", throw=False)
+    alone = [hpf.solve(grids[i], tuple(goals[i]), **kw) for i in range(len(goals))]
+    assert len({int(s.iterations) for s in alone}) > 1, "the maps should stop at different sweeps"
+    monkeypatch.setattr(_batch, "default_width", lambda n, cells, channels: width)
+    seen = []
+    batch = hpf.solve(grids, goals, progress=(lambda k, c: seen.append(k)) if width == 2 else None, **kw)
+    for i, one in enumerate(alone):
+        for f in FIELDS:
+            assert np.array_equal(np.asarray(getattr(batch, f))[i], np.asarray(getattr(one, f))), (width, i, f)
+    if width == 2:
+        assert seen and max(seen) == max(int(s.iterations) for s in alone)
+
+
+def test_default_width_fits_the_cache():
+    # on the CPU: as many maps as keep the state within CACHE_BYTES, at least one
+    assert _batch.default_width(100, 68 * 84, 1) == min(64, _batch.CACHE_BYTES // (8 * 68 * 84))
+    assert _batch.default_width(100, 1024 * 1024, 2) == 1
+    assert _batch.default_width(3, 16, 1) == 3
