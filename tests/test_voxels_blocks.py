@@ -111,6 +111,16 @@ def test_batch_equals_each_grid_alone():
         np.testing.assert_array_equal(np.asarray(one.goal), goal)
 
 
+def test_direct_batch_is_its_grids_one_by_one():
+    pairs = grids(16, 2)
+    occ = np.stack([g for g, _ in pairs])
+    goals = np.array([x for _, x in pairs])
+    batch = voxels.solve(occ, goals, method="direct", formulation="extended", batch=True)
+    for i, (grid, goal) in enumerate(pairs):
+        alone = voxels.solve(grid, goal, method="direct", formulation="extended")
+        np.testing.assert_array_equal(np.asarray(batch[i].potential), np.asarray(alone.potential))
+
+
 def test_batch_statuses_are_per_grid():
     """throw=False keeps each grid's own status and sweep count: a sweep limit that one grid
     meets and the others not (a lone free voxel beside the goal is exact after one sweep,
@@ -146,6 +156,10 @@ def test_bad_input():
         voxels.solve(grid, (1, 1, 1), method="8-blsor", omega="auto")
     with pytest.raises(ValueError, match=r"omega must lie in \(0, 2\)"):
         voxels.solve(grid, (1, 1, 1), method="4-blsor", omega=2.0)
+    with pytest.raises(ValueError, match="check_every must be an integer >= 1, got 0"):
+        voxels.solve(grid, (1, 1, 1), method="sor", check_every=0)
+    with pytest.raises(ValueError, match="'direct' has no sweeps"):
+        voxels.solve(grid, (1, 1, 1), method="direct", check_every=4)
     with pytest.raises(ValueError, match="unknown 3D method '16-blsor'"):
         voxels.solve(grid, (1, 1, 1), method="16-blsor")
     with pytest.raises(ValueError, match="the cube block takes 8"):

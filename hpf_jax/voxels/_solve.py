@@ -13,7 +13,7 @@ from .._x64 import require_x64
 from ..formulations import get_formulation
 from ..solution import Solution
 from ..solvers import core, stencil
-from ..solvers.settings import DEFAULT_MAX_ITERS, DEFAULT_PATIENCE, DEFAULT_TOL, default_method
+from ..solvers.settings import DEFAULT_CHECK_EVERY, DEFAULT_MAX_ITERS, DEFAULT_PATIENCE, DEFAULT_TOL, default_method
 from . import _sweeps
 
 #: The methods in 3D: the sweeps of ``_sweeps.METHODS`` (red-black point GS/SOR and block SOR
@@ -28,7 +28,8 @@ DEFAULT_OMEGA_3D = 1.7
 
 def solve(occupancy, goal, *, method: str | None = None, formulation: str = "extended", omega=None,
           tol: float = DEFAULT_TOL, max_iters: int = DEFAULT_MAX_ITERS, patience: int = DEFAULT_PATIENCE,
-          damp_walls: bool | None = None, throw: bool = True, batch: bool = False) -> Solution:
+          damp_walls: bool | None = None, check_every: int | None = None, throw: bool = True,
+          batch: bool = False) -> Solution:
     """The harmonic potential field of a 3D voxel grid: Laplace's equation on its free voxels
     (7-point stencil), occupied voxels and the space outside the grid at the wall value, the
     goal voxel at the goal value. A separate entry point from ``hpf_jax.solve``, where a 3-D
@@ -52,6 +53,9 @@ def solve(occupancy, goal, *, method: str | None = None, formulation: str = "ext
       tol, max_iters, patience: the 2D solver's stopping rule (``max_iters`` counts sweeps,
         or factorizations for "direct").
       damp_walls: omega = 1 at voxels next to walls and the goal (default: in the relative forms).
+      check_every: the sweeps run the stopping test every this many sweeps (default 8, as in
+        2D: the sweeps between are bare, and a solve ends up to ``check_every - 1`` sweeps
+        after a test every sweep would have stopped it).
       throw: raise ``SolveError`` unless the solve ended CONVERGED or ROUNDING_FLOOR (in a
         batch: unless every grid did; pass ``throw=False`` to read each grid's ``status``).
       batch: read ``occupancy`` as a batch (B, D, H, W) and ``goal`` as (B, 3). The sweeps run
@@ -71,6 +75,8 @@ def solve(occupancy, goal, *, method: str | None = None, formulation: str = "ext
     if method == "direct":
         if omega is not None:
             raise ValueError(f"method 'direct' takes no omega, got {omega!r}")
+        if check_every is not None:
+            raise ValueError("method 'direct' has no sweeps: check_every is for the sweep methods")
         sols = [_direct(o, x, form, max_iters, tol, patience) for o, x in zip(occ, g)]
         sol = sols[0] if not batch else jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *sols)
     else:
@@ -85,7 +91,10 @@ def solve(occupancy, goal, *, method: str | None = None, formulation: str = "ext
         if not 0.0 < omega < 2.0:
             raise ValueError(f"omega must lie in (0, 2) (SOR diverges otherwise), got {omega!r}")
         damp = form.relative_change if damp_walls is None else bool(damp_walls)
-        sol = _sweep(occ, g, form, method, omega, tol, patience, max_iters, damp)
+        every = DEFAULT_CHECK_EVERY if check_every is None else check_every
+        if isinstance(every, bool) or not isinstance(every, (int, np.integer)) or every < 1:
+            raise ValueError(f"check_every must be an integer >= 1, got {check_every!r}")
+        sol = _sweep(occ, g, form, method, omega, tol, patience, max_iters, damp, int(every))
         if not batch:
             sol = sol[0]
     if throw:
@@ -93,11 +102,11 @@ def solve(occupancy, goal, *, method: str | None = None, formulation: str = "ext
     return sol
 
 
-def _sweep(occ, goals, form, method, omega, tol, patience, max_iters, damp):
+def _sweep(occ, goals, form, method, omega, tol, patience, max_iters, damp, check_every):
     """A batch (B, D, H, W) by the vmapped loop; a single grid runs as a batch of one, so that
     it is the same compiled code as inside a batch."""
     # "gs" is "sor" at omega = 1, a traced argument: one compiled loop serves both
-    fn = _compiled_sweeps("sor" if method == "gs" else method, form.name, damp)
+    fn = _compiled_sweeps("sor" if method == "gs" else method, form.name, damp, check_every)
     reach = np.stack([_reachable(o, x) for o, x in zip(occ, goals)])
     occ_j, goals_j = jnp.asarray(occ), jnp.asarray(goals, jnp.int32)
     out = fn(occ_j, goals_j, jnp.asarray(reach), jnp.float64(omega), jnp.float64(tol), jnp.int32(patience),
@@ -109,9 +118,9 @@ def _sweep(occ, goals, form, method, omega, tol, patience, max_iters, damp):
         formulation=form.name, tol=tol, max_iters=max_iters, patience=patience, **out)
 
 
-def _solve_one(occ, goal, reach, omega, tol, patience, max_iters, *, method, form, damp):
+def _solve_one(occ, goal, reach, omega, tol, patience, max_iters, *, method, form, damp, check_every):
     carry, potential = _sweeps.run(occ, goal, omega, tol, patience, max_iters, method=method, form=form,
-                                   damp_walls=damp)
+                                   damp_walls=damp, check_every=check_every)
     goal_mask = stencil.at(occ.shape, goal)
     stuck = core.stuck_mask(potential, ~occ, reach, goal_mask, form)
     return dict(potential=potential, iterations=carry.k, change=carry.change, best_change=carry.best,
@@ -120,8 +129,9 @@ def _solve_one(occ, goal, reach, omega, tol, patience, max_iters, *, method, for
 
 
 @functools.lru_cache(maxsize=None)
-def _compiled_sweeps(method, form_name, damp):
-    one = functools.partial(_solve_one, method=method, form=get_formulation(form_name), damp=damp)
+def _compiled_sweeps(method, form_name, damp, check_every):
+    one = functools.partial(_solve_one, method=method, form=get_formulation(form_name), damp=damp,
+                            check_every=check_every)
     return jax.jit(jax.vmap(one, in_axes=(0, 0, 0, None, None, None, None)))
 
 

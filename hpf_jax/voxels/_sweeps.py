@@ -25,7 +25,8 @@ Passes, each from the current values (exact Gauss-Seidel order) and then written
 
 Every update goes through ``form.update`` (``formulations.py``), so every method runs in
 every formulation: the block formulas have positive weights. The loop stops by the 2D
-solver's rule (``core.stop_reason``), the status is decided once after it (``core.status_of``).
+solver's rule in the 2D solver's loop (``core.loop``, the test every ``check_every`` sweeps), the
+status is decided once after it (``core.status_of``).
 """
 
 from __future__ import annotations
@@ -200,8 +201,9 @@ def _group_pass(phi, masks, method: Method3D, colour, form, omega):
 def sweep(phi, masks, method: Method3D, form, omega):
     """One sweep of ``method``; phi and omega are tuples of 8 sub-lattices."""
     if method.blocks:
-        # the two colours' passes are one loop body (the same code, another mask): XLA
-        # compiles it once, which halves the compile time of the block methods
+        # the two colours' passes are one loop body (the same code, another mask). Measured
+        # on a 32^3 building (flipped, "8-blsor"): unrolled, a sweep took 2.1 ms instead of
+        # 0.77 and the loop compiled in 6.5 s instead of 3.1.
         phi = jax.lax.fori_loop(0, 2, lambda colour, p: _group_pass(p, masks, method, colour, form, omega), phi)
     phi = _point_pass(phi, masks.point, RED, form, omega)
     return _point_pass(phi, masks.point, BLACK, form, omega)
@@ -215,8 +217,10 @@ def problem(occupancy, goal):
 
 
 def run(occupancy, goal, omega, tol, patience, max_iters, *, method: str, form: Formulation, damp_walls: bool,
-        history: int = 0):
-    """The loop of one grid: (``core.Carry`` at the stop, the decoded field cropped to the grid)."""
+        check_every: int = 1, history: int = 0):
+    """The loop of one grid: (``core.Carry`` at the stop, the decoded field cropped to the grid).
+    The loop and its stopping test (every ``check_every`` sweeps) are the 2D solver's
+    (``core.loop``)."""
     meth = METHODS[method]
     occupied, goal_mask = problem(occupancy, goal)
     fixed = occupied | goal_mask
@@ -231,25 +235,8 @@ def run(occupancy, goal, omega, tol, patience, max_iters, *, method: str, form: 
     else:
         omega = (omega,) * len(CELLS)
     values = jnp.where(occupied, form.wall, jnp.where(goal_mask, form.goal, form.init)).astype(jnp.float64)
-    inf = jnp.array(jnp.inf, jnp.float64)
-    c0 = core.Carry(split(form.encode(values)), jnp.int32(0), inf, inf, jnp.int32(0),
-                    jnp.full((history,), jnp.nan), jnp.array(True))
-
-    def cond(c):
-        return core.stop_reason(c, tol, patience, max_iters, form) == core.RUNNING
-
-    def body(c):
-        new = sweep(c.phi, masks, meth, form, omega)
-        change = jnp.max(functools.reduce(jnp.maximum, [form.change(o, n) for o, n in zip(c.phi, new)]))
-        if form.relative_change:
-            moving = jnp.any(functools.reduce(jnp.logical_or, [form.arrived(o, n) for o, n in zip(c.phi, new)]))
-        else:
-            moving = jnp.array(False)
-        improved = (change < c.best) | moving
-        hist = c.history.at[c.k].set(change, mode="drop") if history else c.history
-        return core.Carry(new, c.k + 1, change, jnp.where(improved, change, c.best),
-                          jnp.where(improved, c.k + 1, c.best_k), hist, moving)
-
-    out = jax.lax.while_loop(cond, body, c0)
+    start = core.start(split(form.encode(values)), history)
+    out = core.loop(start, lambda phi: sweep(phi, masks, meth, form, omega), tol, patience, max_iters, form=form,
+                    check_every=check_every)
     d, h, w = occupancy.shape
     return out, form.decode(merge(out.phi))[..., :d, :h, :w]
