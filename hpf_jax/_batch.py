@@ -36,9 +36,27 @@ def default_width(n_maps: int, cells: int, channels: int) -> int:
     return int(max(1, min(n_maps, MAX_WIDTH, CACHE_BYTES // (8 * cells * channels))))
 
 
+@jax.jit
 def _take(tree, idx):
-    idx = jnp.asarray(idx)
+    """The maps ``idx`` of a batched pytree (compiled once per slot count)."""
     return jax.tree.map(lambda x: x[idx], tree)
+
+
+@jax.jit
+def _load(slots, source, idx, mask):
+    """``slots`` with slot j replaced by map ``idx[j]`` of ``source`` where ``mask[j]``."""
+    def one(s, x):
+        m = mask.reshape(mask.shape + (1,) * (s.ndim - 1))
+        return jnp.where(m, x[idx], s)
+
+    return jax.tree.map(one, slots, source)
+
+
+@jax.jit
+def _store(result, slots, idx, mask):
+    """``result`` with map ``idx[j]`` set to slot j where ``mask[j]`` (the others dropped)."""
+    where = jnp.where(mask, idx, result.k.shape[0])
+    return jax.tree.map(lambda r, s: r.at[where].set(s, mode="drop"), result, slots)
 
 
 def run_pool(fns, problem, omega, tol, patience, max_iters: int, check_every: int, width: int, report=None):
@@ -50,15 +68,17 @@ def run_pool(fns, problem, omega, tol, patience, max_iters: int, check_every: in
     still running."""
     n = int(problem.goal.shape[0])
     width = max(1, min(int(width), n))
-    finals = [None] * n
-    pending = list(range(n))
-    slots = [pending.pop(0) for _ in range(width)]
-    state = fns["init"](_take(problem, slots))
+    omega = jnp.broadcast_to(jnp.asarray(omega, jnp.float64), (n,))
+    result = fns["init"](problem)                     # every map's start, then its end
+    slot_map = np.arange(width)                       # the map in each slot
+    stored = np.zeros(n, bool)
+    pending = width                                   # the next map to load
+    idx = jnp.asarray(slot_map, jnp.int32)
+    state, sub_problem, sub_omega = _take((result, problem, omega), idx)
     # One chunk per map when nobody watches and no slot can be refilled early; otherwise
     # chunks of about half a second, whole multiples of the test interval.
     chunk = max_iters if (report is None and width == 1) else -(-64 // check_every) * check_every
     while True:
-        sub_problem, sub_omega = _take(problem, slots), omega[np.asarray(slots)]
         k = np.asarray(state.k)
         limit = jnp.asarray(np.minimum(k.astype(np.int64) + chunk, max_iters), jnp.int32)
         t0 = time.perf_counter()
@@ -69,20 +89,20 @@ def run_pool(fns, problem, omega, tol, patience, max_iters: int, check_every: in
             live = ~finished
             change = np.asarray(state.change)
             report(int(np.max(np.asarray(state.k))), float(np.max(change[live] if live.any() else change)))
-        for j in np.flatnonzero(finished):
-            if slots[j] is not None and finals[slots[j]] is None:
-                finals[slots[j]] = _take(state, j)
-        refill = [int(j) for j in np.flatnonzero(finished)][:len(pending)]
-        if refill:
-            new = [pending.pop(0) for _ in refill]
-            fresh = fns["init"](_take(problem, new))
-            idx = jnp.asarray(refill)
-            state = jax.tree.map(lambda s, f: s.at[idx].set(f), state, fresh)
-            for j, m in zip(refill, new):
-                slots[j] = m
-        if all(f is not None for f in finals):
+        new = finished & ~stored[slot_map]
+        if new.any():
+            result = _store(result, state, jnp.asarray(slot_map, jnp.int32), jnp.asarray(new))
+            stored[slot_map[new]] = True
+        if stored.all():
             break
+        refill = np.zeros(width, bool)
+        for j in np.flatnonzero(finished):
+            if pending < n:
+                slot_map[j], refill[j], pending = pending, True, pending + 1
+        if refill.any():
+            state, sub_problem, sub_omega = _load((state, sub_problem, sub_omega), (result, problem, omega),
+                                                  jnp.asarray(slot_map, jnp.int32), jnp.asarray(refill))
         if report is not None or width > 1:
             chunk = int(min(max(chunk * 0.5 / max(dt, 1e-3), 16), 1 << 20))
             chunk = -(-chunk // check_every) * check_every
-    return jax.tree.map(lambda *xs: jnp.stack(xs), *finals)
+    return result
