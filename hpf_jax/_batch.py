@@ -21,8 +21,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-#: The slots' state should fit in this many bytes (a share of a core's L2 cache on the CPU).
-CACHE_BYTES = 1 << 20
+#: The slots' state should fit in this many bytes (a quarter of a core's 2 MiB L2 cache here):
+#: 64 x 64 maps ran fastest at 4-8 slots, room-sized ones (1.4 MB of state each) at one
+#: (``benchmarks/RESULTS.md``).
+CACHE_BYTES = 1 << 19
 #: The most slots on the CPU: beyond it the per-sweep cost of small maps no longer falls.
 MAX_WIDTH = 64
 
