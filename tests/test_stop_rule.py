@@ -15,7 +15,7 @@ EVERY = 8       # a test every 8 sweeps, as the default
 PATIENCE = 64
 
 
-def first_stop(changes, moving=None, form=formulations.EXTENDED):
+def first_stop(changes, moving=None, form=formulations.EXTENDED, patience=PATIENCE):
     """Feed the changes of the tested sweeps 8, 16, 24, ... and return (sweep, status) of the
     first test at which the rule stops, or (None, None)."""
     changes = jnp.asarray(changes, jnp.float64)
@@ -24,7 +24,7 @@ def first_stop(changes, moving=None, form=formulations.EXTENDED):
     def step(c, x):
         change, mov = x
         c = core.advance(c, c.phi, c.k + EVERY, change, mov)
-        return c, core.stop_reason(c, 0.0, PATIENCE, 10**9, form)
+        return c, core.stop_reason(c, 0.0, jnp.int32(patience), 10**9, form)
 
     _, reasons = jax.jit(lambda: jax.lax.scan(step, core.start(jnp.float64(0.0), 0), (changes, moving)))()
     reasons = np.asarray(reasons)
@@ -87,3 +87,10 @@ def test_paper_form_floor_uses_the_absolute_level():
     k = np.arange(EVERY, 3000, EVERY)
     assert first_stop(np.full(k.size, 1e-9), form=formulations.PAPER)[1] == Status.STAGNATED
     assert first_stop(np.full(k.size, 1e-9), form=formulations.EXTENDED)[1] == Status.ROUNDING_FLOOR
+
+
+def test_a_huge_patience_never_stops():
+    # "never stop early": patience up to int32's range, as a fixed-sweep benchmark uses
+    k = np.arange(EVERY, 3000, EVERY)
+    assert first_stop(np.full(k.size, 1e-3), patience=2**30) == (None, None)
+    assert first_stop(np.full(k.size, 1e-13), patience=2**31 - 1) == (None, None)

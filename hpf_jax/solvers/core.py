@@ -251,7 +251,8 @@ def stalled(c: Carry, patience, form: Formulation):
     level = floor_level(form)
     window = jnp.maximum(patience, c.k // WINDOW_SHARE)
     floor = (idle >= window) & (c.best <= level)
-    stuck = (idle >= STAGNATION_PATIENCE * patience) & (idle >= c.k // 2) & (c.best > level)
+    # idle // n >= patience, not idle >= n * patience: a patience near 2**31 must not wrap
+    stuck = (idle // STAGNATION_PATIENCE >= patience) & (idle >= c.k // 2) & (c.best > level)
     return floor, stuck
 
 
