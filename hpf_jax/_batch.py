@@ -15,6 +15,7 @@ multiples of the stopping test's interval, so the tests fall on the same sweeps.
 
 from __future__ import annotations
 
+import functools
 import time
 
 import jax
@@ -44,7 +45,7 @@ def _take(tree, idx):
     return jax.tree.map(lambda x: x[idx], tree)
 
 
-@jax.jit
+@functools.partial(jax.jit, donate_argnums=0)
 def _load(slots, source, idx, mask):
     """``slots`` with slot j replaced by map ``idx[j]`` of ``source`` where ``mask[j]``."""
     def one(s, x):
@@ -54,7 +55,7 @@ def _load(slots, source, idx, mask):
     return jax.tree.map(one, slots, source)
 
 
-@jax.jit
+@functools.partial(jax.jit, donate_argnums=0)
 def _store(result, slots, idx, mask):
     """``result`` with map ``idx[j]`` set to slot j where ``mask[j]`` (the others dropped)."""
     where = jnp.where(mask, idx, result.k.shape[0])
