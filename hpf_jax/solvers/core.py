@@ -121,8 +121,8 @@ class Carry(NamedTuple):
     moving: jax.Array     # the last tested sweeps had arrivals (``formulations``)
     #: The change at the last *record*: a drop below the previous record by ``RECORD_DROP``
     #: (or an arrival) ...
-    record: jax.Array | None = None
-    record_k: jax.Array | None = None   # ... and its sweep; the stall is counted from here
+    record: jax.Array
+    record_k: jax.Array   # ... and its sweep; the stall is counted from here
 
 
 def start(phi, history: int) -> Carry:
@@ -137,7 +137,7 @@ def advance(c: Carry, new, k, change, moving) -> Carry:
     """The carry after a tested sweep: ``new`` the field, ``k`` the sweeps done, ``change``
     that sweep's max-norm change, ``moving`` whether cells arrived since the last test. The
     bookkeeping of the stopping rule, shared by the 2D and the 3D loops."""
-    record, record_k = _record(c)
+    record, record_k = c.record, c.record_k
     rec = (change < record / RECORD_DROP) | moving
     low = (change < c.best) | moving
     hist = c.history
@@ -145,13 +145,6 @@ def advance(c: Carry, new, k, change, moving) -> Carry:
         hist = hist.at[k - 1].set(change, mode="drop")
     return Carry(new, k, change, jnp.where(low, change, c.best), jnp.where(low, k, c.best_k), hist, moving,
                  jnp.where(rec, change, record), jnp.where(rec, k, record_k))
-
-
-def _record(c: Carry):
-    # A carry built without the record fields counts every new smallest change as a record.
-    if c.record is None:
-        return c.best * RECORD_DROP, c.best_k
-    return c.record, c.record_k
 
 
 #: ``stop_reason`` of a loop that has not stopped yet.
@@ -246,8 +239,7 @@ def stalled(c: Carry, patience, form: Formulation):
     plateau for hundreds of sweeps while the front of values fills far rooms, and SOR's
     change can stall early in a run before its steady decay; that is progress, not
     stagnation."""
-    _, record_k = _record(c)
-    idle = c.k - record_k
+    idle = c.k - c.record_k
     level = floor_level(form)
     window = jnp.maximum(patience, c.k // WINDOW_SHARE)
     floor = (idle >= window) & (c.best <= level)
