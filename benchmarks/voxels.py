@@ -60,7 +60,7 @@ def main(argv=None) -> dict:
     from hpf_jax.solvers import direct
 
     sizes = [16] if args.quick else [int(s) for s in common.split_list(args.sizes)]
-    methods = ["sor", "8-blsor"] if args.quick else common.split_list(args.methods)
+    methods = ["sor"] if args.quick else common.split_list(args.methods)
     forms = ["flipped"] if args.quick else common.split_list(args.formulations)
     repeats = common.repeats_of(args)
     m = common.machine()

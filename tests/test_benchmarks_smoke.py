@@ -118,3 +118,12 @@ def test_voxels(tmp_path):
                   {"world", "method", "formulation", "status", "iterations", "stuck", "seconds", "path"})
     direct = [r for r in data["rows"] if r["method"] == "direct"]
     assert len(direct) == 3 and all(r["stuck"] == 0 and r["path"] == "REACHED" for r in direct)
+
+
+def test_stop_rule(tmp_path):
+    from benchmarks import stop_rule
+
+    payload = stop_rule.main(["--quick", "--methods", "sor", "--formulations", "paper", "--out", str(tmp_path)])
+    data = _check(tmp_path, "stop_rule", payload, {"map", "floor_sweep", "stop", "after_floor_pct", "old_stop"})
+    (row,) = data["rows"]
+    assert row["status"] == "ROUNDING_FLOOR" and row["floor_sweep"] <= row["stop"]

@@ -67,11 +67,10 @@ def test_block_methods_equal_spsolve(method, formulation):
         np.testing.assert_allclose(np.asarray(sol.potential)[reach], want[reach], rtol=0, atol=1e-12)
 
 
-@pytest.mark.parametrize("method", ("gs", "sor") + BLOCKS)
+@pytest.mark.parametrize("method", ("sor",) + BLOCKS)   # "gs" is "sor" at omega 1: the same loop
 @pytest.mark.parametrize("formulation", ["log", "extended"])
 def test_complete_forms_by_sweeps_equal_spsolve(method, formulation):
-    """log(psi) against the log of the reference where that is representable (gs and sor
-    share one compiled loop)."""
+    """log(psi) against the log of the reference where that is representable."""
     for grid, goal in grids(12):
         psi = reference(grid, goal, 0.0, 1.0)
         sol = voxels.solve(grid, goal, method=method, formulation=formulation, tol=1e-15)
