@@ -78,10 +78,10 @@ def run_pool(fns, problem, omega, tol, patience, max_iters: int, check_every: in
     pending = width                                   # the next map to load
     idx = jnp.asarray(slot_map, jnp.int32)
     state, sub_problem, sub_omega = _take((result, problem, omega), idx)
-    # One chunk per map when nobody watches and no slot can be refilled early; otherwise
-    # chunks of about half a second, whole multiples of the test interval.
-    chunk = max_iters if (report is None and width == 1) else -(-64 // check_every) * check_every
+    chunk = first_chunk(check_every)
     while True:
+        if report is None and pending >= n:
+            chunk = max_iters          # nothing to refill and nobody watching: run to the end
         k = np.asarray(state.k)
         limit = jnp.asarray(np.minimum(k.astype(np.int64) + chunk, max_iters), jnp.int32)
         t0 = time.perf_counter()
@@ -105,7 +105,18 @@ def run_pool(fns, problem, omega, tol, patience, max_iters: int, check_every: in
         if refill.any():
             state, sub_problem, sub_omega = _load((state, sub_problem, sub_omega), (result, problem, omega),
                                                   jnp.asarray(slot_map, jnp.int32), jnp.asarray(refill))
-        if report is not None or width > 1:
-            chunk = int(min(max(chunk * 0.5 / max(dt, 1e-3), 16), 1 << 20))
-            chunk = -(-chunk // check_every) * check_every
+        chunk = next_chunk(chunk, dt, check_every)
     return result
+
+
+def first_chunk(check_every: int) -> int:
+    """The first chunk of a loop run in chunks: 64 sweeps, a whole number of test intervals
+    (so the tests fall on the same sweeps as in one run, and the result is the same)."""
+    return -(-64 // check_every) * check_every
+
+
+def next_chunk(chunk: int, seconds: float, check_every: int) -> int:
+    """The next chunk: about half a second of sweeps at the last chunk's pace, at least 16
+    sweeps, a whole number of test intervals."""
+    chunk = int(min(max(chunk * 0.5 / max(seconds, 1e-3), 16), 1 << 20))
+    return -(-chunk // check_every) * check_every

@@ -324,10 +324,8 @@ def _compiled(method, form_name, history, damp_walls, check_every):
 
 
 def _run_in_chunks(fns, state, problem, omega, tol, patience, settings, report):
-    # Chunks are whole multiples of the test interval, so the tests fall on the same sweeps
-    # as in one run and the result is the same.
     every = settings.check_every
-    limit, chunk = 0, -(-64 // every) * every
+    limit, chunk = 0, _batch.first_chunk(every)
     n = problem.goal.shape[0]
     while True:
         limit = min(limit + chunk, settings.max_iters)
@@ -342,9 +340,7 @@ def _run_in_chunks(fns, state, problem, omega, tol, patience, settings, report):
         report(k, shown)
         if np.all(finished) or limit >= settings.max_iters:
             return state
-        # Aim at about half a second per chunk.
-        chunk = int(min(max(chunk * 0.5 / max(dt, 1e-3), 16), 1 << 20))
-        chunk = -(-chunk // every) * every
+        chunk = _batch.next_chunk(chunk, dt, every)
 
 
 def _stderr_progress(k, change):

@@ -37,7 +37,8 @@ def test_normalise_keeps_zero_inf_and_nan():
     assert m[3] == np.inf and m[4] == -np.inf and np.isnan(m[5])
 
 
-@pytest.mark.parametrize("method", hpf.ITERATIVE_METHODS)
+# a point update and a block update (gs and 2-blsor are the same two formulas' patterns)
+@pytest.mark.parametrize("method", ["sor", "4-blsor"])
 def test_extended_takes_the_flipped_forms_sweeps(method):
     """On a room where psi stays above 1e-300, every sweep of "extended" is the flipped sweep
     scaled by powers of two: the same number of sweeps, the same stop, the same field."""

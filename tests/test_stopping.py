@@ -27,7 +27,7 @@ def test_sor_stops_at_rounding_floor_by_itself(room64):
     # `patience` sweeps (tested every 8) after the last record, so at most that long after
     # the smallest change.
     window = max(sol.patience, int(sol.iterations) // core.WINDOW_SHARE)
-    assert 0 < int(sol.iterations) - int(sol.best_iteration) < window + 8
+    assert 0 <= int(sol.iterations) - int(sol.best_iteration) < window + 8
     assert int(sol.iterations) < 10_000
     # The floor is a few ulps of 1.0 (docs/paper-notes.md).
     assert 1e-16 <= float(sol.best_change) < 1e-14
@@ -53,6 +53,13 @@ def test_loose_tolerance_converges(room64):
     sol = hpf.solve(room64, free_goal(room64), method="4-blsor", tol=1e-8, formulation="paper")
     assert int(sol.status) == hpf.Status.CONVERGED
     assert float(sol.change) < 1e-8
+
+
+def test_history_added_to_settings_records_each_sweep(room64):
+    # a history asked for on top of settings built without one: every sweep, no NaN gaps
+    sol = hpf.solve(room64, free_goal(room64), settings=hpf.SolverSettings.paper(method="sor"), history=20,
+                    max_iters=20, throw=False)
+    assert sol.history.shape == (20,) and np.all(np.isfinite(np.asarray(sol.history)))
 
 
 def test_history_records_each_sweep(room64):

@@ -157,6 +157,13 @@ def test_bad_input():
         voxels.solve(grid, (1, 1, 1), method="4-blsor", omega=2.0)
     with pytest.raises(ValueError, match="check_every must be an integer >= 1, got 0"):
         voxels.solve(grid, (1, 1, 1), method="sor", check_every=0)
+    # the loop's numbers are checked as in 2D (a patience of 0 used to stop at sweep 0)
+    for bad, message in [(dict(patience=0), "patience must be an integer >= 1"),
+                         (dict(max_iters=0), "max_iters must be an integer >= 1"),
+                         (dict(tol=-1.0), "tol must be a positive finite number"),
+                         (dict(patience=2**31), "patience must be at most")]:
+        with pytest.raises(ValueError, match=message):
+            voxels.solve(grid, (1, 1, 1), method="sor", **bad)
     with pytest.raises(ValueError, match="'direct' has no sweeps"):
         voxels.solve(grid, (1, 1, 1), method="direct", check_every=4)
     with pytest.raises(ValueError, match="unknown 3D method '16-blsor'"):

@@ -40,7 +40,7 @@ RELATIVE_FLOOR_LEVEL = 1e-8
 #: A record is a change below the last record by this factor. Why not any new smallest
 #: change: at the floor the change is rounding noise, and a noisy sequence keeps setting new
 #: minima by a hair, so "no new minimum for ``patience`` sweeps" came hundreds of sweeps
-#: after the floor was reached (room1, extended SOR: floor near sweep 2,370, stop at 2,704).
+#: after the floor was reached (room1, extended SOR: floor at sweep 2,428, stop at 2,628).
 #: A drop by a quarter is what steady convergence gives within a few tests even on the
 #: slowest map measured (the authors' room: a decade in about 300 sweeps near its floor),
 #: and what noise rarely does.
@@ -219,7 +219,7 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
         return body
 
     if check_every > 1:
-        state = jax.lax.while_loop(lambda c: running(c) & (c.k + check_every <= limit),
+        state = jax.lax.while_loop(lambda c: running(c) & (c.k <= limit - check_every),
                                    tested(check_every - 1), state)
     return jax.lax.while_loop(running, tested(0), state)
 

@@ -87,10 +87,14 @@ class SolverSettings:
 
     def replace(self, **overrides) -> "SolverSettings":
         """A copy with some fields changed (checked again). Fields that held their default
-        for the old method or formulation (omega, damp_walls) take the new one's default."""
+        for the old method, formulation or history (omega, damp_walls, check_every) take the
+        new one's default."""
         if "method" in overrides and "omega" not in overrides:
             if _same(self.omega, _check_omega(None, self.method)):
                 overrides["omega"] = None
+        if "history" in overrides and "check_every" not in overrides:
+            if self.check_every == (1 if self.history else DEFAULT_CHECK_EVERY):
+                overrides["check_every"] = None
         if "formulation" in overrides and "damp_walls" not in overrides:
             if self.damp_walls == get_formulation(self.formulation).relative_change:
                 overrides["damp_walls"] = None
@@ -107,19 +111,36 @@ class SolverSettings:
             raise ValueError(f"damp_walls must be True, False or None, got {self.damp_walls!r}")
         object.__setattr__(self, "damp_walls", bool(self.damp_walls))
         object.__setattr__(self, "omega", _check_omega(self.omega, method))
-        tol = _number(self.tol, "tol")
-        if not (np.isfinite(tol) and tol > 0):
-            raise ValueError(f"tol must be a positive finite number, got {self.tol!r}")
-        object.__setattr__(self, "tol", float(tol))
-        if self.check_every is None:
-            object.__setattr__(self, "check_every", 1 if self.history else DEFAULT_CHECK_EVERY)
-        for name, low in (("max_iters", 1), ("patience", 1), ("history", 0), ("check_every", 1)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < low:
-                raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
-            object.__setattr__(self, name, int(value))
-        if self.max_iters > np.iinfo(np.int32).max - 1:
-            raise ValueError(f"max_iters must be below 2**31 - 1, got {self.max_iters}")
+        history = _integer(self.history, "history", 0)
+        numbers_ = check_loop(self.tol, self.max_iters, self.patience, self.check_every, history)
+        for name, value in zip(("tol", "max_iters", "patience", "check_every"), numbers_):
+            object.__setattr__(self, name, value)
+        object.__setattr__(self, "history", history)
+
+
+def check_loop(tol, max_iters, patience, check_every=None, history: int = 0):
+    """The checked (tol, max_iters, patience, check_every) of a sweep loop, 2D or 3D: a clear
+    ``ValueError`` for a bad one. ``check_every=None`` gives ``DEFAULT_CHECK_EVERY``, or 1
+    with a ``history`` (every sweep recorded)."""
+    tol_ = _number(tol, "tol")
+    if not (np.isfinite(tol_) and tol_ > 0):
+        raise ValueError(f"tol must be a positive finite number, got {tol!r}")
+    if check_every is None:
+        check_every = 1 if history else DEFAULT_CHECK_EVERY
+    top = int(np.iinfo(np.int32).max)
+    check_every = _integer(check_every, "check_every", 1, 1 << 20)
+    # the loop compares k + check_every with the limit in int32
+    max_iters = _integer(max_iters, "max_iters", 1, top - check_every)
+    patience = _integer(patience, "patience", 1, top)
+    return float(tol_), max_iters, patience, check_every
+
+
+def _integer(value, name, low, high=int(np.iinfo(np.int32).max)):
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < low:
+        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+    if value > high:
+        raise ValueError(f"{name} must be at most {high} (sweeps are counted in int32), got {value!r}")
+    return int(value)
 
 
 def _same(a, b):

@@ -13,7 +13,7 @@ from .._x64 import require_x64
 from ..formulations import get_formulation
 from ..solution import Solution
 from ..solvers import core, stencil
-from ..solvers.settings import DEFAULT_CHECK_EVERY, DEFAULT_MAX_ITERS, DEFAULT_PATIENCE, DEFAULT_TOL, default_method
+from ..solvers.settings import DEFAULT_MAX_ITERS, DEFAULT_PATIENCE, DEFAULT_TOL, check_loop, default_method
 from . import _sweeps
 
 #: The methods in 3D: the sweeps of ``_sweeps.METHODS`` (red-black point GS/SOR and block SOR
@@ -61,6 +61,8 @@ def solve(occupancy, goal, *, method: str | None = None, formulation: str = "ext
       batch: read ``occupancy`` as a batch (B, D, H, W) and ``goal`` as (B, 3). The sweeps run
         under ``jax.vmap`` of the one jitted loop (each grid keeps its own sweep count and
         status, and equals the same grid solved alone); "direct" solves the grids one by one.
+        Unlike a 2D batch on the CPU (a pool of slots, ``hpf_jax._batch``), every grid is
+        swept until the slowest stops (a finished grid is frozen, its sweep still computed).
 
     Returns a ``Solution`` whose arrays are (D, H, W) (with a leading B in a batch);
     ``stuck_cells`` counts free voxels with no strictly better face neighbour.
@@ -72,6 +74,7 @@ def solve(occupancy, goal, *, method: str | None = None, formulation: str = "ext
     if method not in METHODS:
         raise ValueError(f"unknown 3D method {method!r}: choose one of {', '.join(map(repr, METHODS))}")
     form = get_formulation(formulation)
+    tol, max_iters, patience, every = check_loop(tol, max_iters, patience, check_every)
     if method == "direct":
         if omega is not None:
             raise ValueError(f"method 'direct' takes no omega, got {omega!r}")
@@ -91,10 +94,7 @@ def solve(occupancy, goal, *, method: str | None = None, formulation: str = "ext
         if not 0.0 < omega < 2.0:
             raise ValueError(f"omega must lie in (0, 2) (SOR diverges otherwise), got {omega!r}")
         damp = form.relative_change if damp_walls is None else bool(damp_walls)
-        every = DEFAULT_CHECK_EVERY if check_every is None else check_every
-        if isinstance(every, bool) or not isinstance(every, (int, np.integer)) or every < 1:
-            raise ValueError(f"check_every must be an integer >= 1, got {check_every!r}")
-        sol = _sweep(occ, g, form, method, omega, tol, patience, max_iters, damp, int(every))
+        sol = _sweep(occ, g, form, method, omega, tol, patience, max_iters, damp, every)
         if not batch:
             sol = sol[0]
     if throw:
