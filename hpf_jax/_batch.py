@@ -106,6 +106,12 @@ def run_pool(fns, problem, omega, tol, patience, max_iters: int, check_every: in
             state, sub_problem, sub_omega = _load((state, sub_problem, sub_omega), (result, problem, omega),
                                                   jnp.asarray(slot_map, jnp.int32), jnp.asarray(refill))
         chunk = next_chunk(chunk, dt, check_every)
+        if pending < n:
+            # While maps wait for a slot, a chunk is at most an eighth of the sweeps the maps
+            # done so far took (64 before the first is done), so a slot idles that long at most.
+            done_k = np.asarray(result.k)[stored]
+            cap = max(first_chunk(check_every), int(np.median(done_k)) // 8 if done_k.size else 0)
+            chunk = min(chunk, -(-cap // check_every) * check_every)
     return result
 
 
