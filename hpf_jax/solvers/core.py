@@ -9,8 +9,8 @@ Stopping rule, tested every ``check_every`` sweeps (``run``): (1) ``change < tol
 CONVERGED. (2) No *record* (a change a quarter below the last record, ``RECORD_DROP``) for a
 window of ``patience`` sweeps, or ``k / WINDOW_SHARE`` when longer, and the smallest change at
 rounding level (below ``floor_level``): ROUNDING_FLOOR; above it, STAGNATED once the whole
-second half of the run brought no record (see ``stalled``). For omega > 1 the max-norm change
-in float64 never falls below about 1.4e-15; it cycles at a few ulps for ever, so (1) alone
+second half of the run brought no new smallest change (see ``stalled``). For omega > 1 the
+max-norm change in float64 never falls below about 1.4e-15; it cycles at a few ulps for ever, so (1) alone
 would never end. (3) ``max_iters`` sweeps: MAX_ITERS. (4) A NaN change: NONFINITE.
 """
 
@@ -235,16 +235,18 @@ def stalled(c: Carry, patience, form: Formulation):
     The floor: no record for ``window`` sweeps (``patience``, or ``k / WINDOW_SHARE`` when
     that is longer) and the smallest change at rounding level. Stagnation, above that level,
     needs the whole second half of the run (and at least ``STAGNATION_PATIENCE`` times
-    ``patience`` sweeps) without a record: the relative changes of the complete formulations
-    plateau for hundreds of sweeps while the front of values fills far rooms, and SOR's
-    change can stall early in a run before its steady decay; that is progress, not
-    stagnation."""
+    ``patience`` sweeps) without any new smallest change, a record or not: the relative
+    changes of the complete formulations plateau for hundreds of sweeps while the front of
+    values fills far rooms, or creep down slowly on deep 3D worlds (counting records only
+    here stopped a 128^3 building as stagnated, ``benchmarks/RESULTS.md``), and SOR's change
+    can stall early in a run before its steady decay; that is progress, not stagnation."""
     idle = c.k - c.record_k
     level = floor_level(form)
     window = jnp.maximum(patience, c.k // WINDOW_SHARE)
     floor = (idle >= window) & (c.best <= level)
-    # idle // n >= patience, not idle >= n * patience: a patience near 2**31 must not wrap
-    stuck = (idle // STAGNATION_PATIENCE >= patience) & (idle >= c.k // 2) & (c.best > level)
+    still = c.k - c.best_k
+    # still // n >= patience, not still >= n * patience: a patience near 2**31 must not wrap
+    stuck = (still // STAGNATION_PATIENCE >= patience) & (still >= c.k // 2) & (c.best > level)
     return floor, stuck
 
 
