@@ -22,11 +22,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-#: The slots' state should fit in this many bytes (a quarter of a core's 2 MiB L2 cache here):
-#: 64 x 64 maps ran fastest at 4-8 slots, room-sized ones (1.4 MB of state each) at one
+#: The slots' state should fit in this many bytes (a quarter of a core's 2 MiB L2 cache here).
+#: Room-sized maps (1.4 MB of state each) ran fastest in one slot; for 64 x 64 maps 4-7 slots
+#: and one loop over all of them were within this machine's noise of each other
 #: (``benchmarks/RESULTS.md``).
 CACHE_BYTES = 1 << 19
-#: The most slots on the CPU: beyond it the per-sweep cost of small maps no longer falls.
+#: The most slots on the CPU (a cap on the compiled batch size, not a measured optimum).
 MAX_WIDTH = 64
 
 
