@@ -407,7 +407,9 @@ def as_goals(goal, occ):
         if g.shape != (b, 2):
             raise ValueError(f"a batch of {b} maps needs goals of shape ({b}, 2) or (2,), got shape {g.shape}")
     elif g.shape != (2,):
-        raise ValueError(f"goal must be one (row, col) pair for a single map, got shape {g.shape}")
+        raise ValueError(f"goal must be one (row, col) pair for a single map, got shape {g.shape}"
+                         + ("; a (z, row, col) goal belongs to a voxel grid: hpf_jax.voxels.solve"
+                            if g.shape == (3,) else ""))
     check_cells(g, occ, name="goal", batched=batched)
     return jnp.asarray(g, jnp.int32)
 

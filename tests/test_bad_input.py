@@ -18,7 +18,7 @@ GRID = np.zeros((10, 12), bool)
         (dict(goal=(-1, 3)), "outside"),
         (dict(goal=(4, 4), occupancy="wall"), r"goal \(4, 4\) lies on an occupied cell"),
         (dict(goal=(4.5, 3)), "integer"),
-        (dict(goal=(4, 3, 1)), "one \\(row, col\\) pair"),
+        (dict(goal=(4, 3, 1)), "one \\(row, col\\) pair.*voxels.solve"),
         (dict(goal=(4, 3), omega=2.0, method="sor"), r"omega must lie in \(0, 2\)"),
         (dict(goal=(4, 3), omega=0.0, method="sor"), r"\(0, 2\)"),
         (dict(goal=(4, 3), omega="fast", method="sor"), "auto"),
@@ -29,6 +29,8 @@ GRID = np.zeros((10, 12), bool)
         (dict(goal=(4, 3), tol=-1e-3), "tol"),
         (dict(goal=(4, 3), max_iters=0), "max_iters must be an integer >= 1"),
         (dict(goal=(4, 3), max_iters=2.5), "max_iters"),
+        (dict(goal=(4, 3), patience=2**31), "patience must be at most"),
+        (dict(goal=(4, 3), check_every=0), "check_every must be an integer >= 1"),
     ],
 )
 def test_bad_arguments(kwargs, match):
