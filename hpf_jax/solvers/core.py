@@ -237,9 +237,9 @@ def stalled(c: Carry, patience, form: Formulation):
     needs the whole second half of the run (and at least ``STAGNATION_PATIENCE`` times
     ``patience`` sweeps) without any new smallest change, a record or not: the relative
     changes of the complete formulations plateau for hundreds of sweeps while the front of
-    values fills far rooms, or creep down slowly on deep 3D worlds (counting records only
-    here stopped a 128^3 building as stagnated, ``benchmarks/RESULTS.md``), and SOR's change
-    can stall early in a run before its steady decay; that is progress, not stagnation."""
+    values fills far rooms, and SOR's change can stall early in a run before its steady
+    decay; that is progress, not stagnation. (Records alone would be the stricter test here:
+    a slow creep by less than a quarter over half the run would count as stagnation.)"""
     idle = c.k - c.record_k
     level = floor_level(form)
     window = jnp.maximum(patience, c.k // WINDOW_SHARE)
