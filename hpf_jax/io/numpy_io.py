@@ -27,6 +27,22 @@ def read_npy(path, *, require_free: bool = True) -> OccupancyMap:
     Boolean arrays are taken as is (True = occupied); integer arrays holding
     only 0 and 1 are accepted (1 = occupied).  Anything else is an error.
     """
+    grid = read_binary_array(path, 2, shape_error="expected a 2-D array, got shape {shape}",
+                             empty_error="empty array of shape {shape}",
+                             value_error="integer occupancy array must hold only 0 and 1, found {value} at {cell}",
+                             dtype_error="expected a boolean (or 0/1 integer) array, got dtype {dtype}")
+    if require_free:
+        check_has_free(grid, path)
+    return OccupancyMap(np.asarray(grid, dtype=bool), source=os.fspath(path))
+
+
+def read_binary_array(path, ndim: int, *, shape_error: str, empty_error: str, value_error: str,
+                      dtype_error: str, shape_hints: dict | None = None) -> np.ndarray:
+    """The bool array (True = occupied) of a ``.npy`` file holding an ``ndim``-D boolean or
+    0/1 integer array: the reading and checks shared by the 2D maps and the voxel grids.
+    The messages name the problem (formatted with ``shape``, ``value``, ``cell``, ``dtype``;
+    ``shape_hints`` adds a hint for a given wrong number of dimensions); each raises
+    ``MapFormatError`` naming the file, a missing file ``FileNotFoundError``."""
     data = read_bytes(path)  # FileNotFoundError / not a file
     if not data.startswith(NPY_MAGIC):
         raise MapFormatError(path, "not a .npy file (bad magic bytes)")
@@ -34,26 +50,20 @@ def read_npy(path, *, require_free: bool = True) -> OccupancyMap:
         arr = np.load(path, allow_pickle=False)
     except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
         raise MapFormatError(path, f"cannot read .npy array ({exc})") from exc
-    if arr.ndim != 2:
-        raise MapFormatError(path, f"expected a 2-D array, got shape {arr.shape}")
-    if 0 in arr.shape:
-        raise MapFormatError(path, f"empty array of shape {arr.shape}")
+    if arr.ndim != ndim:
+        hint = (shape_hints or {}).get(arr.ndim, "")
+        raise MapFormatError(path, shape_error.format(shape=arr.shape) + hint)
+    if arr.size == 0:
+        raise MapFormatError(path, empty_error.format(shape=arr.shape))
     if arr.dtype == np.bool_:
-        grid = arr
-    elif np.issubdtype(arr.dtype, np.integer):
+        return arr
+    if np.issubdtype(arr.dtype, np.integer):
         bad = (arr != 0) & (arr != 1)
         if bad.any():
-            r, c = map(int, np.argwhere(bad)[0])
-            raise MapFormatError(
-                path, f"integer occupancy array must hold only 0 and 1, found {arr[r, c]} "
-                f"at ({r}, {c})")
-        grid = arr.astype(bool)
-    else:
-        raise MapFormatError(
-            path, f"expected a boolean (or 0/1 integer) array, got dtype {arr.dtype}")
-    if require_free:
-        check_has_free(grid, path)
-    return OccupancyMap(np.asarray(grid, dtype=bool), source=os.fspath(path))
+            cell = tuple(int(v) for v in np.argwhere(bad)[0])
+            raise MapFormatError(path, value_error.format(value=arr[cell], cell=cell))
+        return arr.astype(bool)
+    raise MapFormatError(path, dtype_error.format(dtype=arr.dtype))
 
 
 def save_npy(map_or_grid, path) -> Path:

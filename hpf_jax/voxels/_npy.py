@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import zipfile
 from pathlib import Path
 
 import numpy as np
 
-from ..io.errors import MapFormatError, read_bytes
-from ..io.numpy_io import NPY_MAGIC
+from ..io.errors import MapFormatError
+from ..io.numpy_io import read_binary_array
 
 
 def load_npy(path) -> np.ndarray:
@@ -20,29 +19,13 @@ def load_npy(path) -> np.ndarray:
     a wrong dtype, the first voxel holding a value other than 0 or 1, no free voxel. A
     missing file is a ``FileNotFoundError`` naming the path.
     """
-    data = read_bytes(path)
-    if not data.startswith(NPY_MAGIC):
-        raise MapFormatError(path, "not a .npy file (bad magic bytes)")
-    try:
-        arr = np.load(path, allow_pickle=False)
-    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
-        raise MapFormatError(path, f"cannot read .npy array ({exc})") from exc
-    if arr.ndim != 3:
-        hint = "; a 2-D map is read by hpf_jax.io.read_npy" if arr.ndim == 2 else ""
-        raise MapFormatError(path, f"expected a 3-D (D, H, W) voxel array, got shape {arr.shape}{hint}")
-    if arr.size == 0:
-        raise MapFormatError(path, f"empty voxel array of shape {arr.shape}")
-    if arr.dtype == np.bool_:
-        grid = arr
-    elif np.issubdtype(arr.dtype, np.integer):
-        bad = (arr != 0) & (arr != 1)
-        if bad.any():
-            z, r, c = map(int, np.argwhere(bad)[0])
-            raise MapFormatError(path, f"an integer voxel array must hold only 0 and 1, found "
-                                 f"{arr[z, r, c]} at voxel ({z}, {r}, {c})")
-        grid = arr.astype(bool)
-    else:
-        raise MapFormatError(path, f"expected a boolean (or 0/1 integer) voxel array, got dtype {arr.dtype}")
+    grid = read_binary_array(
+        path, 3,
+        shape_error="expected a 3-D (D, H, W) voxel array, got shape {shape}",
+        empty_error="empty voxel array of shape {shape}",
+        value_error="an integer voxel array must hold only 0 and 1, found {value} at voxel {cell}",
+        dtype_error="expected a boolean (or 0/1 integer) voxel array, got dtype {dtype}",
+        shape_hints={2: "; a 2-D map is read by hpf_jax.io.read_npy"})
     if grid.all():
         raise MapFormatError(path, f"voxel grid has no free voxel (all {grid.size} occupied)")
     return np.ascontiguousarray(grid, dtype=bool)
