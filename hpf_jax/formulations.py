@@ -15,7 +15,10 @@ computed for it. The sweeps (``solvers/methods.py``) are written once against th
 * ``"extended"``: the flipped iteration with a mantissa and an exponent per cell,
   psi = m * 2 ** E (``ExtendedFormulation``). Never underflows either, and gives the flipped
   form's sweeps bit for bit wherever that one is representable; a sweep needs no exp or log,
-  only exact power-of-two scalings. ``Solution.potential`` is log(psi), as in "log".
+  only exact power-of-two scalings. Once the front of nonzero values has reached every cell
+  it can, the 2D loop holds the exponents for stretches of sweeps and runs the flipped
+  formula on exactly rescaled values (``solvers/methods.py``, "a rescaled field"): the same
+  values, at a fraction of the cost. ``Solution.potential`` is log(psi), as in "log".
 
 Change between sweeps, per cell (the solver stops when its maximum is below ``tol``):
 * paper: |new - old| (the paper's absolute max-norm).
@@ -259,6 +262,15 @@ class ExtendedFormulation(_LogPotential, Formulation):
             o = scaled(o)
             out.append(_normalise(o + w * (t - o), e_max))
         return tuple(out)
+
+    def settle(self, state):
+        """(m, E) with psi = m * 2 ** E unchanged and |m| in [1, 2) where m is nonzero; a cell
+        holding 0 keeps its exponent, so a value that cancels to 0 in a rescaled stretch
+        (``solvers/methods.py``) keeps its scale. The start of such a stretch."""
+        m, e = state[0], state[1]
+        norm = _normalise(m, e)
+        keep = (m == 0) | ~jnp.isfinite(m)
+        return jnp.where(keep, m, norm[0]), jnp.where(keep, e, norm[1])
 
     def change(self, old, new):
         e = jnp.maximum(old[1], new[1])

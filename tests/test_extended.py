@@ -68,3 +68,33 @@ def test_extended_agrees_with_log_beyond_float64():
     u, v = np.asarray(ext.potential)[reach], np.asarray(log.potential)[reach]
     assert np.min(u) < np.log(1e-308)
     np.testing.assert_allclose(u, v, rtol=1e-11)
+
+
+def test_settle_keeps_values_and_the_scale_of_zeros():
+    m = jnp.asarray([0.0, 3.0, -6.0, 2.0 ** -900, 1.5])
+    e = jnp.asarray([17.0, 0.0, 5.0, -2000.0, formulations.ZERO_EXPONENT])
+    m2, e2 = (np.asarray(x) for x in formulations.EXTENDED.settle(jnp.stack([m, e])))
+    assert m2[0] == 0.0 and e2[0] == 17.0  # a zero keeps its exponent
+    np.testing.assert_array_equal(np.ldexp(m2[1:4], (e2[1:4] - e[1:4]).astype(int)), np.asarray(m[1:4]))
+    assert np.all((np.abs(m2[1:]) >= 1.0) & (np.abs(m2[1:]) < 2.0))
+
+
+# the point, group and full-block passes (sor's point passes are 4-blsor's)
+@pytest.mark.parametrize("method", ["4-blsor", "4-blsor-full"])
+def test_held_exponents_give_the_extended_sweeps_beyond_float64(method):
+    """Once the front has passed, the loop holds the exponents for stretches of sweeps
+    (``methods.scales``). On a maze whose field falls far below float64's range, N sweeps that
+    way (the test every 8 sweeps) equal N extended sweeps with the test every sweep (which
+    never holds them), bit for bit: both are the flipped arithmetic, scaled exactly."""
+    grid = mapgen.perfect_maze(64, 64, corridor=1, wall=1, seed=4)
+    goal = tuple(int(v) for v in np.argwhere(~grid)[0])
+    kw = dict(formulation="extended", tol=1e-300, patience=10**6, max_iters=400, throw=False)
+    held = hpf.solve(grid, goal, method, check_every=8, **kw)
+    plain = hpf.solve(grid, goal, method, history=400, **kw)  # a history tests every sweep
+    reach = np.asarray(plain.reachable)
+    u = np.asarray(plain.potential)
+    assert int(held.iterations) == int(plain.iterations) and int(held.status) == int(plain.status)
+    assert np.all(np.isfinite(u[reach])) and np.min(u[reach]) < np.log(1e-308)  # the premise ...
+    front = int(np.argmax(np.asarray(plain.history) < 1.0))  # changes are 1 while cells arrive
+    assert 0 < front < int(plain.iterations) - 32  # ... and stretches with held exponents ran
+    np.testing.assert_array_equal(np.asarray(held.potential), u)

@@ -22,7 +22,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from ..formulations import Formulation
+from ..formulations import FLIPPED, Formulation
 from ..status import Status
 from . import lattice, methods
 from .table import get_method
@@ -52,6 +52,13 @@ RECORD_DROP = 1.25
 WINDOW_SHARE = 40
 #: Stagnation needs at least this many times ``patience`` sweeps without a record.
 STAGNATION_PATIENCE = 4
+#: ``loop`` with ``settled``: the exponents are held for up to this many tested stretches
+#: (64 sweeps at ``check_every`` 8), or until a mantissa reaches ``HELD_RANGE``. Measured on
+#: room1 (SOR, extended): renormalising and recomputing the scale factors costs about ten
+#: flipped sweeps, so renormalising every stretch of 8 made a sweep 3.7 flipped sweeps, and
+#: every 40 sweeps 2.7.
+HELD_STRETCHES = 8
+HELD_RANGE = 2.0 ** 512
 
 
 def floor_level(form: Formulation) -> float:
@@ -179,11 +186,27 @@ def run(state: Carry, problem: Problem, omega, tol, patience, limit, *, method: 
         omega = methods.wall_damped_omega(masks.free, omega)
     else:
         omega = (omega,) * len(lattice.CELLS)
+    settled = None
+    if hasattr(form, "settle"):
+
+        def settled(exponents):
+            """The sweeps with these exponents held (``methods.scales``): a function of the
+            mantissas and a count n, giving (the mantissas before the last sweep, after it)."""
+            fs = methods.scales(exponents, masks, meth)
+            step = lambda x: methods.sweep(x, masks, meth, FLIPPED, omega, fs)  # noqa: E731
+
+            def stretch(m, n):
+                before = jax.lax.fori_loop(0, n - 1, lambda i, x: step(x), m) if n > 1 else m
+                return before, step(before)
+
+            return stretch
+
     return loop(state, lambda phi: methods.sweep(phi, masks, meth, form, omega), tol, patience, limit,
-                form=form, check_every=check_every)
+                form=form, check_every=check_every, settled=settled)
 
 
-def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_every: int = 1) -> Carry:
+def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_every: int = 1,
+         settled=None) -> Carry:
     """The ``lax.while_loop`` of ``sweep`` (a function of ``Carry.phi``, a tuple of arrays in
     any dimension) to its stop, shared by the 2D and the 3D solvers.
 
@@ -195,6 +218,12 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
     reduces over all of it, and measured on a 270 x 330 map it cost twice a bare point SOR
     sweep (``benchmarks/RESULTS.md``). Arrivals (``Carry.moving``) are counted over all the
     sweeps since the last test, so a front that moves is never missed between tests.
+
+    ``settled(phi, n)``, where given, runs ``n`` sweeps more cheaply once the front of nonzero
+    values has reached every cell it can (the first test without arrivals) and returns the
+    states before and after the last of them: the extended formulation's sweeps with the
+    exponents held (``methods.scales``), which give the same values. The stretches of the
+    main loop use it from then on; the tail (and ``check_every`` 1) keeps ``sweep``.
     """
 
     def running(c):
@@ -218,9 +247,31 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
 
         return body
 
+    def rescaled(c):
+        """Up to ``HELD_STRETCHES`` tested stretches with the exponents held, then the state
+        is renormalised: its mantissas stay far inside float64's range between (``HELD_RANGE``)."""
+        m, e = zip(*(form.settle(p) for p in c.phi))
+        stretch = settled(e)
+
+        def body(ic):
+            cc, i, _ = ic
+            before, after = stretch(cc.phi, check_every)
+            change = jnp.max(functools.reduce(jnp.maximum, [FLIPPED.change(o, n) for o, n in zip(before, after)]))
+            moving = jnp.any(functools.reduce(jnp.logical_or, [FLIPPED.arrived(o, n) for o, n in zip(cc.phi, after)]))
+            big = functools.reduce(jnp.maximum, [jnp.max(jnp.abs(x)) for x in after])
+            return advance(cc, after, cc.k + check_every, change, moving), i + 1, ~(big < HELD_RANGE)
+
+        ic = (c._replace(phi=m), jnp.int32(0), jnp.array(False))
+        cc, _, _ = jax.lax.while_loop(lambda ic: main(ic[0]) & (ic[1] < HELD_STRETCHES) & ~ic[2], body, ic)
+        return cc._replace(phi=tuple(jnp.stack([x, y]) for x, y in zip(cc.phi, e)))
+
+    main = lambda c: running(c) & (c.k <= limit - check_every)  # noqa: E731
     if check_every > 1:
-        state = jax.lax.while_loop(lambda c: running(c) & (c.k <= limit - check_every),
-                                   tested(check_every - 1), state)
+        if settled is None:
+            state = jax.lax.while_loop(main, tested(check_every - 1), state)
+        else:
+            state = jax.lax.while_loop(lambda c: main(c) & c.moving, tested(check_every - 1), state)
+            state = jax.lax.while_loop(main, rescaled, state)
     return jax.lax.while_loop(running, tested(0), state)
 
 

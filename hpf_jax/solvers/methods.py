@@ -104,17 +104,18 @@ def make_masks(free, method: Method):
     return Masks(free=free, point=point, group=group)
 
 
-def _point_pass(phi, mask, cells, form, omega):
+def _point_pass(phi, mask, cells, form, omega, scale=None):
     updates = {}
     for a, b in cells:
-        (new,) = form.update(
-            (phi[a * T + b],), [[at(phi, a, b, dr, dc) for dr, dc in _STEPS]], blocks.point, (omega[a * T + b],)
-        )
+        near = [at(phi, a, b, dr, dc) for dr, dc in _STEPS]
+        if scale is not None:  # the neighbours in the cell's own scale (``scales``)
+            near = [x * f for x, f in zip(near, scale[(a, b)])]
+        (new,) = form.update((phi[a * T + b],), [near], blocks.point, (omega[a * T + b],))
         updates[(a, b)] = jnp.where(mask[a * T + b], new, phi[a * T + b])
     return replace(phi, updates)
 
 
-def _group_pass(phi, masks, method: Method, colour, form, omega):
+def _group_pass(phi, masks, method: Method, colour, form, omega, scale=None):
     """One colour of the groups of ``method``: every group of that colour solves its block
     system (``method.block``) from the current values, over-relaxed cell by cell, where all its
     cells are free. Eq. (13) for pairs, (17) for 2 x 2 groups."""
@@ -125,32 +126,85 @@ def _group_pass(phi, masks, method: Method, colour, form, omega):
                    for ca, cb in cells]
         olds = tuple(phi[ca * T + cb] for ca, cb in cells)
         omegas = tuple(omega[ca * T + cb] for ca, cb in cells)
+        if scale is not None:  # every value in the group's scale, the results back (``scales``)
+            near, own, back = scale[corner]
+            outside = [[x * f for x, f in zip(xs, fs)] for xs, fs in zip(outside, near)]
+            olds = tuple(o * f for o, f in zip(olds, own))
         if method.full:
             # The cells' own values follow their outside sums (the block reads the fixed ones
             # as rhs terms), and only the free cells take the result.
             block = functools.partial(method.block, masks.patterns[corner])
             new = form.update(olds, outside + [[o] for o in olds], block, omegas)
-            for (ca, cb), o, n in zip(cells, olds, new):
-                updates[(ca, cb)] = jnp.where(masks.free[ca * T + cb], n, o)
-            continue
-        new = form.update(olds, outside, method.block, omegas)
-        ok = masks.group[corner]
-        for cell, o, n in zip(cells, olds, new):
-            updates[cell] = jnp.where(ok, n, o)
+            keep = [masks.free[ca * T + cb] for ca, cb in cells]
+        else:
+            new = form.update(olds, outside, method.block, omegas)
+            keep = [masks.group[corner]] * len(cells)
+        for k, (ca, cb) in enumerate(cells):
+            n = new[k] if scale is None else new[k] * back[k]
+            updates[(ca, cb)] = jnp.where(keep[k], n, phi[ca * T + cb])
     return replace(phi, updates)
 
 
-def sweep(phi, masks, method: Method, form, omega):
+def sweep(phi, masks, method: Method, form, omega, scales=None):
     """One full sweep of ``method`` (a ``table.Method``); phi and omega are tuples of 16
-    sub-lattices (omega's entries may be scalars)."""
+    sub-lattices (omega's entries may be scalars). ``scales``: the per-cell scale factors of
+    a rescaled field (``scales``), or None."""
+    group, point = (None, None) if scales is None else scales
     if method.blocks:
-        phi = _group_pass(phi, masks, method, 0, form, omega)
-        phi = _group_pass(phi, masks, method, 1, form, omega)
+        phi = _group_pass(phi, masks, method, 0, form, omega, group)
+        phi = _group_pass(phi, masks, method, 1, form, omega, group)
         if method.full:
             return phi
-    phi = _point_pass(phi, masks.point, RED, form, omega)
-    phi = _point_pass(phi, masks.point, BLACK, form, omega)
+    phi = _point_pass(phi, masks.point, RED, form, omega, point)
+    phi = _point_pass(phi, masks.point, BLACK, form, omega, point)
     return phi
+
+
+# ------------------------------------------------------------------ a rescaled field
+#
+# The "extended" formulation holds psi = m * 2 ** E per cell and, in its own update, scales
+# every value an update reads to their largest exponent and renormalises the result: about
+# forty integer and float operations per cell where the flipped update needs eight. Once
+# every reachable cell holds a nonzero value, the exponents move slowly, so the loop can
+# hold them fixed for a stretch of sweeps (``core.loop``'s ``settled``): then each value an
+# update reads is m_j * 2 ** (E_j - E_ref), with the factors 2 ** (E_j - E_ref) computed
+# once per stretch (``scales``), and the update is the flipped formula on those values.
+# Every factor is a power of two, so each product is exact and rounds nothing: the sweep
+# gives the flipped form's values bit for bit, as the extended update does, wherever both
+# stay in float64's normal range. The reference exponent E_ref is the cell's own for a point
+# update and the group's largest for a block (whose formula mixes its cells' values, so they
+# must share one scale); a block's results are scaled back to each cell's exponent.
+
+
+def _factor(e_from, e_to):
+    """2 ** (e_from - e_to) for integer-valued float64 exponents, exact; clamped to 2 ** 1023
+    above (only walls and unreached cells, whose values are 0, sit that far below a
+    neighbour) and 0 below 2 ** -1022 (a term that far below the values it is summed with)."""
+    from ..formulations import _pow2
+
+    return _pow2(jnp.minimum(e_from - e_to, 1023.0))
+
+
+def scales(exponents, masks, method: Method):
+    """The factors of a rescaled sweep from the 16 exponent sub-lattices: (group, point), with
+    ``group`` {corner: (outside factors per cell, own factors, back factors)} for a block
+    method's group passes, and ``point`` {cell: its 4 neighbours' factors} for the point
+    passes (None where the method has none)."""
+    group = None
+    if method.blocks:
+        group = {}
+        for corner in group_corners(method.group):
+            cells = group_cells(corner, method.group)
+            own = [exponents[ca * T + cb] for ca, cb in cells]
+            ref = functools.reduce(jnp.maximum, own)
+            near = [[_factor(at(exponents, ca, cb, dr, dc), ref) for dr, dc in outside_neighbours((ca, cb), cells)]
+                    for ca, cb in cells]
+            group[corner] = (near, [_factor(e, ref) for e in own], [_factor(ref, e) for e in own])
+    point = None
+    if not method.full:
+        point = {(a, b): [_factor(at(exponents, a, b, dr, dc), exponents[a * T + b]) for dr, dc in _STEPS]
+                 for a, b in CELLS}
+    return group, point
 
 
 #: Cells within this many cells (in rows and columns) of a wall or the goal relax with omega = 1.
