@@ -188,18 +188,23 @@ def run(state: Carry, problem: Problem, omega, tol, patience, limit, *, method: 
         omega = (omega,) * len(lattice.CELLS)
     settled = None
     if hasattr(form, "settle"):
+        band = check_every * methods.front_speed(meth)
 
-        def settled(exponents):
-            """The sweeps with these exponents held (``methods.scales``): a function of the
-            mantissas and a count n, giving (the mantissas before the last sweep, after it)."""
+        def settled(m, exponents, moving):
+            """The sweeps with the exponents held (``methods.scales``), from mantissas ``m`` and
+            their exponents: (the exponents, with the front's band given one while cells
+            arrive (``moving``), and a function of the mantissas and a count n giving the
+            mantissas before the last sweep and after it)."""
+            exponents = jax.lax.cond(moving, lambda e: methods.front_band(m, e, masks.free, band),
+                                     lambda e: e, exponents)
             fs = methods.scales(exponents, masks, meth)
             step = lambda x: methods.sweep(x, masks, meth, FLIPPED, omega, fs)  # noqa: E731
 
-            def stretch(m, n):
-                before = jax.lax.fori_loop(0, n - 1, lambda i, x: step(x), m) if n > 1 else m
+            def stretch(x, n):
+                before = jax.lax.fori_loop(0, n - 1, lambda i, y: step(y), x)
                 return before, step(before)
 
-            return stretch
+            return exponents, stretch
 
     return loop(state, lambda phi: methods.sweep(phi, masks, meth, form, omega), tol, patience, limit,
                 form=form, check_every=check_every, settled=settled)
@@ -212,67 +217,68 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
 
     The stopping test runs every ``check_every`` sweeps (on the sweep counts that are
     multiples of it, and on every sweep of a last stretch shorter than ``check_every`` before
-    ``limit``); the sweeps between are bare. The test is the max-norm change of the tested
-    sweep, so CONVERGED means the same as with a test every sweep; a solve just ends up to
-    ``check_every - 1`` sweeps later. Why: the test reads both the old and the new field and
-    reduces over all of it, and measured on a 270 x 330 map it cost twice a bare point SOR
-    sweep (``benchmarks/RESULTS.md``). Arrivals (``Carry.moving``) are counted over all the
-    sweeps since the last test, so a front that moves is never missed between tests.
+    ``limit``); the sweeps between are bare. The test is the max-norm
+    change of the tested sweep, so CONVERGED means the same as with a test every sweep; a
+    solve just ends up to ``check_every - 1`` sweeps later. Why: the test reads both the old
+    and the new field and reduces over all of it, and measured on a 270 x 330 map it cost
+    twice a bare point SOR sweep (``benchmarks/RESULTS.md``). Arrivals (``Carry.moving``) are
+    counted over all the sweeps since the last test, so a front that moves is never missed
+    between tests.
 
-    ``settled(phi, n)``, where given, runs ``n`` sweeps more cheaply once the front of nonzero
-    values has reached every cell it can (the first test without arrivals) and returns the
-    states before and after the last of them: the extended formulation's sweeps with the
-    exponents held (``methods.scales``), which give the same values. The stretches of the
-    main loop use it from then on; the tail (and ``check_every`` 1) keeps ``sweep``.
+    ``settled(m, e, moving)``, where given (the extended formulation in 2D), replaces ``sweep`` when
+    ``check_every`` > 1: the state is renormalised into mantissas and exponents
+    (``form.settle``), and ``settled`` gives the exponents it holds and a function running
+    sweeps with them held (``methods.scales``, the same values at a fraction of the cost).
+    While cells arrive, each stretch starts from a renormalised state (the front needs fresh
+    scales); after that, up to ``HELD_STRETCHES`` stretches share one.
     """
 
     def running(c):
         return stop_reason(c, tol, patience, limit, form) == RUNNING
 
-    def tested(bare):
-        """``bare`` sweeps without the test, then one with it."""
+    def stretch_len(c):
+        """``check_every``, or 1 in a last stretch shorter than that before ``limit``."""
+        return jnp.where(c.k <= limit - check_every, check_every, 1)
 
-        def body(c):
-            phi = c.phi
-            if bare:
-                phi = jax.lax.fori_loop(0, bare, lambda i, p: sweep(p), phi)
-            new = sweep(phi)
-            change = jnp.max(functools.reduce(jnp.maximum, [form.change(o, n) for o, n in zip(phi, new)]))
-            if form.relative_change:
-                moving = jnp.any(functools.reduce(
-                    jnp.logical_or, [form.arrived(o, n) for o, n in zip(c.phi, new)]))
-            else:
-                moving = jnp.array(False)
-            return advance(c, new, c.k + (bare + 1), change, moving)
-
-        return body
+    def tested(c):
+        """A stretch: bare sweeps, then one with the test."""
+        phi, n = c.phi, 1
+        if check_every > 1:
+            n = stretch_len(c)
+            phi = jax.lax.fori_loop(0, n - 1, lambda i, p: sweep(p), phi)
+        new = sweep(phi)
+        change = jnp.max(functools.reduce(jnp.maximum, [form.change(o, x) for o, x in zip(phi, new)]))
+        if form.relative_change:
+            moving = jnp.any(functools.reduce(jnp.logical_or, [form.arrived(o, x) for o, x in zip(c.phi, new)]))
+        else:
+            moving = jnp.array(False)
+        return advance(c, new, c.k + n, change, moving)
 
     def rescaled(c):
-        """Up to ``HELD_STRETCHES`` tested stretches with the exponents held, then the state
-        is renormalised: its mantissas stay far inside float64's range between (``HELD_RANGE``)."""
+        """Stretches with the exponents held, then the state is renormalised: its mantissas
+        stay far inside float64's range in between (``HELD_RANGE``)."""
         m, e = zip(*(form.settle(p) for p in c.phi))
-        stretch = settled(e)
+        e, stretch = settled(m, e, c.moving)
 
         def body(ic):
             cc, i, _ = ic
-            before, after = stretch(cc.phi, check_every)
-            change = jnp.max(functools.reduce(jnp.maximum, [FLIPPED.change(o, n) for o, n in zip(before, after)]))
-            moving = jnp.any(functools.reduce(jnp.logical_or, [FLIPPED.arrived(o, n) for o, n in zip(cc.phi, after)]))
+            n = stretch_len(cc)
+            before, after = stretch(cc.phi, n)
+            change = jnp.max(functools.reduce(jnp.maximum, [FLIPPED.change(o, x) for o, x in zip(before, after)]))
+            moving = jnp.any(functools.reduce(jnp.logical_or, [FLIPPED.arrived(o, x) for o, x in zip(cc.phi, after)]))
             big = functools.reduce(jnp.maximum, [jnp.max(jnp.abs(x)) for x in after])
-            return advance(cc, after, cc.k + check_every, change, moving), i + 1, ~(big < HELD_RANGE)
+            return advance(cc, after, cc.k + n, change, moving), i + 1, ~(big < HELD_RANGE)
 
-        ic = (c._replace(phi=m), jnp.int32(0), jnp.array(False))
-        cc, _, _ = jax.lax.while_loop(lambda ic: main(ic[0]) & (ic[1] < HELD_STRETCHES) & ~ic[2], body, ic)
+        def more(ic):
+            cc, i, big = ic
+            return running(cc) & (i < HELD_STRETCHES) & ~big & ((i == 0) | ~cc.moving)
+
+        cc, _, _ = jax.lax.while_loop(more, body, (c._replace(phi=m), jnp.int32(0), jnp.array(False)))
         return cc._replace(phi=tuple(jnp.stack([x, y]) for x, y in zip(cc.phi, e)))
 
-    main = lambda c: running(c) & (c.k <= limit - check_every)  # noqa: E731
-    if check_every > 1:
-        if settled is None:
-            state = jax.lax.while_loop(main, tested(check_every - 1), state)
-        else:
-            state = jax.lax.while_loop(lambda c: main(c) & c.moving, tested(check_every - 1), state)
-            state = jax.lax.while_loop(main, rescaled, state)
-    return jax.lax.while_loop(running, tested(0), state)
+    if settled is None or check_every == 1:
+        return jax.lax.while_loop(running, tested, state)
+    return jax.lax.while_loop(running, rescaled, state)
 
 
 def done(state: Carry, tol, patience, max_iters, *, form: Formulation):

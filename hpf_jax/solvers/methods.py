@@ -32,6 +32,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 
+import jax
 import jax.numpy as jnp
 
 from . import blocks
@@ -164,25 +165,63 @@ def sweep(phi, masks, method: Method, form, omega, scales=None):
 #
 # The "extended" formulation holds psi = m * 2 ** E per cell and, in its own update, scales
 # every value an update reads to their largest exponent and renormalises the result: about
-# forty integer and float operations per cell where the flipped update needs eight. Once
-# every reachable cell holds a nonzero value, the exponents move slowly, so the loop can
-# hold them fixed for a stretch of sweeps (``core.loop``'s ``settled``): then each value an
+# forty integer and float operations per cell where the flipped update needs eight. The
+# exponents need not move every update: the loop holds them fixed for a stretch of sweeps
+# and renormalises between stretches (``core.loop``'s ``settled``): then each value an
 # update reads is m_j * 2 ** (E_j - E_ref), with the factors 2 ** (E_j - E_ref) computed
 # once per stretch (``scales``), and the update is the flipped formula on those values.
 # Every factor is a power of two, so each product is exact and rounds nothing: the sweep
 # gives the flipped form's values bit for bit, as the extended update does, wherever both
-# stay in float64's normal range. The reference exponent E_ref is the cell's own for a point
+# stay in float64's normal range. Cells still at 0 have no exponent of their own: those the
+# front will reach within the stretch take their neighbours' (``front_band``). The reference exponent E_ref is the cell's own for a point
 # update and the group's largest for a block (whose formula mixes its cells' values, so they
 # must share one scale); a block's results are scaled back to each cell's exponent.
 
 
 def _factor(e_from, e_to):
-    """2 ** (e_from - e_to) for integer-valued float64 exponents, exact; clamped to 2 ** 1023
-    above (only walls and unreached cells, whose values are 0, sit that far below a
-    neighbour) and 0 below 2 ** -1022 (a term that far below the values it is summed with)."""
+    """2 ** (e_from - e_to) for integer-valued float64 exponents, exact; 0 where that is above
+    2 ** 1023 or below 2 ** -1022. Above: the receiving cell holds 0 with no scale yet
+    (``formulations.ZERO_EXPONENT``, a wall or a cell beyond the front's band, see
+    ``front_band``), so it takes nothing this stretch. Below: a term that far below the
+    values it is summed with."""
     from ..formulations import _pow2
 
-    return _pow2(jnp.minimum(e_from - e_to, 1023.0))
+    d = e_from - e_to
+    return _pow2(jnp.where(d > 1023.0, -2048.0, d))
+
+
+def front_speed(method: Method) -> int:
+    """The most cells a sweep of ``method`` carries a value forward from a nonzero cell into
+    zeros: 2 for red-black points (a red pass, then a black one); 2 groups' extent for the
+    block passes (colour 0, then colour 1), and 2 more for the paper's point pass after them."""
+    if not method.blocks:
+        return 2
+    return 2 * max(method.group) + (0 if method.full else 2)
+
+
+def front_band(m, exponents, free, steps):
+    """The exponents with the cells still at 0 ahead of the front given one: each free cell
+    whose mantissa is 0 takes the largest exponent among its face neighbours (from the nonzero
+    cells out), ``steps`` times
+    (a dilation through free cells only, so a wall between two regions keeps them apart).
+    A cell reached within the next ``steps // front_speed`` sweeps then starts at its
+    neighbour's scale, where its first value (a fraction of the neighbour's) is a normal
+    float64; cells farther out stay unscaled and take nothing until the next stretch."""
+    from ..formulations import ZERO_EXPONENT
+
+    zero = tuple(f & (x == 0) for f, x in zip(free, m))
+    # From the nonzero cells only: a band exponent from an earlier stretch may lie far above
+    # the values that reach its cell now.
+    exponents = tuple(jnp.where(z, ZERO_EXPONENT, e) for z, e in zip(zero, exponents))
+
+    def step(i, e):
+        near = {}
+        for a, b in CELLS:
+            best = functools.reduce(jnp.maximum, [at(e, a, b, dr, dc) for dr, dc in _STEPS])
+            near[(a, b)] = jnp.where(zero[a * T + b], jnp.maximum(e[a * T + b], best), e[a * T + b])
+        return replace(e, near)
+
+    return jax.lax.fori_loop(0, steps, step, tuple(exponents))
 
 
 def scales(exponents, masks, method: Method):
