@@ -201,6 +201,17 @@ def _pow2(k):
     return jax.lax.bitcast_convert_type(jax.lax.bitcast_convert_type(j, jnp.int64) << 52, jnp.float64)
 
 
+def held_factor(e_from, e_to):
+    """2 ** (e_from - e_to) for integer-valued float64 exponents, exact: the factor that takes
+    a value at exponent ``e_from`` to the scale of ``e_to`` in a sweep with held exponents
+    (``solvers/core.py``). 0 where it is above 2 ** 1023 or below 2 ** -1022. Above: the
+    receiving cell holds 0 with no scale yet (``ZERO_EXPONENT``, a wall or a cell beyond the
+    front's band), so it takes nothing this stretch. Below: a term that far below the values
+    it is summed with."""
+    d = e_from - e_to
+    return _pow2(jnp.where(d > 1023.0, -2048.0, d))
+
+
 def _normalise(r, e):
     """(m, E) with m * 2 ** E = r * 2 ** e exactly and |m| in [1, 2); (0, ZERO_EXPONENT) for
     0 and subnormal r (see ``update``), r itself for inf and NaN, so they are still seen."""

@@ -11,7 +11,7 @@ import pytest
 
 import hpf_jax as hpf
 from hpf_jax import voxels
-from hpf_jax.voxels import _blocks
+from hpf_jax.voxels import _blocks, worlds
 from test_voxels import random_grid, reference
 
 SHAPE = (4, 6, 8)
@@ -92,6 +92,23 @@ def test_extended_is_flipped_bit_for_bit():
     reach = np.asarray(flip.reachable)
     np.testing.assert_allclose(np.asarray(ext.potential)[reach], np.log(np.asarray(flip.potential)[reach]),
                                rtol=1e-15, atol=0)
+
+
+@pytest.mark.parametrize("method", ["sor", "8-blsor"])
+def test_held_exponents_give_the_extended_sweeps_beyond_float64(method):
+    """The loop holds the extended form's exponents for stretches of sweeps (as in 2D): on a
+    maze whose field falls far below float64's range, N such sweeps equal N extended sweeps
+    with the test every sweep (which never holds them), bit for bit."""
+    grid = worlds.maze(15, 15, 15, seed=1)
+    goal = tuple(int(v) for v in np.argwhere(~grid)[0])
+    kw = dict(method=method, formulation="extended", tol=1e-300, patience=10**6, max_iters=320, throw=False)
+    held = voxels.solve(grid, goal, check_every=8, **kw)
+    plain = voxels.solve(grid, goal, check_every=1, **kw)
+    reach = np.asarray(plain.reachable)
+    u = np.asarray(plain.potential)
+    assert int(held.iterations) == int(plain.iterations) and int(held.status) == int(plain.status)
+    assert np.all(np.isfinite(u[reach])) and np.min(u[reach]) < np.log(1e-308)  # the premise
+    np.testing.assert_array_equal(np.asarray(held.potential), u)
 
 
 def test_batch_equals_each_grid_alone():

@@ -188,23 +188,9 @@ def run(state: Carry, problem: Problem, omega, tol, patience, limit, *, method: 
         omega = (omega,) * len(lattice.CELLS)
     settled = None
     if hasattr(form, "settle"):
-        band = check_every * methods.front_speed(meth)
-
-        def settled(m, exponents, moving):
-            """The sweeps with the exponents held (``methods.scales``), from mantissas ``m`` and
-            their exponents: (the exponents, with the front's band given one while cells
-            arrive (``moving``), and a function of the mantissas and a count n giving the
-            mantissas before the last sweep and after it)."""
-            exponents = jax.lax.cond(moving, lambda e: methods.front_band(m, e, masks.free, band),
-                                     lambda e: e, exponents)
-            fs = methods.scales(exponents, masks, meth)
-            step = lambda x: methods.sweep(x, masks, meth, FLIPPED, omega, fs)  # noqa: E731
-
-            def stretch(x, n):
-                before = jax.lax.fori_loop(0, n - 1, lambda i, y: step(y), x)
-                return before, step(before)
-
-            return exponents, stretch
+        settled = held_sweeps(masks.free, check_every * methods.front_speed(meth), methods.neighbour_max,
+                              lambda e: methods.scales(e, masks, meth),
+                              lambda x, fs: methods.sweep(x, masks, meth, FLIPPED, omega, fs))
 
     return loop(state, lambda phi: methods.sweep(phi, masks, meth, form, omega), tol, patience, limit,
                 form=form, check_every=check_every, settled=settled)
@@ -217,42 +203,46 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
 
     The stopping test runs every ``check_every`` sweeps (on the sweep counts that are
     multiples of it, and on every sweep of a last stretch shorter than ``check_every`` before
-    ``limit``); the sweeps between are bare. The test is the max-norm
-    change of the tested sweep, so CONVERGED means the same as with a test every sweep; a
-    solve just ends up to ``check_every - 1`` sweeps later. Why: the test reads both the old
-    and the new field and reduces over all of it, and measured on a 270 x 330 map it cost
-    twice a bare point SOR sweep (``benchmarks/RESULTS.md``). Arrivals (``Carry.moving``) are
-    counted over all the sweeps since the last test, so a front that moves is never missed
-    between tests.
+    ``limit``); the sweeps between are bare. The test is the max-norm change of the tested
+    sweep, so CONVERGED means the same as with a test every sweep; a solve just ends up to
+    ``check_every - 1`` sweeps later. Why: the test reads both the old and the new field and
+    reduces over all of it, and measured on a 270 x 330 map it cost twice a bare point SOR
+    sweep (``benchmarks/RESULTS.md``). Arrivals (``Carry.moving``) are counted over all the
+    sweeps since the last test, so a front that moves is never missed between tests.
 
-    ``settled(m, e, moving)``, where given (the extended formulation in 2D), replaces ``sweep`` when
-    ``check_every`` > 1: the state is renormalised into mantissas and exponents
+    ``settled(m, e, moving)``, where given (the extended formulation, ``held_sweeps``),
+    replaces ``sweep`` in the stretches of ``check_every`` > 1 sweeps (the last sweeps before
+    ``limit`` keep ``sweep``): the state is renormalised into mantissas and exponents
     (``form.settle``), and ``settled`` gives the exponents it holds and a function running
-    sweeps with them held (``methods.scales``, the same values at a fraction of the cost).
-    While cells arrive, each stretch starts from a renormalised state (the front needs fresh
-    scales); after that, up to ``HELD_STRETCHES`` stretches share one.
+    sweeps with them held (the same values at a fraction of the cost). While cells arrive,
+    each stretch starts from a renormalised state (the front needs fresh scales); after that,
+    up to ``HELD_STRETCHES`` stretches share one.
     """
 
     def running(c):
         return stop_reason(c, tol, patience, limit, form) == RUNNING
 
-    def stretch_len(c):
-        """``check_every``, or 1 in a last stretch shorter than that before ``limit``."""
-        return jnp.where(c.k <= limit - check_every, check_every, 1)
+    def tested(bare):
+        """``bare`` sweeps without the test, then one with it."""
 
-    def tested(c):
-        """A stretch: bare sweeps, then one with the test."""
-        phi, n = c.phi, 1
-        if check_every > 1:
-            n = stretch_len(c)
-            phi = jax.lax.fori_loop(0, n - 1, lambda i, p: sweep(p), phi)
-        new = sweep(phi)
-        change = jnp.max(functools.reduce(jnp.maximum, [form.change(o, x) for o, x in zip(phi, new)]))
-        if form.relative_change:
-            moving = jnp.any(functools.reduce(jnp.logical_or, [form.arrived(o, x) for o, x in zip(c.phi, new)]))
-        else:
-            moving = jnp.array(False)
-        return advance(c, new, c.k + n, change, moving)
+        def body(c):
+            phi = c.phi
+            if bare:
+                phi = jax.lax.fori_loop(0, bare, lambda i, p: sweep(p), phi)
+            new = sweep(phi)
+            change = jnp.max(functools.reduce(jnp.maximum, [form.change(o, n) for o, n in zip(phi, new)]))
+            if form.relative_change:
+                moving = jnp.any(functools.reduce(
+                    jnp.logical_or, [form.arrived(o, n) for o, n in zip(c.phi, new)]))
+            else:
+                moving = jnp.array(False)
+            return advance(c, new, c.k + (bare + 1), change, moving)
+
+        return body
+
+    # A static stretch length: measured, a ``fori_loop`` with a traced trip count (one body
+    # for the stretches and the last sweeps) made a 32^3 flipped SOR sweep 3.4x slower.
+    main = lambda c: running(c) & (c.k <= limit - check_every)  # noqa: E731
 
     def rescaled(c):
         """Stretches with the exponents held, then the state is renormalised: its mantissas
@@ -262,23 +252,81 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
 
         def body(ic):
             cc, i, _ = ic
-            n = stretch_len(cc)
-            before, after = stretch(cc.phi, n)
+            before, after = stretch(cc.phi, check_every)
             change = jnp.max(functools.reduce(jnp.maximum, [FLIPPED.change(o, x) for o, x in zip(before, after)]))
             moving = jnp.any(functools.reduce(jnp.logical_or, [FLIPPED.arrived(o, x) for o, x in zip(cc.phi, after)]))
             big = functools.reduce(jnp.maximum, [jnp.max(jnp.abs(x)) for x in after])
-            return advance(cc, after, cc.k + n, change, moving), i + 1, ~(big < HELD_RANGE)
+            return advance(cc, after, cc.k + check_every, change, moving), i + 1, ~(big < HELD_RANGE)
 
         def more(ic):
             cc, i, big = ic
-            return running(cc) & (i < HELD_STRETCHES) & ~big & ((i == 0) | ~cc.moving)
+            return main(cc) & (i < HELD_STRETCHES) & ~big & ((i == 0) | ~cc.moving)
 
         cc, _, _ = jax.lax.while_loop(more, body, (c._replace(phi=m), jnp.int32(0), jnp.array(False)))
         return cc._replace(phi=tuple(jnp.stack([x, y]) for x, y in zip(cc.phi, e)))
 
-    if settled is None or check_every == 1:
-        return jax.lax.while_loop(running, tested, state)
-    return jax.lax.while_loop(running, rescaled, state)
+    if check_every > 1:
+        state = jax.lax.while_loop(main, tested(check_every - 1) if settled is None else rescaled, state)
+    return jax.lax.while_loop(running, tested(0), state)
+
+
+# ------------------------------------------------------------------ held exponents
+#
+# The "extended" formulation holds psi = m * 2 ** E per cell and, in its own update, scales
+# every value an update reads to their largest exponent and renormalises the result: about
+# forty integer and float operations per cell where the flipped update needs eight. The
+# exponents need not move every update: ``loop`` holds them fixed for a stretch of sweeps
+# and renormalises between stretches (``held_sweeps``). Then each value an update reads is
+# m_j * 2 ** (E_j - E_ref), with the factors 2 ** (E_j - E_ref) (``formulations.held_factor``)
+# computed once per stretch by the sweeps' ``scales`` (``solvers/methods.py`` in 2D,
+# ``voxels/_sweeps.py`` in 3D), and the update is the flipped formula on those values. Every
+# factor is a power of two, so each product is exact and rounds nothing: the sweep gives the
+# flipped form's values bit for bit, as the extended update does, wherever both stay in
+# float64's normal range. The reference
+# exponent E_ref is the cell's own for a point update and the group's largest for a block
+# (whose formula mixes its cells' values, so they must share one scale); a block's results
+# are scaled back to each cell's exponent. Cells still at 0 have no exponent of their own:
+# those the front will reach within the stretch take their neighbours' (``front_band``).
+
+
+def front_band(m, exponents, free, steps, neighbour_max):
+    """The exponents with the cells still at 0 ahead of the front given one: each free cell
+    whose mantissa is 0 takes the largest exponent among its face neighbours
+    (``neighbour_max``: the sub-lattices' maxima), from the nonzero cells out, ``steps`` times:
+    a dilation through free cells only, so a wall between two regions keeps them apart. A
+    cell the front reaches within ``steps`` cells then starts at its neighbour's scale, where
+    its first value (a fraction of the neighbour's) is a normal float64; cells farther out
+    stay unscaled and take nothing until the next stretch."""
+    from ..formulations import ZERO_EXPONENT
+
+    zero = tuple(f & (x == 0) for f, x in zip(free, m))
+    # From the nonzero cells only: a band exponent from an earlier stretch may lie far above
+    # the values that reach its cell now.
+    start = tuple(jnp.where(z, ZERO_EXPONENT, e) for z, e in zip(zero, exponents))
+
+    def step(i, e):
+        return tuple(jnp.where(z, jnp.maximum(x, near), x) for z, x, near in zip(zero, e, neighbour_max(e)))
+
+    return jax.lax.fori_loop(0, steps, step, start)
+
+
+def held_sweeps(free, band, neighbour_max, scales, sweep):
+    """``loop``'s ``settled`` for a sweep with held exponents: ``free`` the free cells'
+    sub-lattices, ``band`` the front's band in cells (``front_band``), ``scales(e)`` the
+    factors of exponents e, ``sweep(m, factors)`` one flipped sweep of mantissas m."""
+
+    def settled(m, exponents, moving):
+        exponents = jax.lax.cond(moving, lambda e: front_band(m, e, free, band, neighbour_max), lambda e: e,
+                                 tuple(exponents))
+        fs = scales(exponents)
+
+        def stretch(x, n):
+            before = jax.lax.fori_loop(0, n - 1, lambda i, y: sweep(y, fs), x) if n > 1 else x
+            return before, sweep(before, fs)
+
+        return exponents, stretch
+
+    return settled
 
 
 def done(state: Carry, tol, patience, max_iters, *, form: Formulation):

@@ -35,6 +35,7 @@ import functools
 import jax
 import jax.numpy as jnp
 
+from ..formulations import held_factor
 from . import blocks
 from .lattice import CELLS, T, at, replace
 from .table import Method
@@ -148,8 +149,8 @@ def _group_pass(phi, masks, method: Method, colour, form, omega, scale=None):
 
 def sweep(phi, masks, method: Method, form, omega, scales=None):
     """One full sweep of ``method`` (a ``table.Method``); phi and omega are tuples of 16
-    sub-lattices (omega's entries may be scalars). ``scales``: the per-cell scale factors of
-    a rescaled field (``scales``), or None."""
+    sub-lattices (omega's entries may be scalars). ``scales``: the factors of a sweep with
+    held exponents (``scales``), or None."""
     group, point = (None, None) if scales is None else scales
     if method.blocks:
         phi = _group_pass(phi, masks, method, 0, form, omega, group)
@@ -161,33 +162,8 @@ def sweep(phi, masks, method: Method, form, omega, scales=None):
     return phi
 
 
-# ------------------------------------------------------------------ a rescaled field
-#
-# The "extended" formulation holds psi = m * 2 ** E per cell and, in its own update, scales
-# every value an update reads to their largest exponent and renormalises the result: about
-# forty integer and float operations per cell where the flipped update needs eight. The
-# exponents need not move every update: the loop holds them fixed for a stretch of sweeps
-# and renormalises between stretches (``core.loop``'s ``settled``): then each value an
-# update reads is m_j * 2 ** (E_j - E_ref), with the factors 2 ** (E_j - E_ref) computed
-# once per stretch (``scales``), and the update is the flipped formula on those values.
-# Every factor is a power of two, so each product is exact and rounds nothing: the sweep
-# gives the flipped form's values bit for bit, as the extended update does, wherever both
-# stay in float64's normal range. Cells still at 0 have no exponent of their own: those the
-# front will reach within the stretch take their neighbours' (``front_band``). The reference exponent E_ref is the cell's own for a point
-# update and the group's largest for a block (whose formula mixes its cells' values, so they
-# must share one scale); a block's results are scaled back to each cell's exponent.
-
-
-def _factor(e_from, e_to):
-    """2 ** (e_from - e_to) for integer-valued float64 exponents, exact; 0 where that is above
-    2 ** 1023 or below 2 ** -1022. Above: the receiving cell holds 0 with no scale yet
-    (``formulations.ZERO_EXPONENT``, a wall or a cell beyond the front's band, see
-    ``front_band``), so it takes nothing this stretch. Below: a term that far below the
-    values it is summed with."""
-    from ..formulations import _pow2
-
-    d = e_from - e_to
-    return _pow2(jnp.where(d > 1023.0, -2048.0, d))
+# ------------------------------------------------------------------ held exponents
+# (the extended formulation's cheap sweeps, ``core.held_sweeps``)
 
 
 def front_speed(method: Method) -> int:
@@ -199,33 +175,14 @@ def front_speed(method: Method) -> int:
     return 2 * max(method.group) + (0 if method.full else 2)
 
 
-def front_band(m, exponents, free, steps):
-    """The exponents with the cells still at 0 ahead of the front given one: each free cell
-    whose mantissa is 0 takes the largest exponent among its face neighbours (from the nonzero
-    cells out), ``steps`` times
-    (a dilation through free cells only, so a wall between two regions keeps them apart).
-    A cell reached within the next ``steps // front_speed`` sweeps then starts at its
-    neighbour's scale, where its first value (a fraction of the neighbour's) is a normal
-    float64; cells farther out stay unscaled and take nothing until the next stretch."""
-    from ..formulations import ZERO_EXPONENT
-
-    zero = tuple(f & (x == 0) for f, x in zip(free, m))
-    # From the nonzero cells only: a band exponent from an earlier stretch may lie far above
-    # the values that reach its cell now.
-    exponents = tuple(jnp.where(z, ZERO_EXPONENT, e) for z, e in zip(zero, exponents))
-
-    def step(i, e):
-        near = {}
-        for a, b in CELLS:
-            best = functools.reduce(jnp.maximum, [at(e, a, b, dr, dc) for dr, dc in _STEPS])
-            near[(a, b)] = jnp.where(zero[a * T + b], jnp.maximum(e[a * T + b], best), e[a * T + b])
-        return replace(e, near)
-
-    return jax.lax.fori_loop(0, steps, step, tuple(exponents))
+def neighbour_max(e):
+    """Per sub-lattice, the largest value among each cell's 4 face neighbours."""
+    return tuple(functools.reduce(jnp.maximum, [at(e, a, b, dr, dc) for dr, dc in _STEPS]) for a, b in CELLS)
 
 
 def scales(exponents, masks, method: Method):
-    """The factors of a rescaled sweep from the 16 exponent sub-lattices: (group, point), with
+    """The factors of a sweep with held exponents (``core.held_sweeps``) from the 16 exponent
+    sub-lattices: (group, point), with
     ``group`` {corner: (outside factors per cell, own factors, back factors)} for a block
     method's group passes, and ``point`` {cell: its 4 neighbours' factors} for the point
     passes (None where the method has none)."""
@@ -236,12 +193,12 @@ def scales(exponents, masks, method: Method):
             cells = group_cells(corner, method.group)
             own = [exponents[ca * T + cb] for ca, cb in cells]
             ref = functools.reduce(jnp.maximum, own)
-            near = [[_factor(at(exponents, ca, cb, dr, dc), ref) for dr, dc in outside_neighbours((ca, cb), cells)]
+            near = [[held_factor(at(exponents, ca, cb, dr, dc), ref) for dr, dc in outside_neighbours((ca, cb), cells)]
                     for ca, cb in cells]
-            group[corner] = (near, [_factor(e, ref) for e in own], [_factor(ref, e) for e in own])
+            group[corner] = (near, [held_factor(e, ref) for e in own], [held_factor(ref, e) for e in own])
     point = None
     if not method.full:
-        point = {(a, b): [_factor(at(exponents, a, b, dr, dc), exponents[a * T + b]) for dr, dc in _STEPS]
+        point = {(a, b): [held_factor(at(exponents, a, b, dr, dc), exponents[a * T + b]) for dr, dc in _STEPS]
                  for a, b in CELLS}
     return group, point
 

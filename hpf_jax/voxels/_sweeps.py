@@ -39,7 +39,7 @@ from typing import Callable
 import jax
 import jax.numpy as jnp
 
-from ..formulations import Formulation
+from ..formulations import FLIPPED, Formulation, held_factor
 from ..solvers import core, stencil
 from . import _blocks
 
@@ -176,37 +176,83 @@ def _replace(subs, updates):
     return tuple(out)
 
 
-def _point_pass(phi, mask, cells, form, omega):
+def _point_pass(phi, mask, cells, form, omega, scale=None):
     updates = {}
     for cell in cells:
         i = index(cell)
-        (new,) = form.update((phi[i],), [[at(phi, cell, off) for off in STEPS]], _blocks.point, (omega[i],))
+        near = [at(phi, cell, off) for off in STEPS]
+        if scale is not None:  # the neighbours in the voxel's own scale (``scales``)
+            near = [x * f for x, f in zip(near, scale[cell])]
+        (new,) = form.update((phi[i],), [near], _blocks.point, (omega[i],))
         updates[cell] = jnp.where(mask[i], new, phi[i])
     return _replace(phi, updates)
 
 
-def _group_pass(phi, masks, method: Method3D, colour, form, omega):
+def _group_pass(phi, masks, method: Method3D, colour, form, omega, scale=None):
     updates = {}
     for base in group_bases(method.group):
         cells = group_cells(base, method.group)
         outside = [[at(phi, c, off) for off in STEPS if not inside(c, off, method.group)] for c in cells]
         olds = tuple(phi[index(c)] for c in cells)
+        if scale is not None:  # every value in the group's scale, the results back (``scales``)
+            near, own, back = scale[base]
+            outside = [[x * f for x, f in zip(xs, fs)] for xs, fs in zip(outside, near)]
+            olds = tuple(o * f for o, f in zip(olds, own))
         new = form.update(olds, outside, method.block, tuple(omega[index(c)] for c in cells))
+        if scale is not None:
+            new = tuple(n * f for n, f in zip(new, back))
         ok = masks.group[base][colour]
-        for c, o, n in zip(cells, olds, new):
-            updates[c] = jnp.where(ok, n, o)
+        for c, n in zip(cells, new):
+            updates[c] = jnp.where(ok, n, phi[index(c)])
     return _replace(phi, updates)
 
 
-def sweep(phi, masks, method: Method3D, form, omega):
-    """One sweep of ``method``; phi and omega are tuples of 8 sub-lattices."""
+def sweep(phi, masks, method: Method3D, form, omega, scales=None):
+    """One sweep of ``method``; phi and omega are tuples of 8 sub-lattices. ``scales``: the
+    factors of a sweep with held exponents (``scales``), or None."""
+    group, point = (None, None) if scales is None else scales
     if method.blocks:
         # the two colours' passes are one loop body (the same code, another mask). Measured
         # on a 32^3 building (flipped, "8-blsor"): unrolled, a sweep took 2.1 ms instead of
         # 0.77 and the loop compiled in 6.5 s instead of 3.1.
-        phi = jax.lax.fori_loop(0, 2, lambda colour, p: _group_pass(p, masks, method, colour, form, omega), phi)
-    phi = _point_pass(phi, masks.point, RED, form, omega)
-    return _point_pass(phi, masks.point, BLACK, form, omega)
+        phi = jax.lax.fori_loop(
+            0, 2, lambda colour, p: _group_pass(p, masks, method, colour, form, omega, group), phi)
+    phi = _point_pass(phi, masks.point, RED, form, omega, point)
+    return _point_pass(phi, masks.point, BLACK, form, omega, point)
+
+
+# ------------------------------------------------------------------ held exponents
+# (the extended formulation's cheap sweeps, ``core.held_sweeps``, as in 2D)
+
+
+def front_speed(method: Method3D) -> int:
+    """The most voxels a sweep carries a value forward into zeros: 2 for the red-black point
+    passes, plus 2 groups' extent (4) for the two colours of a block method's groups."""
+    return 2 + (4 if method.blocks else 0)
+
+
+def neighbour_max(e):
+    """Per sub-lattice, the largest value among each voxel's 6 face neighbours."""
+    return tuple(functools.reduce(jnp.maximum, [at(e, cell, off) for off in STEPS]) for cell in CELLS)
+
+
+def scales(exponents, method: Method3D):
+    """The factors of a sweep with held exponents from the 8 exponent sub-lattices, as in 2D
+    (``solvers/methods.scales``): (group, point), ``group`` {base: (outside factors per voxel,
+    own factors, back factors)} with the group's largest exponent as its scale, ``point``
+    {cell: its 6 neighbours' factors}."""
+    group = None
+    if method.blocks:
+        group = {}
+        for base in group_bases(method.group):
+            cells = group_cells(base, method.group)
+            own = [exponents[index(c)] for c in cells]
+            ref = functools.reduce(jnp.maximum, own)
+            near = [[held_factor(at(exponents, c, off), ref) for off in STEPS if not inside(c, off, method.group)]
+                    for c in cells]
+            group[base] = (near, [held_factor(e, ref) for e in own], [held_factor(ref, e) for e in own])
+    point = {cell: [held_factor(at(exponents, cell, off), exponents[index(cell)]) for off in STEPS] for cell in CELLS}
+    return group, point
 
 
 def problem(occupancy, goal):
@@ -236,7 +282,11 @@ def run(occupancy, goal, omega, tol, patience, max_iters, *, method: str, form: 
         omega = (omega,) * len(CELLS)
     values = jnp.where(occupied, form.wall, jnp.where(goal_mask, form.goal, form.init)).astype(jnp.float64)
     start = core.start(split(form.encode(values)), history)
+    settled = None
+    if hasattr(form, "settle"):
+        settled = core.held_sweeps(masks.free, check_every * front_speed(meth), neighbour_max,
+                                   lambda e: scales(e, meth), lambda x, fs: sweep(x, masks, meth, FLIPPED, omega, fs))
     out = core.loop(start, lambda phi: sweep(phi, masks, meth, form, omega), tol, patience, max_iters, form=form,
-                    check_every=check_every)
+                    check_every=check_every, settled=settled)
     d, h, w = occupancy.shape
     return out, form.decode(merge(out.phi))[..., :d, :h, :w]
