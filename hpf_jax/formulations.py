@@ -15,10 +15,10 @@ computed for it. The sweeps (``solvers/methods.py``) are written once against th
 * ``"extended"``: the flipped iteration with a mantissa and an exponent per cell,
   psi = m * 2 ** E (``ExtendedFormulation``). Never underflows either, and gives the flipped
   form's sweeps bit for bit wherever that one is representable; a sweep needs no exp or log,
-  only exact power-of-two scalings. Once the front of nonzero values has reached every cell
-  it can, the 2D loop holds the exponents for stretches of sweeps and runs the flipped
-  formula on exactly rescaled values (``solvers/methods.py``, "a rescaled field"): the same
-  values, at a fraction of the cost. ``Solution.potential`` is log(psi), as in "log".
+  only exact power-of-two scalings. The solver's loop (2D and 3D) holds the exponents for
+  stretches of sweeps and runs the flipped formula on exactly rescaled values between
+  renormalisations (``solvers/core.py``, "held exponents"): the same values at a fraction
+  of the cost. ``Solution.potential`` is log(psi), as in "log".
 
 Change between sweeps, per cell (the solver stops when its maximum is below ``tol``):
 * paper: |new - old| (the paper's absolute max-norm).

@@ -37,11 +37,13 @@ def test_normalise_keeps_zero_inf_and_nan():
     assert m[3] == np.inf and m[4] == -np.inf and np.isnan(m[5])
 
 
-# a point update and a block update (gs and 2-blsor are the same two formulas' patterns)
-@pytest.mark.parametrize("method", ["sor", "4-blsor"])
+# a point update and a block update (gs and 2-blsor are the same two formulas' patterns), and
+# the full blocks, whose front moves fastest (``methods.front_speed``)
+@pytest.mark.parametrize("method", ["sor", "4-blsor", "4-blsor-full"])
 def test_extended_takes_the_flipped_forms_sweeps(method):
     """On a room where psi stays above 1e-300, every sweep of "extended" is the flipped sweep
-    scaled by powers of two: the same number of sweeps, the same stop, the same field."""
+    scaled by powers of two: the same number of sweeps, the same stop, the same field. (With
+    the front's band one step too short, 4-blsor-full took 384 sweeps here against 376.)"""
     grid = mapgen.structured_room(40, 48, seed=2)
     goal = tuple(int(v) for v in np.argwhere(~grid)[60])
     flipped = hpf.solve(grid, goal, method, formulation="flipped", throw=False)

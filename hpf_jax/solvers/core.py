@@ -282,11 +282,11 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
 # ``voxels/_sweeps.py`` in 3D), and the update is the flipped formula on those values. Every
 # factor is a power of two, so each product is exact and rounds nothing: the sweep gives the
 # flipped form's values bit for bit, as the extended update does, wherever both stay in
-# float64's normal range. The reference
-# exponent E_ref is the cell's own for a point update and the group's largest for a block
-# (whose formula mixes its cells' values, so they must share one scale); a block's results
-# are scaled back to each cell's exponent. Cells still at 0 have no exponent of their own:
-# those the front will reach within the stretch take their neighbours' (``front_band``).
+# float64's normal range. The reference exponent E_ref is the cell's own for a point update
+# and the group's largest for a block (whose formula mixes its cells' values, so they must
+# share one scale); a block's results are scaled back to each cell's exponent. Cells still
+# at 0 have no exponent of their own: those the front will reach within the stretch take
+# their neighbours' (``front_band``).
 
 
 def front_band(m, exponents, free, steps, neighbour_max):

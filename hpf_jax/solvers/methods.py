@@ -167,12 +167,15 @@ def sweep(phi, masks, method: Method, form, omega, scales=None):
 
 
 def front_speed(method: Method) -> int:
-    """The most cells a sweep of ``method`` carries a value forward from a nonzero cell into
-    zeros: 2 for red-black points (a red pass, then a black one); 2 groups' extent for the
-    block passes (colour 0, then colour 1), and 2 more for the paper's point pass after them."""
+    """The most face steps a sweep of ``method`` carries a value forward from a nonzero cell
+    into zeros: 2 for red-black points (a red pass, then a black one). A group pass reads
+    its groups' outside neighbours (1 step) and its block solve spreads them over the whole
+    group (gh - 1 + gw - 1 steps more, to the far corner); two colours, and 2 more steps for
+    the paper's point pass after them."""
     if not method.blocks:
         return 2
-    return 2 * max(method.group) + (0 if method.full else 2)
+    gh, gw = method.group
+    return 2 * (gh + gw - 1) + (0 if method.full else 2)
 
 
 def neighbour_max(e):

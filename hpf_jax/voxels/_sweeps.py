@@ -226,9 +226,10 @@ def sweep(phi, masks, method: Method3D, form, omega, scales=None):
 
 
 def front_speed(method: Method3D) -> int:
-    """The most voxels a sweep carries a value forward into zeros: 2 for the red-black point
-    passes, plus 2 groups' extent (4) for the two colours of a block method's groups."""
-    return 2 + (4 if method.blocks else 0)
+    """The most face steps a sweep carries a value forward into zeros: 2 for the red-black
+    point passes, and for a block method's two colours of groups 2 (1 + the group's extent),
+    the extent being one step per grouped axis (its far corner)."""
+    return 2 + (2 * (1 + sum(method.group)) if method.blocks else 0)
 
 
 def neighbour_max(e):
