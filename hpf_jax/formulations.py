@@ -205,9 +205,8 @@ def held_factor(e_from, e_to):
     """2 ** (e_from - e_to) for integer-valued float64 exponents, exact: the factor that takes
     a value at exponent ``e_from`` to the scale of ``e_to`` in a sweep with held exponents
     (``solvers/core.py``). 0 where it is above 2 ** 1023 or below 2 ** -1022. Above: the
-    receiving cell holds 0 with no scale yet (``ZERO_EXPONENT``, a wall or a cell beyond the
-    front's band), so it takes nothing this stretch. Below: a term that far below the values
-    it is summed with."""
+    receiving cell holds 0 with no scale (``ZERO_EXPONENT``: a wall, or a free cell no path
+    reaches), so it takes nothing. Below: a term that far below the values it is summed with."""
     d = e_from - e_to
     return _pow2(jnp.where(d > 1023.0, -2048.0, d))
 

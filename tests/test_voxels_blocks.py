@@ -96,11 +96,13 @@ def test_extended_is_flipped_bit_for_bit():
 
 @pytest.mark.parametrize("method", ["sor", "8-blsor"])
 def test_held_exponents_give_the_extended_sweeps_beyond_float64(method):
-    """The loop holds the extended form's exponents for stretches of sweeps (as in 2D): on a
-    maze whose field falls far below float64's range, N such sweeps equal N extended sweeps
-    with the test every sweep (which never holds them), bit for bit."""
+    """Once the front has passed, the loop holds the extended form's exponents for stretches of
+    sweeps (as in 2D): on a maze whose field falls far below float64's range, N sweeps that
+    way equal N extended sweeps with the test every sweep (which never holds them), bit for
+    bit."""
     grid = worlds.maze(15, 15, 15, seed=1)
     goal = tuple(int(v) for v in np.argwhere(~grid)[0])
+    # the last arrival comes near sweep 262 (sor), convergence near 325: 56 held sweeps
     kw = dict(method=method, formulation="extended", tol=1e-300, patience=10**6, max_iters=320, throw=False)
     held = voxels.solve(grid, goal, check_every=8, **kw)
     plain = voxels.solve(grid, goal, check_every=1, **kw)

@@ -188,8 +188,7 @@ def run(state: Carry, problem: Problem, omega, tol, patience, limit, *, method: 
         omega = (omega,) * len(lattice.CELLS)
     settled = None
     if hasattr(form, "settle"):
-        settled = held_sweeps(masks.free, check_every * methods.front_speed(meth), methods.neighbour_max,
-                              lambda e: methods.scales(e, masks, meth),
+        settled = held_sweeps(lambda e: methods.scales(e, masks, meth),
                               lambda x, fs: methods.sweep(x, masks, meth, FLIPPED, omega, fs))
 
     return loop(state, lambda phi: methods.sweep(phi, masks, meth, form, omega), tol, patience, limit,
@@ -210,13 +209,13 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
     sweep (``benchmarks/RESULTS.md``). Arrivals (``Carry.moving``) are counted over all the
     sweeps since the last test, so a front that moves is never missed between tests.
 
-    ``settled(m, e, moving)``, where given (the extended formulation, ``held_sweeps``),
-    replaces ``sweep`` in the stretches of ``check_every`` > 1 sweeps (the last sweeps before
-    ``limit`` keep ``sweep``): the state is renormalised into mantissas and exponents
-    (``form.settle``), and ``settled`` gives the exponents it holds and a function running
-    sweeps with them held (the same values at a fraction of the cost). While cells arrive,
-    each stretch starts from a renormalised state (the front needs fresh scales); after that,
-    up to ``HELD_STRETCHES`` stretches share one.
+    ``settled(e)``, where given (the extended formulation, ``held_sweeps``), takes over the
+    stretches of ``check_every`` > 1 sweeps once the front of nonzero values has reached
+    every cell it can (the first test without arrivals; until then, and in the last sweeps
+    before ``limit``, ``sweep`` runs): the state is renormalised into mantissas and exponents
+    e (``form.settle``), and ``settled(e)`` is a function running sweeps with e held (the
+    same values at a fraction of the cost). Up to ``HELD_STRETCHES`` stretches share one
+    renormalisation; a cell that arrives (or leaves 0) ends the share.
     """
 
     def running(c):
@@ -248,7 +247,7 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
         """Stretches with the exponents held, then the state is renormalised: its mantissas
         stay far inside float64's range in between (``HELD_RANGE``)."""
         m, e = zip(*(form.settle(p) for p in c.phi))
-        e, stretch = settled(m, e, c.moving)
+        stretch = settled(e)
 
         def body(ic):
             cc, i, _ = ic
@@ -266,7 +265,11 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
         return cc._replace(phi=tuple(jnp.stack([x, y]) for x, y in zip(cc.phi, e)))
 
     if check_every > 1:
-        state = jax.lax.while_loop(main, tested(check_every - 1) if settled is None else rescaled, state)
+        if settled is None:
+            state = jax.lax.while_loop(main, tested(check_every - 1), state)
+        else:
+            state = jax.lax.while_loop(lambda c: main(c) & c.moving, tested(check_every - 1), state)
+            state = jax.lax.while_loop(main, rescaled, state)
     return jax.lax.while_loop(running, tested(0), state)
 
 
@@ -284,47 +287,23 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
 # flipped form's values bit for bit, as the extended update does, wherever both stay in
 # float64's normal range. The reference exponent E_ref is the cell's own for a point update
 # and the group's largest for a block (whose formula mixes its cells' values, so they must
-# share one scale); a block's results are scaled back to each cell's exponent. Cells still
-# at 0 have no exponent of their own: those the front will reach within the stretch take
-# their neighbours' (``front_band``).
+# share one scale); a block's results are scaled back to each cell's exponent. The loop
+# starts holding once the front of nonzero values has passed: a cell still at 0 has no
+# exponent of its own to hold (the extended update gives it its neighbours').
 
 
-def front_band(m, exponents, free, steps, neighbour_max):
-    """The exponents with the cells still at 0 ahead of the front given one: each free cell
-    whose mantissa is 0 takes the largest exponent among its face neighbours
-    (``neighbour_max``: the sub-lattices' maxima), from the nonzero cells out, ``steps`` times:
-    a dilation through free cells only, so a wall between two regions keeps them apart. A
-    cell the front reaches within ``steps`` cells then starts at its neighbour's scale, where
-    its first value (a fraction of the neighbour's) is a normal float64; cells farther out
-    stay unscaled and take nothing until the next stretch."""
-    from ..formulations import ZERO_EXPONENT
+def held_sweeps(scales, sweep):
+    """``loop``'s ``settled`` for a sweep with held exponents: ``scales(e)`` the factors of
+    exponents e, ``sweep(m, factors)`` one flipped sweep of mantissas m."""
 
-    zero = tuple(f & (x == 0) for f, x in zip(free, m))
-    # From the nonzero cells only: a band exponent from an earlier stretch may lie far above
-    # the values that reach its cell now.
-    start = tuple(jnp.where(z, ZERO_EXPONENT, e) for z, e in zip(zero, exponents))
-
-    def step(i, e):
-        return tuple(jnp.where(z, jnp.maximum(x, near), x) for z, x, near in zip(zero, e, neighbour_max(e)))
-
-    return jax.lax.fori_loop(0, steps, step, start)
-
-
-def held_sweeps(free, band, neighbour_max, scales, sweep):
-    """``loop``'s ``settled`` for a sweep with held exponents: ``free`` the free cells'
-    sub-lattices, ``band`` the front's band in cells (``front_band``), ``scales(e)`` the
-    factors of exponents e, ``sweep(m, factors)`` one flipped sweep of mantissas m."""
-
-    def settled(m, exponents, moving):
-        exponents = jax.lax.cond(moving, lambda e: front_band(m, e, free, band, neighbour_max), lambda e: e,
-                                 tuple(exponents))
-        fs = scales(exponents)
+    def settled(exponents):
+        fs = scales(tuple(exponents))
 
         def stretch(x, n):
             before = jax.lax.fori_loop(0, n - 1, lambda i, y: sweep(y, fs), x) if n > 1 else x
             return before, sweep(before, fs)
 
-        return exponents, stretch
+        return stretch
 
     return settled
 

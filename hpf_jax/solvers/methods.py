@@ -166,23 +166,6 @@ def sweep(phi, masks, method: Method, form, omega, scales=None):
 # (the extended formulation's cheap sweeps, ``core.held_sweeps``)
 
 
-def front_speed(method: Method) -> int:
-    """The most face steps a sweep of ``method`` carries a value forward from a nonzero cell
-    into zeros: 2 for red-black points (a red pass, then a black one). A group pass reads
-    its groups' outside neighbours (1 step) and its block solve spreads them over the whole
-    group (gh - 1 + gw - 1 steps more, to the far corner); two colours, and 2 more steps for
-    the paper's point pass after them."""
-    if not method.blocks:
-        return 2
-    gh, gw = method.group
-    return 2 * (gh + gw - 1) + (0 if method.full else 2)
-
-
-def neighbour_max(e):
-    """Per sub-lattice, the largest value among each cell's 4 face neighbours."""
-    return tuple(functools.reduce(jnp.maximum, [at(e, a, b, dr, dc) for dr, dc in _STEPS]) for a, b in CELLS)
-
-
 def scales(exponents, masks, method: Method):
     """The factors of a sweep with held exponents (``core.held_sweeps``) from the 16 exponent
     sub-lattices: (group, point), with

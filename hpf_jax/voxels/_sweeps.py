@@ -225,18 +225,6 @@ def sweep(phi, masks, method: Method3D, form, omega, scales=None):
 # (the extended formulation's cheap sweeps, ``core.held_sweeps``, as in 2D)
 
 
-def front_speed(method: Method3D) -> int:
-    """The most face steps a sweep carries a value forward into zeros: 2 for the red-black
-    point passes, and for a block method's two colours of groups 2 (1 + the group's extent),
-    the extent being one step per grouped axis (its far corner)."""
-    return 2 + (2 * (1 + sum(method.group)) if method.blocks else 0)
-
-
-def neighbour_max(e):
-    """Per sub-lattice, the largest value among each voxel's 6 face neighbours."""
-    return tuple(functools.reduce(jnp.maximum, [at(e, cell, off) for off in STEPS]) for cell in CELLS)
-
-
 def scales(exponents, method: Method3D):
     """The factors of a sweep with held exponents from the 8 exponent sub-lattices, as in 2D
     (``solvers/methods.scales``): (group, point), ``group`` {base: (outside factors per voxel,
@@ -285,8 +273,7 @@ def run(occupancy, goal, omega, tol, patience, max_iters, *, method: str, form: 
     start = core.start(split(form.encode(values)), history)
     settled = None
     if hasattr(form, "settle"):
-        settled = core.held_sweeps(masks.free, check_every * front_speed(meth), neighbour_max,
-                                   lambda e: scales(e, meth), lambda x, fs: sweep(x, masks, meth, FLIPPED, omega, fs))
+        settled = core.held_sweeps(lambda e: scales(e, meth), lambda x, fs: sweep(x, masks, meth, FLIPPED, omega, fs))
     out = core.loop(start, lambda phi: sweep(phi, masks, meth, form, omega), tol, patience, max_iters, form=form,
                     check_every=check_every, settled=settled)
     d, h, w = occupancy.shape
