@@ -274,9 +274,9 @@ class ExtendedFormulation(_LogPotential, Formulation):
         return tuple(out)
 
     def settle(self, state):
-        """(m, E) with psi = m * 2 ** E unchanged and |m| in [1, 2) where m is nonzero; a cell
-        holding 0 keeps its exponent, so a value that cancels to 0 in a rescaled stretch
-        (``solvers/methods.py``) keeps its scale. The start of such a stretch."""
+        """(m, E) with psi = m * 2 ** E unchanged and |m| in [1, 2) where m is nonzero: the
+        start of a stretch of sweeps with held exponents (``solvers/core.py``). A cell holding
+        0 keeps its exponent, so a value that cancels to 0 in a stretch keeps its scale."""
         m, e = state[0], state[1]
         norm = _normalise(m, e)
         keep = (m == 0) | ~jnp.isfinite(m)

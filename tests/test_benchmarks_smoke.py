@@ -127,3 +127,12 @@ def test_stop_rule(tmp_path):
     data = _check(tmp_path, "stop_rule", payload, {"map", "floor_sweep", "stop", "after_floor_pct", "old_stop"})
     (row,) = data["rows"]
     assert row["status"] == "ROUNDING_FLOOR" and row["floor_sweep"] <= row["stop"]
+
+
+def test_held_sweeps(tmp_path):
+    from benchmarks import held_sweeps
+
+    payload = held_sweeps.main(["--quick", "--sweeps", "64", "--repeats", "1", "--out", str(tmp_path)])
+    data = _check(tmp_path, "held_sweeps", payload, {"map", "method", "variant", "ms_per_sweep", "ratio_to_flipped"})
+    assert {r["variant"] for r in data["rows"]} == {"flipped", "extended", "held"}
+    assert all(r["ms_per_sweep"] > 0 for r in data["rows"])

@@ -32,7 +32,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 
-import jax
 import jax.numpy as jnp
 
 from ..formulations import held_factor
@@ -168,10 +167,10 @@ def sweep(phi, masks, method: Method, form, omega, scales=None):
 
 def scales(exponents, masks, method: Method):
     """The factors of a sweep with held exponents (``core.held_sweeps``) from the 16 exponent
-    sub-lattices: (group, point), with
-    ``group`` {corner: (outside factors per cell, own factors, back factors)} for a block
-    method's group passes, and ``point`` {cell: its 4 neighbours' factors} for the point
-    passes (None where the method has none)."""
+    sub-lattices: (group, point), with ``group`` {corner: (outside factors per cell, own
+    factors, back factors)} for a block method's group passes (the group's largest exponent
+    is its scale), and ``point`` {cell: its 4 neighbours' factors} for the point passes (None
+    where the method has none)."""
     group = None
     if method.blocks:
         group = {}
