@@ -212,9 +212,9 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
     ``settled(e)``, where given (the extended formulation, ``held_sweeps``), takes over the
     stretches of ``check_every`` > 1 sweeps once the front of nonzero values has reached
     every cell it can (the first test without arrivals; until then, and in the last sweeps
-    before ``limit``, ``front`` runs ``sweep``): the state is renormalised into mantissas and
-    exponents e (``form.settle``), and ``settled(e)`` is a function running sweeps with e
-    held (the same values at a fraction of the cost). Up to ``HELD_STRETCHES`` stretches share one
+    before ``limit``, ``sweep`` runs): the state is renormalised into mantissas and exponents
+    e (``form.settle``), and ``settled(e)`` is a function running sweeps with e held (the
+    same values at a fraction of the cost). Up to ``HELD_STRETCHES`` stretches share one
     renormalisation; a cell that arrives (or leaves 0) ends the share.
     """
 
@@ -243,37 +243,6 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
     # for the stretches and the last sweeps) made a 32^3 flipped SOR sweep 3.4x slower.
     main = lambda c: running(c) & (c.k <= limit - check_every)  # noqa: E731
 
-    def front(c):
-        """``sweep`` one sweep at a time, tested where ``tested`` would test (the multiples of
-        ``check_every``, and every sweep after the last one before ``limit``), until a test
-        finds no arrivals where a stretch can follow. With ``settled`` this one loop runs the
-        front and the last sweeps, so the compiled loop holds ``sweep`` once (measured: a
-        stretch loop and a tail loop of it besides added about 2.5 s to the compile of an
-        extended SOR solve). Arrivals are summed over the sweeps since the last test."""
-        last = (limit // check_every) * check_every
-
-        def body(s):
-            c, arrivals = s
-            new = sweep(c.phi)
-            k = c.k + 1
-            arrivals = arrivals | jnp.any(functools.reduce(
-                jnp.logical_or, [form.arrived(o, x) for o, x in zip(c.phi, new)]))
-            test = (k % check_every == 0) | (k > last)
-
-            def check():
-                change = jnp.max(functools.reduce(jnp.maximum, [form.change(o, x) for o, x in zip(c.phi, new)]))
-                return advance(c, new, k, change, arrivals)
-
-            c = jax.lax.cond(test, check, lambda: c._replace(phi=new, k=k))
-            return c, arrivals & ~test
-
-        def more(s):
-            c = s[0]
-            held = (c.k % check_every == 0) & ~c.moving & (c.k <= limit - check_every)
-            return running(c) & ~held
-
-        return jax.lax.while_loop(more, body, (c, jnp.array(False)))[0]
-
     def rescaled(c):
         """Stretches with the exponents held, then the state is renormalised: its mantissas
         stay far inside float64's range in between (``HELD_RANGE``)."""
@@ -295,10 +264,12 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
         cc, _, _ = jax.lax.while_loop(more, body, (c._replace(phi=m), jnp.int32(0), jnp.array(False)))
         return cc._replace(phi=tuple(jnp.stack([x, y]) for x, y in zip(cc.phi, e)))
 
-    if check_every > 1 and settled is not None:
-        return jax.lax.while_loop(running, lambda c: jax.lax.while_loop(main, rescaled, front(c)), state)
     if check_every > 1:
-        state = jax.lax.while_loop(main, tested(check_every - 1), state)
+        if settled is None:
+            state = jax.lax.while_loop(main, tested(check_every - 1), state)
+        else:
+            state = jax.lax.while_loop(lambda c: main(c) & c.moving, tested(check_every - 1), state)
+            state = jax.lax.while_loop(main, rescaled, state)
     return jax.lax.while_loop(running, tested(0), state)
 
 
