@@ -57,10 +57,12 @@ def measure(grid, goal, method, sweeps, repeats, omega=1.85):
     state = lattice.split(ext.encode(values))
     every = settings.DEFAULT_CHECK_EVERY * core.HELD_STRETCHES
 
-    def held_block(phi):
+    settled = core.held_sweeps(lambda e: methods.scales(e, masks, meth),
+                               lambda x, fs: methods.sweep(x, masks, meth, flip, w, fs))
+
+    def held_block(phi):  # as ``core.loop`` runs a renormalisation's stretches, tests aside
         m, e = zip(*(ext.settle(p) for p in phi))
-        fs = methods.scales(e, masks, meth)
-        m = jax.lax.fori_loop(0, every, lambda i, x: methods.sweep(x, masks, meth, flip, w, fs), m)
+        _, m = settled(e)(m, every)
         return tuple(jnp.stack([x, y]) for x, y in zip(m, e))
 
     runs = {

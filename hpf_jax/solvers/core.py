@@ -195,6 +195,15 @@ def run(state: Carry, problem: Problem, omega, tol, patience, limit, *, method: 
                 form=form, check_every=check_every, settled=settled)
 
 
+def measure(form: Formulation, since, before, after):
+    """The stopping test of a stretch: (the max-norm change of its last sweep, ``before`` to
+    ``after``; whether cells arrived since its start, ``since`` to ``after``)."""
+    change = jnp.max(functools.reduce(jnp.maximum, [form.change(o, n) for o, n in zip(before, after)]))
+    if not form.relative_change:
+        return change, jnp.array(False)
+    return change, jnp.any(functools.reduce(jnp.logical_or, [form.arrived(o, n) for o, n in zip(since, after)]))
+
+
 def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_every: int = 1,
          settled=None) -> Carry:
     """The ``lax.while_loop`` of ``sweep`` (a function of ``Carry.phi``, a tuple of arrays in
@@ -229,13 +238,7 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
             if bare:
                 phi = jax.lax.fori_loop(0, bare, lambda i, p: sweep(p), phi)
             new = sweep(phi)
-            change = jnp.max(functools.reduce(jnp.maximum, [form.change(o, n) for o, n in zip(phi, new)]))
-            if form.relative_change:
-                moving = jnp.any(functools.reduce(
-                    jnp.logical_or, [form.arrived(o, n) for o, n in zip(c.phi, new)]))
-            else:
-                moving = jnp.array(False)
-            return advance(c, new, c.k + (bare + 1), change, moving)
+            return advance(c, new, c.k + (bare + 1), *measure(form, c.phi, phi, new))
 
         return body
 
@@ -252,10 +255,10 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
         def body(ic):
             cc, i, _ = ic
             before, after = stretch(cc.phi, check_every)
-            change = jnp.max(functools.reduce(jnp.maximum, [FLIPPED.change(o, x) for o, x in zip(before, after)]))
-            moving = jnp.any(functools.reduce(jnp.logical_or, [FLIPPED.arrived(o, x) for o, x in zip(cc.phi, after)]))
             big = functools.reduce(jnp.maximum, [jnp.max(jnp.abs(x)) for x in after])
-            return advance(cc, after, cc.k + check_every, change, moving), i + 1, ~(big < HELD_RANGE)
+            # the mantissas share their exponents: the flipped form's change and arrivals
+            return advance(cc, after, cc.k + check_every, *measure(FLIPPED, cc.phi, before, after)), i + 1, \
+                ~(big < HELD_RANGE)
 
         def more(ic):
             cc, i, big = ic
