@@ -8,7 +8,8 @@ import pytest
 import hpf_jax as hpf
 import reference as ref
 
-SHAPES = {"odd": (13, 17), "even": (14, 16), "edges": (12, 15)}
+# "edges" has the shape of "odd", so its cases reuse the loops compiled for them.
+SHAPES = {"odd": (13, 17), "even": (14, 16), "edges": (13, 17)}
 
 
 def random_batch(shape, n, seed, free_edges=False):
