@@ -170,8 +170,12 @@ def test_bad_input():
         voxels.solve(np.stack([grid, walled]), [(1, 2, 3), (1, 2, 3)], batch=True)
     with pytest.raises(ValueError, match="voxel grid 1 has no free voxel"):
         voxels.solve(np.stack([grid, np.ones(SHAPE, bool)]), [(1, 1, 1), (0, 0, 0)], batch=True)
-    with pytest.raises(ValueError, match="not available in 3D"):
-        voxels.solve(grid, (1, 1, 1), method="8-blsor", omega="auto")
+    with pytest.raises(ValueError, match="omega='auto' in 3D is for method 'sor' in the 'paper' formulation"):
+        voxels.solve(grid, (1, 1, 1), method="8-blsor", omega="auto", formulation="paper")
+    with pytest.raises(ValueError, match="got 'sor' in 'extended'"):
+        voxels.solve(grid, (1, 1, 1), method="sor", omega="auto")
+    with pytest.raises(ValueError, match="omega must be a number in \\(0, 2\\) or 'auto', got 'fast'"):
+        voxels.solve(grid, (1, 1, 1), method="sor", omega="fast")
     with pytest.raises(ValueError, match=r"omega must lie in \(0, 2\)"):
         voxels.solve(grid, (1, 1, 1), method="4-blsor", omega=2.0)
     with pytest.raises(ValueError, match="check_every must be an integer >= 1, got 0"):

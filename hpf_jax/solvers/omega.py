@@ -246,6 +246,14 @@ def spectral_radius(occupancy, goal, method, *, cycle=CYCLE, rtol=RTOL, max_step
         near = jnp.stack(lattice.split(op.problem.goal_mask.astype(jnp.float64)))
         nb = [sum(lattice.at(tuple(near), a, b, dr, dc) for dr, dc in _STEPS) for a, b in CELLS]
         v0 = jnp.where(op.free, jnp.stack(nb), 0.0)  # the goal's free neighbours
+    return largest_ritz(op, v0, cycle=cycle, rtol=rtol, max_steps=max_steps)
+
+
+def largest_ritz(op, v0, *, cycle=CYCLE, rtol=RTOL, max_steps=MAX_STEPS):
+    """The restarted Lanczos of ``spectral_radius`` for any operator ``op`` (``op.apply`` J x,
+    ``op.b`` B x, J self-adjoint in the B inner product, as ``Operator``) from the start field
+    ``v0`` (0 where J has no row): (theta, residual, steps, converged) as there. The 3D solver
+    uses it with its own operator (``voxels/_omega.py``)."""
     n0 = jnp.sqrt(jnp.sum(v0 * op.b(v0)))
     empty = n0 == 0
     v0 = v0 / jnp.where(empty, 1.0, n0)

@@ -14,7 +14,7 @@ from ..formulations import get_formulation
 from ..solution import Solution
 from ..solvers import core, stencil
 from ..solvers.settings import DEFAULT_MAX_ITERS, DEFAULT_PATIENCE, DEFAULT_TOL, check_loop, default_method
-from . import _sweeps
+from . import _omega, _sweeps
 
 #: The methods in 3D: the sweeps of ``_sweeps.METHODS`` (red-black point GS/SOR and block SOR
 #: of pairs, 2x2 squares and 2x2x2 cubes), and the direct method.
@@ -47,9 +47,11 @@ def solve(occupancy, goal, *, method: str | None = None, formulation: str = "ext
       formulation: "paper", "flipped", "log" or "extended" as in 2D ("log" and "extended":
         log(psi), complete far below float64's range).
       omega: the relaxation factor in (0, 2), default ``DEFAULT_OMEGA_3D`` (1.7); "gs" is
-        omega = 1. ``omega="auto"`` is not available in 3D. (Measured: "2-blsor" stagnated at
-        1.7 on a generated 64^3 building in the relative forms and reached the rounding floor
-        at 1.6; ``benchmarks/RESULTS.md`` section 9b.)
+        omega = 1. (Measured: "2-blsor" stagnated at 1.7 on a generated 64^3 building in the
+        relative forms and reached the rounding floor at 1.6; ``benchmarks/RESULTS.md``
+        section 9b.) ``omega="auto"``: each grid's optimal omega for "sor" in the "paper"
+        formulation, from its point Jacobi iteration's spectral radius (``voxels/_omega.py``);
+        refused for the other methods and formulations, for which no rule is measured in 3D.
       tol, max_iters, patience: the 2D solver's stopping rule (``max_iters`` counts sweeps,
         or factorizations for "direct").
       damp_walls: omega = 1 at voxels next to walls and the goal (default: in the relative forms).
@@ -83,18 +85,26 @@ def solve(occupancy, goal, *, method: str | None = None, formulation: str = "ext
         sols = [_direct(o, x, form, max_iters, tol, patience) for o, x in zip(occ, g)]
         sol = sols[0] if not batch else jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *sols)
     else:
-        if isinstance(omega, str):
-            raise ValueError(f"omega={omega!r} is not available in 3D: give a number in (0, 2) "
-                             f"(default {DEFAULT_OMEGA_3D})")
         if not _sweeps.METHODS[method].relaxed:
             if omega not in (None, 1, 1.0):
                 raise ValueError("method 'gs' is SOR with omega = 1; pass method='sor' to use another omega")
             omega = 1.0
-        omega = DEFAULT_OMEGA_3D if omega is None else float(omega)
-        if not 0.0 < omega < 2.0:
-            raise ValueError(f"omega must lie in (0, 2) (SOR diverges otherwise), got {omega!r}")
+        spent = np.zeros(occ.shape[0], np.int32)
+        if isinstance(omega, str):
+            if omega.lower() != "auto":
+                raise ValueError(f"omega must be a number in (0, 2) or 'auto', got {omega!r}")
+            if method != "sor" or form.name != "paper":
+                raise ValueError(f"omega='auto' in 3D is for method 'sor' in the 'paper' formulation, got "
+                                 f"{method!r} in {form.name!r}: give a number in (0, 2) (default "
+                                 f"{DEFAULT_OMEGA_3D}); no automatic rule is measured for the others")
+            omega, spent = (np.asarray(x) for x in _omega.auto_omega(occ, g))
+        else:
+            omega = DEFAULT_OMEGA_3D if omega is None else float(omega)
+            if not 0.0 < omega < 2.0:
+                raise ValueError(f"omega must lie in (0, 2) (SOR diverges otherwise), got {omega!r}")
+            omega = np.full(occ.shape[0], omega)
         damp = form.relative_change if damp_walls is None else bool(damp_walls)
-        sol = _sweep(occ, g, form, method, omega, tol, patience, max_iters, damp, every)
+        sol = _sweep(occ, g, form, method, omega, spent, tol, patience, max_iters, damp, every)
         if not batch:
             sol = sol[0]
     if throw:
@@ -102,19 +112,21 @@ def solve(occupancy, goal, *, method: str | None = None, formulation: str = "ext
     return sol
 
 
-def _sweep(occ, goals, form, method, omega, tol, patience, max_iters, damp, check_every):
+def _sweep(occ, goals, form, method, omega, spent, tol, patience, max_iters, damp, check_every):
     """A batch (B, D, H, W) by the vmapped loop; a single grid runs as a batch of one, so that
-    it is the same compiled code as inside a batch."""
+    it is the same compiled code as inside a batch. ``omega``: (B,), each grid's; ``spent``:
+    (B,), the Jacobi products an automatic omega took."""
     # "gs" is "sor" at omega = 1, a traced argument: one compiled loop serves both
     fn = _compiled_sweeps("sor" if method == "gs" else method, form.name, damp, check_every)
     reach = np.stack([_reachable(o, x) for o, x in zip(occ, goals)])
     occ_j, goals_j = jnp.asarray(occ), jnp.asarray(goals, jnp.int32)
-    out = fn(occ_j, goals_j, jnp.asarray(reach), jnp.float64(omega), jnp.float64(tol), jnp.int32(patience),
+    omega = jnp.asarray(omega, jnp.float64)
+    out = fn(occ_j, goals_j, jnp.asarray(reach), omega, jnp.float64(tol), jnp.int32(patience),
              jnp.int32(max_iters))
     b = occ.shape[0]
     return Solution(
-        occupied=occ_j, reachable=jnp.asarray(reach), goal=goals_j, omega=jnp.full((b,), omega, jnp.float64),
-        history=jnp.zeros((b, 0)), omega_iterations=jnp.zeros((b,), jnp.int32), method=method,
+        occupied=occ_j, reachable=jnp.asarray(reach), goal=goals_j, omega=omega,
+        history=jnp.zeros((b, 0)), omega_iterations=jnp.asarray(spent, jnp.int32), method=method,
         formulation=form.name, tol=tol, max_iters=max_iters, patience=patience, **out)
 
 
@@ -132,7 +144,7 @@ def _solve_one(occ, goal, reach, omega, tol, patience, max_iters, *, method, for
 def _compiled_sweeps(method, form_name, damp, check_every):
     one = functools.partial(_solve_one, method=method, form=get_formulation(form_name), damp=damp,
                             check_every=check_every)
-    return jax.jit(jax.vmap(one, in_axes=(0, 0, 0, None, None, None, None)))
+    return jax.jit(jax.vmap(one, in_axes=(0, 0, 0, 0, None, None, None)))
 
 
 def _direct(occ, goal, form, max_iters, tol, patience):
