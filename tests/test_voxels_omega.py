@@ -1,10 +1,12 @@
-"""``omega="auto"`` in 3D (point SOR, paper form): the estimate against the dense spectral
-radius of the 7-point Jacobi matrix, and the solve it gives against scipy's spsolve."""
+"""omega in 3D: ``omega="auto"`` (point SOR, paper form), its estimate against the dense spectral
+radius of the 7-point Jacobi matrix and its solve against scipy's spsolve; and the back-off
+of omega in a solve that stagnates."""
 
 import numpy as np
 import pytest
 from scipy import ndimage
 
+from hpf_jax import Status as hpf_status
 from hpf_jax import voxels
 from hpf_jax.voxels import _omega
 from test_voxels import random_grid, reference
@@ -64,3 +66,21 @@ def test_auto_in_a_batch_equals_each_grid_alone(grids):
         assert float(batch.omega[i]) == float(alone.omega)
         assert int(batch.iterations[i]) == int(alone.iterations)
         np.testing.assert_array_equal(np.asarray(batch.potential[i]), np.asarray(alone.potential))
+
+
+def test_a_stagnating_solve_goes_on_with_a_smaller_omega():
+    """A 2 x 2 tube without wall damping at omega 1.85: over-relaxation carries rounding
+    forward by about omega / 6 per voxel a sweep, faster than the field decays along the tube
+    (2 - sqrt(3) = 0.27 per voxel), so the relative change stalls near 2 (STAGNATED at sweep
+    944 before the back-off). Backed off twice (1.85 -> 1.595 -> 1.4165), it reaches the
+    rounding floor, complete, and equals spsolve's field."""
+    grid = np.zeros((2, 2, 60), bool)
+    sol = voxels.solve(grid, (0, 0, 0), method="sor", formulation="flipped", omega=1.85, damp_walls=False)
+    assert int(sol.status) == hpf_status.ROUNDING_FLOOR
+    assert float(sol.omega) == pytest.approx(1.0 + 0.7 * 0.7 * 0.85, abs=1e-12)
+    assert int(sol.stuck_cells) == 0
+    exact = reference(grid, (0, 0, 0), 0.0, 1.0)
+    np.testing.assert_allclose(np.asarray(sol.potential), exact, rtol=1e-6)
+    # a solve that does not stagnate keeps its omega
+    calm = voxels.solve(grid, (0, 0, 0), method="sor", formulation="flipped", omega=1.2, damp_walls=False)
+    assert float(calm.omega) == 1.2

@@ -61,6 +61,17 @@ HELD_STRETCHES = 8
 HELD_RANGE = 2.0 ** 512
 
 
+#: ``backed_off``: a solve that stagnates goes on from its last field with omega brought
+#: nearer 1, omega <- 1 + OMEGA_BACKOFF (omega - 1), at most BACKOFFS times (1.7 -> 1.49 ->
+#: 1.343 -> 1.24). Why: in 3D, SOR at the default omega 1.7 stagnated on a generated 128^3
+#: building (the relative change stuck for half the run, 22,723 voxels stuck) and block SOR
+#: of pairs on a 64^3 one, and both reached the rounding floor at omega 1.5-1.6
+#: (``benchmarks/RESULTS.md``); a smaller omega keeps rounding from outgrowing the tiny far
+#: values. The sweeps done are kept: the field is already near the solution.
+OMEGA_BACKOFF = 0.7
+BACKOFFS = 3
+
+
 def floor_level(form: Formulation) -> float:
     """The rounding-floor level of a formulation's change (see ``FLOOR_LEVEL``)."""
     return RELATIVE_FLOOR_LEVEL if form.relative_change else FLOOR_LEVEL
@@ -193,6 +204,32 @@ def run(state: Carry, problem: Problem, omega, tol, patience, limit, *, method: 
 
     return loop(state, lambda phi: methods.sweep(phi, masks, meth, form, omega), tol, patience, limit,
                 form=form, check_every=check_every, settled=settled)
+
+
+def backed_off(state: Carry, run_at, omega, tol, patience, limit, *, form: Formulation):
+    """``run_at(state, omega)`` (a loop to its stop, such as ``loop``), run again with a
+    smaller omega while it stops STAGNATED (``OMEGA_BACKOFF``; not below 1, at most
+    ``BACKOFFS`` times); the stopping rule's records restart with each omega, the sweep count
+    and ``limit`` go on. Returns (the carry at the last stop, the omega of the last run).
+    ``omega`` is a traced scalar: the loop is compiled once."""
+
+    def again(s):
+        c, om, n = s
+        stuck = stop_reason(c, tol, patience, limit, form) == Status.STAGNATED
+        return (n == 0) | (stuck & (n <= BACKOFFS) & (om > 1.0))
+
+    def body(s):
+        c, om, n = s
+        later = n > 0
+        om = jnp.where(later, jnp.maximum(1.0 + OMEGA_BACKOFF * (om - 1.0), 1.0), om)
+        inf = jnp.array(jnp.inf, jnp.float64)
+        c = c._replace(best=jnp.where(later, inf, c.best), best_k=jnp.where(later, c.k, c.best_k),
+                       record=jnp.where(later, inf, c.record), record_k=jnp.where(later, c.k, c.record_k))
+        return run_at(c, om), om, n + 1
+
+    omega = jnp.asarray(omega, jnp.float64)
+    c, om, _ = jax.lax.while_loop(again, body, (state, omega, jnp.int32(0)))
+    return c, om
 
 
 def measure(form: Formulation, since, before, after):

@@ -47,11 +47,14 @@ def solve(occupancy, goal, *, method: str | None = None, formulation: str = "ext
       formulation: "paper", "flipped", "log" or "extended" as in 2D ("log" and "extended":
         log(psi), complete far below float64's range).
       omega: the relaxation factor in (0, 2), default ``DEFAULT_OMEGA_3D`` (1.7); "gs" is
-        omega = 1. (Measured: "2-blsor" stagnated at 1.7 on a generated 64^3 building in the
-        relative forms and reached the rounding floor at 1.6; ``benchmarks/RESULTS.md``
-        section 9b.) ``omega="auto"``: each grid's optimal omega for "sor" in the "paper"
-        formulation, from its point Jacobi iteration's spectral radius (``voxels/_omega.py``);
-        refused for the other methods and formulations, for which no rule is measured in 3D.
+        omega = 1. A solve that stagnates goes on from its field with omega brought nearer 1
+        (1.7 -> 1.49 -> 1.34 -> 1.24, ``core.backed_off``), and ``Solution.omega`` is the last
+        one used: measured, "sor" at 1.7 stagnated on a generated 128^3 building and
+        "2-blsor" on a 64^3 one, in the relative forms, and both reached the rounding floor at
+        1.5-1.6 (``benchmarks/RESULTS.md``). ``omega="auto"``: each grid's optimal omega for
+        "sor" in the "paper" formulation, from its point Jacobi iteration's spectral radius
+        (``voxels/_omega.py``); refused for the other methods and formulations, for which no
+        rule is measured in 3D.
       tol, max_iters, patience: the 2D solver's stopping rule (``max_iters`` counts sweeps,
         or factorizations for "direct").
       damp_walls: omega = 1 at voxels next to walls and the goal (default: in the relative forms).
@@ -115,7 +118,8 @@ def solve(occupancy, goal, *, method: str | None = None, formulation: str = "ext
 def _sweep(occ, goals, form, method, omega, spent, tol, patience, max_iters, damp, check_every):
     """A batch (B, D, H, W) by the vmapped loop; a single grid runs as a batch of one, so that
     it is the same compiled code as inside a batch. ``omega``: (B,), each grid's; ``spent``:
-    (B,), the Jacobi products an automatic omega took."""
+    (B,), the Jacobi products an automatic omega took. The Solution's omega is each grid's
+    last (smaller than the given one where the solve stagnated and went on, ``core.backed_off``)."""
     # "gs" is "sor" at omega = 1, a traced argument: one compiled loop serves both
     fn = _compiled_sweeps("sor" if method == "gs" else method, form.name, damp, check_every)
     reach = np.stack([_reachable(o, x) for o, x in zip(occ, goals)])
@@ -125,19 +129,19 @@ def _sweep(occ, goals, form, method, omega, spent, tol, patience, max_iters, dam
              jnp.int32(max_iters))
     b = occ.shape[0]
     return Solution(
-        occupied=occ_j, reachable=jnp.asarray(reach), goal=goals_j, omega=omega,
+        occupied=occ_j, reachable=jnp.asarray(reach), goal=goals_j,
         history=jnp.zeros((b, 0)), omega_iterations=jnp.asarray(spent, jnp.int32), method=method,
         formulation=form.name, tol=tol, max_iters=max_iters, patience=patience, **out)
 
 
 def _solve_one(occ, goal, reach, omega, tol, patience, max_iters, *, method, form, damp, check_every):
-    carry, potential = _sweeps.run(occ, goal, omega, tol, patience, max_iters, method=method, form=form,
-                                   damp_walls=damp, check_every=check_every)
+    carry, potential, used = _sweeps.run(occ, goal, omega, tol, patience, max_iters, method=method, form=form,
+                                         damp_walls=damp, check_every=check_every)
     goal_mask = stencil.at(occ.shape, goal)
     stuck = core.stuck_mask(potential, ~occ, reach, goal_mask, form)
     return dict(potential=potential, iterations=carry.k, change=carry.change, best_change=carry.best,
                 best_iteration=carry.best_k, status=core.status_of(carry, tol, patience, form),
-                stuck_cells=jnp.sum(stuck).astype(jnp.int32))
+                stuck_cells=jnp.sum(stuck).astype(jnp.int32), omega=used)
 
 
 @functools.lru_cache(maxsize=None)

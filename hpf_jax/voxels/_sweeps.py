@@ -253,28 +253,33 @@ def problem(occupancy, goal):
 
 def run(occupancy, goal, omega, tol, patience, max_iters, *, method: str, form: Formulation, damp_walls: bool,
         check_every: int = 1, history: int = 0):
-    """The loop of one grid: (``core.Carry`` at the stop, the decoded field cropped to the grid).
-    The loop and its stopping test (every ``check_every`` sweeps) are the 2D solver's
-    (``core.loop``)."""
+    """The loop of one grid: (``core.Carry`` at the stop, the decoded field cropped to the
+    grid, the omega of the last sweeps). The loop and its stopping test (every
+    ``check_every`` sweeps) are the 2D solver's (``core.loop``); a solve that stagnates goes
+    on with a smaller omega (``core.backed_off``)."""
     meth = METHODS[method]
     occupied, goal_mask = problem(occupancy, goal)
     fixed = occupied | goal_mask
     masks = make_masks(split(~fixed), meth)
-    omega = jnp.asarray(omega, jnp.float64)
-    if damp_walls:
-        # omega = 1 at the voxels with a face neighbour that is a wall or the goal
-        fixed_subs = split(fixed)
-        omega = tuple(
-            jnp.where(functools.reduce(jnp.logical_or, [at(fixed_subs, c, off) for off in STEPS]), 1.0, omega)
-            for c in CELLS)
-    else:
-        omega = (omega,) * len(CELLS)
+    # omega = 1 at the voxels with a face neighbour that is a wall or the goal
+    fixed_subs = split(fixed)
+    near_fixed = tuple(functools.reduce(jnp.logical_or, [at(fixed_subs, c, off) for off in STEPS]) for c in CELLS)
+
+    def per_voxel(omega):
+        if damp_walls:
+            return tuple(jnp.where(n, 1.0, omega) for n in near_fixed)
+        return (omega,) * len(CELLS)
+
+    def run_at(state, omega):
+        om = per_voxel(omega)
+        settled = None
+        if hasattr(form, "settle"):
+            settled = core.held_sweeps(lambda e: scales(e, meth), lambda x, fs: sweep(x, masks, meth, FLIPPED, om, fs))
+        return core.loop(state, lambda phi: sweep(phi, masks, meth, form, om), tol, patience, max_iters, form=form,
+                         check_every=check_every, settled=settled)
+
     values = jnp.where(occupied, form.wall, jnp.where(goal_mask, form.goal, form.init)).astype(jnp.float64)
     start = core.start(split(form.encode(values)), history)
-    settled = None
-    if hasattr(form, "settle"):
-        settled = core.held_sweeps(lambda e: scales(e, meth), lambda x, fs: sweep(x, masks, meth, FLIPPED, omega, fs))
-    out = core.loop(start, lambda phi: sweep(phi, masks, meth, form, omega), tol, patience, max_iters, form=form,
-                    check_every=check_every, settled=settled)
+    out, used = core.backed_off(start, run_at, omega, tol, patience, max_iters, form=form)
     d, h, w = occupancy.shape
-    return out, form.decode(merge(out.phi))[..., :d, :h, :w]
+    return out, form.decode(merge(out.phi))[..., :d, :h, :w], used
