@@ -1103,6 +1103,9 @@ def _add_voxels_parser(sub):
                     help="3D solver (default: direct on the CPU, sor on an accelerator)")
     sv.add_argument("--formulation", dest="voxel_formulation", choices=list(FORMULATIONS), default="extended",
                     help="potential formulation (default extended)")
+    sv.add_argument("--omega", dest="voxel_omega", type=_omega, default=None, metavar="OMEGA",
+                    help="SOR relaxation factor of the sweep methods, a number in (0, 2) (default 1.7) "
+                    "or 'auto' (method sor, formulation paper)")
     sv.add_argument("--out", required=True, metavar="DIR", help="folder for the pictures and summary.json")
     sv.add_argument("--json", action="store_true", help="print the summary as one JSON object to stdout")
 
@@ -1165,7 +1168,8 @@ def cmd_voxels(args):
 
     t0 = time.perf_counter()
     try:
-        sol = voxels.solve(grid, goal, method=args.voxel_method, formulation=args.voxel_formulation, throw=False)
+        sol = voxels.solve(grid, goal, method=args.voxel_method, formulation=args.voxel_formulation,
+                           omega=args.voxel_omega, throw=False)
         np.asarray(sol.potential)
     except ValueError as e:
         raise UsageError(str(e)) from None
@@ -1182,6 +1186,7 @@ def cmd_voxels(args):
     rec = {"grid": name, "shape": list(grid.shape), "goal": list(goal), "start": list(start),
            "method": sol.method, "formulation": sol.formulation, "status": status.name,
            "iterations": int(sol.iterations), "stuck_cells": int(sol.stuck_cells), "seconds": round(seconds, 4),
+           "omega": None if sol.method == "direct" else float(sol.omega),
            "connectivity": args.connectivity, "path_status": path.status.name,
            "path_cells": path.cells.tolist(), "path_length": path.length_cells,
            "streamline_status": line.status.name, "streamline_length": line.length_cells,

@@ -35,6 +35,16 @@ def test_voxels_command_writes_pictures_and_summary(tmp_path, capsys):
         assert (out_dir / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_voxels_command_takes_omega(tmp_path, capsys):
+    rc = main(["voxels", "--world", "forest", "--size", "8", "--method", "sor", "--formulation", "paper",
+               "--omega", "auto", "--out", str(tmp_path), "--json"])
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    rec = json.loads(out)
+    assert rec["method"] == "sor" and 1.0 <= rec["omega"] < 2.0 and rec["omega"] != 1.7
+    assert rec["status"] in ("CONVERGED", "ROUNDING_FLOOR") and rec["path_status"] == "REACHED"
+
+
 @pytest.mark.parametrize("argv, words", [
     (["voxels", "--out", "{d}"], "give a voxel file GRID"),
     (["voxels", "{d}/nothere.npy", "--out", "{d}"], "nothere.npy not found"),
@@ -44,6 +54,10 @@ def test_voxels_command_writes_pictures_and_summary(tmp_path, capsys):
      r"start \(9, 1, 1\) lies outside the 8x8x8 voxel grid"),
     (["voxels", "--world", "maze", "--goal", "1,1", "--out", "{d}"], "expected three integers"),
     (["voxels", "{d}/flat.npy", "--out", "{d}"], r"flat.npy: expected a 3-D \(D, H, W\) voxel array"),
+    (["voxels", "--world", "forest", "--size", "8", "--method", "sor", "--omega", "auto", "--out", "{d}"],
+     "omega='auto' in 3D is for method 'sor' in the 'paper' formulation"),
+    (["voxels", "--world", "forest", "--size", "8", "--method", "sor", "--omega", "2.5", "--out", "{d}"],
+     r"omega must lie in \(0, 2\)"),
 ])
 def test_voxels_command_input_errors(tmp_path, capsys, argv, words):
     np.save(tmp_path / "flat.npy", np.zeros((4, 4), bool))
