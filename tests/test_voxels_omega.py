@@ -73,12 +73,15 @@ def test_a_stagnating_solve_goes_on_with_a_smaller_omega():
     forward by about omega / 6 per voxel a sweep, faster than the field decays along the tube
     (2 - sqrt(3) = 0.27 per voxel), so the relative change stalls near 2 (STAGNATED at sweep
     944 before the back-off). Backed off twice (1.85 -> 1.595 -> 1.4165), it reaches the
-    rounding floor, complete, and equals spsolve's field."""
+    rounding floor, complete, and equals spsolve's field. Each back-off comes at the first
+    stall (``core.stalling``), not after half the run: 1,288 sweeps in all, against 2,304
+    when each omega ran until it stagnated."""
     grid = np.zeros((2, 2, 60), bool)
     sol = voxels.solve(grid, (0, 0, 0), method="sor", formulation="flipped", omega=1.85, damp_walls=False)
     assert int(sol.status) == hpf_status.ROUNDING_FLOOR
     assert float(sol.omega) == pytest.approx(1.0 + 0.7 * 0.7 * 0.85, abs=1e-12)
     assert int(sol.stuck_cells) == 0
+    assert int(sol.iterations) < 2000
     exact = reference(grid, (0, 0, 0), 0.0, 1.0)
     np.testing.assert_allclose(np.asarray(sol.potential), exact, rtol=1e-6)
     # a solve that does not stagnate keeps its omega

@@ -61,7 +61,7 @@ HELD_STRETCHES = 8
 HELD_RANGE = 2.0 ** 512
 
 
-#: ``backed_off``: a solve that stagnates goes on from its last field with omega brought
+#: ``backed_off``: a solve that stalls goes on from its last field with omega brought
 #: nearer 1, omega <- 1 + OMEGA_BACKOFF (omega - 1), at most BACKOFFS times (1.7 -> 1.49 ->
 #: 1.343 -> 1.24). Why: in 3D, SOR at the default omega 1.7 stagnated on a generated 128^3
 #: building (the relative change stuck for half the run, 22,723 voxels stuck) and block SOR
@@ -207,16 +207,24 @@ def run(state: Carry, problem: Problem, omega, tol, patience, limit, *, method: 
 
 
 def backed_off(state: Carry, run_at, omega, tol, patience, limit, *, form: Formulation):
-    """``run_at(state, omega)`` (a loop to its stop, such as ``loop``), run again with a
-    smaller omega while it stops STAGNATED (``OMEGA_BACKOFF``; not below 1, at most
-    ``BACKOFFS`` times); the stopping rule's records restart with each omega, the sweep count
-    and ``limit`` go on. Returns (the carry at the last stop, the omega of the last run).
+    """``run_at(state, omega, give_up)`` (a loop to its stop, such as ``loop``), run again with
+    a smaller omega while it stalls (``OMEGA_BACKOFF``; not below 1, at most ``BACKOFFS``
+    times). While a back-off is left, a run gives up as soon as it is ``stalling`` (no new
+    smallest change for ``STAGNATION_PATIENCE`` x ``patience`` sweeps above the rounding
+    level), without waiting for stagnation's half of the run; the last run stops by the
+    stopping rule alone. The rule's records restart with each omega; the sweep count and
+    ``limit`` go on. Returns (the carry at the last stop, the omega of the last run).
     ``omega`` is a traced scalar: the loop is compiled once."""
+
+    def left(om, n):
+        return (n <= BACKOFFS) & (om > 1.0)
 
     def again(s):
         c, om, n = s
-        stuck = stop_reason(c, tol, patience, limit, form) == Status.STAGNATED
-        return (n == 0) | (stuck & (n <= BACKOFFS) & (om > 1.0))
+        reason = stop_reason(c, tol, patience, limit, form)
+        # stopped STAGNATED, or given up (still running by the rule) at a stall
+        stuck = (reason == Status.STAGNATED) | ((reason == RUNNING) & stalling(c, patience, form))
+        return (n == 0) | (stuck & left(om, n))
 
     def body(s):
         c, om, n = s
@@ -225,7 +233,8 @@ def backed_off(state: Carry, run_at, omega, tol, patience, limit, *, form: Formu
         inf = jnp.array(jnp.inf, jnp.float64)
         c = c._replace(best=jnp.where(later, inf, c.best), best_k=jnp.where(later, c.k, c.best_k),
                        record=jnp.where(later, inf, c.record), record_k=jnp.where(later, c.k, c.record_k))
-        return run_at(c, om), om, n + 1
+        more = left(om, n + 1)  # a back-off left after this run: give up at the first stall
+        return run_at(c, om, lambda cc: more & stalling(cc, patience, form)), om, n + 1
 
     omega = jnp.asarray(omega, jnp.float64)
     c, om, _ = jax.lax.while_loop(again, body, (state, omega, jnp.int32(0)))
@@ -242,7 +251,7 @@ def measure(form: Formulation, since, before, after):
 
 
 def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_every: int = 1,
-         settled=None) -> Carry:
+         settled=None, give_up=None) -> Carry:
     """The ``lax.while_loop`` of ``sweep`` (a function of ``Carry.phi``, a tuple of arrays in
     any dimension) to its stop, shared by the 2D and the 3D solvers.
 
@@ -262,10 +271,13 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
     e (``form.settle``), and ``settled(e)`` is a function running sweeps with e held (the
     same values at a fraction of the cost). Up to ``HELD_STRETCHES`` stretches share one
     renormalisation; a cell that arrives (or leaves 0) ends the share.
+
+    ``give_up(c)``, where given, ends the loop early as well (``backed_off``).
     """
 
     def running(c):
-        return stop_reason(c, tol, patience, limit, form) == RUNNING
+        going = stop_reason(c, tol, patience, limit, form) == RUNNING
+        return going if give_up is None else going & ~give_up(c)
 
     def tested(bare):
         """``bare`` sweeps without the test, then one with it."""
@@ -368,10 +380,17 @@ def stalled(c: Carry, patience, form: Formulation):
     level = floor_level(form)
     window = jnp.maximum(patience, c.k // WINDOW_SHARE)
     floor = (idle >= window) & (c.best <= level)
+    stuck = stalling(c, patience, form) & (c.k - c.best_k >= c.k // 2)
+    return floor, stuck
+
+
+def stalling(c: Carry, patience, form: Formulation):
+    """``STAGNATION_PATIENCE`` times ``patience`` sweeps without a new smallest change, above
+    the rounding level: stagnation's test without its half-run clause (``stalled``). Enough
+    to back omega off (``backed_off``), whose cost is a slower omega, not a wrong stop."""
     still = c.k - c.best_k
     # still // n >= patience, not still >= n * patience: a patience near 2**31 must not wrap
-    stuck = (still // STAGNATION_PATIENCE >= patience) & (still >= c.k // 2) & (c.best > level)
-    return floor, stuck
+    return (still // STAGNATION_PATIENCE >= patience) & (c.best > floor_level(form))
 
 
 def status_of(state: Carry, tol, patience, form: Formulation):

@@ -47,9 +47,10 @@ def solve(occupancy, goal, *, method: str | None = None, formulation: str = "ext
       formulation: "paper", "flipped", "log" or "extended" as in 2D ("log" and "extended":
         log(psi), complete far below float64's range).
       omega: the relaxation factor in (0, 2), default ``DEFAULT_OMEGA_3D`` (1.7); "gs" is
-        omega = 1. A solve that stagnates goes on from its field with omega brought nearer 1
-        (1.7 -> 1.49 -> 1.34 -> 1.24, ``core.backed_off``), and ``Solution.omega`` is the last
-        one used: measured, "sor" at 1.7 stagnated on a generated 128^3 building and
+        omega = 1. A solve that stalls (no new smallest change for 4 x ``patience`` sweeps
+        above the rounding level) goes on from its field with omega brought nearer 1 (1.7 ->
+        1.49 -> 1.34 -> 1.24, ``core.backed_off``; at the last omega the stopping rule alone
+        decides), and ``Solution.omega`` is the last one used: measured, "sor" at 1.7 stagnated on a generated 128^3 building and
         "2-blsor" on a 64^3 one, in the relative forms, and both reached the rounding floor at
         1.5-1.6 (``benchmarks/RESULTS.md``). ``omega="auto"``: each grid's optimal omega for
         "sor" in the "paper" formulation, from its point Jacobi iteration's spectral radius

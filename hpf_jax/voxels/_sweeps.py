@@ -255,7 +255,7 @@ def run(occupancy, goal, omega, tol, patience, max_iters, *, method: str, form: 
         check_every: int = 1, history: int = 0):
     """The loop of one grid: (``core.Carry`` at the stop, the decoded field cropped to the
     grid, the omega of the last sweeps). The loop and its stopping test (every
-    ``check_every`` sweeps) are the 2D solver's (``core.loop``); a solve that stagnates goes
+    ``check_every`` sweeps) are the 2D solver's (``core.loop``); a solve that stalls goes
     on with a smaller omega (``core.backed_off``)."""
     meth = METHODS[method]
     occupied, goal_mask = problem(occupancy, goal)
@@ -270,13 +270,13 @@ def run(occupancy, goal, omega, tol, patience, max_iters, *, method: str, form: 
             return tuple(jnp.where(n, 1.0, omega) for n in near_fixed)
         return (omega,) * len(CELLS)
 
-    def run_at(state, omega):
+    def run_at(state, omega, give_up):
         om = per_voxel(omega)
         settled = None
         if hasattr(form, "settle"):
             settled = core.held_sweeps(lambda e: scales(e, meth), lambda x, fs: sweep(x, masks, meth, FLIPPED, om, fs))
         return core.loop(state, lambda phi: sweep(phi, masks, meth, form, om), tol, patience, max_iters, form=form,
-                         check_every=check_every, settled=settled)
+                         check_every=check_every, settled=settled, give_up=give_up)
 
     values = jnp.where(occupied, form.wall, jnp.where(goal_mask, form.goal, form.init)).astype(jnp.float64)
     start = core.start(split(form.encode(values)), history)
