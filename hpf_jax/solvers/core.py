@@ -208,8 +208,8 @@ def run(state: Carry, problem: Problem, omega, tol, patience, limit, *, method: 
 
 def backed_off(state: Carry, run_at, omega, tol, patience, limit, *, form: Formulation):
     """``run_at(state, omega, give_up)`` (a loop to its stop, such as ``loop``), run again with
-    a smaller omega while it stalls (``OMEGA_BACKOFF``; not below 1, at most ``BACKOFFS``
-    times). While a back-off is left, a run gives up as soon as it is ``stalling`` (no new
+    a smaller omega while it stalls (``OMEGA_BACKOFF``, from an omega above 1 only, at most
+    ``BACKOFFS`` times). While a back-off is left, a run gives up as soon as it is ``stalling`` (no new
     smallest change for ``STAGNATION_PATIENCE`` x ``patience`` sweeps above the rounding
     level), without waiting for stagnation's half of the run; the last run stops by the
     stopping rule alone. The rule's records restart with each omega; the sweep count and
@@ -229,7 +229,7 @@ def backed_off(state: Carry, run_at, omega, tol, patience, limit, *, form: Formu
     def body(s):
         c, om, n = s
         later = n > 0
-        om = jnp.where(later, jnp.maximum(1.0 + OMEGA_BACKOFF * (om - 1.0), 1.0), om)
+        om = jnp.where(later, 1.0 + OMEGA_BACKOFF * (om - 1.0), om)  # > 1: ``left`` asked om > 1
         inf = jnp.array(jnp.inf, jnp.float64)
         c = c._replace(best=jnp.where(later, inf, c.best), best_k=jnp.where(later, c.k, c.best_k),
                        record=jnp.where(later, inf, c.record), record_k=jnp.where(later, c.k, c.record_k))

@@ -50,9 +50,9 @@ def solve(occupancy, goal, *, method: str | None = None, formulation: str = "ext
         omega = 1. A solve that stalls (no new smallest change for 4 x ``patience`` sweeps
         above the rounding level) goes on from its field with omega brought nearer 1 (1.7 ->
         1.49 -> 1.34 -> 1.24, ``core.backed_off``; at the last omega the stopping rule alone
-        decides), and ``Solution.omega`` is the last one used: measured, "sor" at 1.7 stagnated on a generated 128^3 building and
-        "2-blsor" on a 64^3 one, in the relative forms, and both reached the rounding floor at
-        1.5-1.6 (``benchmarks/RESULTS.md``). ``omega="auto"``: each grid's optimal omega for
+        decides), and ``Solution.omega`` is the last one used. Measured: "sor" at 1.7
+        stagnated on a generated 128^3 building and "2-blsor" on a 64^3 one, in the relative
+        forms, and both reached the rounding floor at 1.5-1.6 (``benchmarks/RESULTS.md``). ``omega="auto"``: each grid's optimal omega for
         "sor" in the "paper" formulation, from its point Jacobi iteration's spectral radius
         (``voxels/_omega.py``); refused for the other methods and formulations, for which no
         rule is measured in 3D.
@@ -120,7 +120,7 @@ def _sweep(occ, goals, form, method, omega, spent, tol, patience, max_iters, dam
     """A batch (B, D, H, W) by the vmapped loop; a single grid runs as a batch of one, so that
     it is the same compiled code as inside a batch. ``omega``: (B,), each grid's; ``spent``:
     (B,), the Jacobi products an automatic omega took. The Solution's omega is each grid's
-    last (smaller than the given one where the solve stagnated and went on, ``core.backed_off``)."""
+    last (smaller than the given one where the solve stalled and went on, ``core.backed_off``)."""
     # "gs" is "sor" at omega = 1, a traced argument: one compiled loop serves both
     fn = _compiled_sweeps("sor" if method == "gs" else method, form.name, damp, check_every)
     reach = np.stack([_reachable(o, x) for o, x in zip(occ, goals)])

@@ -261,9 +261,10 @@ def run(occupancy, goal, omega, tol, patience, max_iters, *, method: str, form: 
     occupied, goal_mask = problem(occupancy, goal)
     fixed = occupied | goal_mask
     masks = make_masks(split(~fixed), meth)
-    # omega = 1 at the voxels with a face neighbour that is a wall or the goal
-    fixed_subs = split(fixed)
-    near_fixed = tuple(functools.reduce(jnp.logical_or, [at(fixed_subs, c, off) for off in STEPS]) for c in CELLS)
+    if damp_walls:
+        # omega = 1 at the voxels with a face neighbour that is a wall or the goal
+        fixed_subs = split(fixed)
+        near_fixed = tuple(functools.reduce(jnp.logical_or, [at(fixed_subs, c, off) for off in STEPS]) for c in CELLS)
 
     def per_voxel(omega):
         if damp_walls:
