@@ -2,7 +2,7 @@
 
     python -m benchmarks.voxels [--quick] [--repeats 3] [--sizes 32,64] [--worlds building,forest,maze]
                                 [--methods gs,sor,2-blsor,4-blsor,8-blsor] [--formulations flipped,extended]
-                                [--max-iters 20000] [--omega 1.7]
+                                [--max-iters 20000] [--omega 1.7] [--batch 8]
 
 Per generated world of n^3 voxels (``hpf_jax.voxels.worlds``; the maze on the odd size below
 n), goal the first free voxel (a corner), start the last: the direct method in the "extended"
@@ -15,6 +15,12 @@ cubes) runs in each of ``--formulations`` ("extended": complete, log psi; "flipp
 seconds over its sweeps. ``lu_nnz``: the
 system's nonzeros (the LU's fill is not exposed by klujax), ``rss_mb``: the process's peak
 resident memory after the direct solves of that world.
+
+``--batch B`` (B > 0): instead, per size, B generated buildings (seeds 0 .. B-1, each its own
+goal) solved by the first of ``--methods`` in the first of ``--formulations``: as one batch
+(``voxels.solve(..., batch=True)``, in groups that fit the cache on the CPU), as one vmapped
+loop over all B (the accelerator's way: every grid swept until the slowest stops) and one by
+one, in the same process, with the ratios to one by one and whether the results are equal.
 """
 
 from __future__ import annotations
@@ -52,6 +58,7 @@ def main(argv=None) -> dict:
     p.add_argument("--omega", type=float, default=1.7)
     p.add_argument("--methods", default="gs,sor,2-blsor,4-blsor,8-blsor")
     p.add_argument("--formulations", default="flipped,extended")
+    p.add_argument("--batch", type=int, default=0, help="time a batch of B buildings per size instead")
     p.add_argument("--skip-direct", action="store_true",
                    help="no direct solve (the 64^3 forest's factorization runs for minutes)")
     args = p.parse_args(argv)
@@ -66,6 +73,13 @@ def main(argv=None) -> dict:
     m = common.machine()
     common.print_header("voxels", m, dict(sizes=sizes, omega=args.omega, max_iters=args.max_iters,
                                           methods=methods, formulations=forms))
+    if args.batch > 0:
+        rows = batch_rows(sizes, args.batch, methods[0], forms[0], args.omega, args.max_iters, repeats)
+        common.print_table(rows, list(rows[0]), title="batches")
+        res = common.Results("voxels", args.out)
+        payload = dict(benchmark="voxels", machine=m, settings=dict(sizes=sizes, repeats=repeats, batch=args.batch,
+                       method=methods[0], formulation=forms[0], omega=args.omega), rows=rows)
+        return res.write_all(payload)
     rows = []
     for name, grid in worlds(sizes, common.split_list(args.worlds)):
         free = np.argwhere(~grid)
@@ -106,6 +120,51 @@ def main(argv=None) -> dict:
     payload = dict(benchmark="voxels", machine=m, settings=dict(sizes=sizes, repeats=repeats, omega=args.omega,
                    max_iters=args.max_iters, methods=methods, formulations=forms), rows=rows)
     return res.write_all(payload)
+
+
+def batch_rows(sizes, b, method, form, omega, max_iters, repeats):
+    """A batch of ``b`` buildings per size against one vmapped loop and one by one."""
+    from hpf_jax import _batch, voxels
+    from hpf_jax.formulations import get_formulation
+    from hpf_jax.voxels import _sweeps
+
+    rows = []
+    for n in sizes:
+        grids = np.stack([voxels.worlds.building(n, n, n, seed=i) for i in range(b)])
+        goals = np.stack([np.argwhere(~g)[0] for g in grids])
+        kw = dict(method=method, formulation=form, omega=None if method == "gs" else omega, max_iters=max_iters,
+                  throw=False)
+        common.progress(f"batch of {b} buildings {n}^3, {method} {form}")
+        t = common.time_call(lambda: voxels.solve(grids, goals, batch=True, **kw), repeats=repeats,
+                             warmup=lambda: voxels.solve(grids, goals, batch=True, **dict(kw, max_iters=1)))
+        sol = t["result"]
+        saved = _batch.default_width
+        _batch.default_width = lambda n_maps, cells, channels: n_maps   # one loop over all b
+        try:
+            tw = common.time_call(lambda: voxels.solve(grids, goals, batch=True, **kw), repeats=repeats,
+                                  warmup=lambda: voxels.solve(grids, goals, batch=True, **dict(kw, max_iters=1)))
+        finally:
+            _batch.default_width = saved
+        alone, same = 0.0, True
+        for i in range(b):
+            ti = common.time_call(lambda: voxels.solve(grids[i], goals[i], **kw), repeats=repeats,
+                                  warmup=(lambda: voxels.solve(grids[i], goals[i], **dict(kw, max_iters=1)))
+                                  if i == 0 else None)
+            alone += ti["median_s"]
+            one = ti["result"]
+            for other in (sol, tw["result"]):
+                same &= bool(np.array_equal(np.asarray(other.potential[i]), np.asarray(one.potential))
+                             and int(other.iterations[i]) == int(one.iterations))
+        its = np.asarray(sol.iterations)
+        rows.append(dict(size=n, batch=b, method=method, formulation=form,
+                         width=_batch.default_width(b, int(np.prod(_sweeps.pad_shape(grids.shape[1:]))),
+                                                    get_formulation(form).channels),
+                         sweeps_min=int(its.min()), sweeps_max=int(its.max()), batch_s=t["median_s"],
+                         one_loop_s=tw["median_s"], one_by_one_s=alone, batch_over_one_by_one=t["median_s"] / alone,
+                         one_loop_over_one_by_one=tw["median_s"] / alone, equal=same,
+                         compile_s=t["compile_s"]))
+        common.print_table(rows[-1:], list(rows[-1]))
+    return rows
 
 
 if __name__ == "__main__":

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import hpf_jax as hpf
-from hpf_jax import voxels
+from hpf_jax import _batch, voxels
 from hpf_jax.voxels import _blocks, worlds
 from test_voxels import random_grid, reference
 
@@ -113,9 +113,13 @@ def test_held_exponents_give_the_extended_sweeps_beyond_float64(method):
     np.testing.assert_array_equal(np.asarray(held.potential), u)
 
 
-def test_batch_equals_each_grid_alone():
-    """A batch under vmap against each grid alone (a grid alone is a batch of one): bit for
-    bit, the same sweeps and statuses."""
+@pytest.mark.parametrize("width", [None, 2])
+def test_batch_equals_each_grid_alone(width, monkeypatch):
+    """A batch against each grid alone (a grid alone is a batch of one): bit for bit, the same
+    sweeps and statuses. ``width=2``: the batch of 3 runs as groups of 2 and 1 grids (as a
+    batch of larger grids does on the CPU, ``_batch.default_width``); None: one group."""
+    if width is not None:
+        monkeypatch.setattr(_batch, "default_width", lambda n_maps, cells, channels: width)
     pairs = grids(14, 3)
     occ = np.stack([g for g, _ in pairs])
     goals = np.array([x for _, x in pairs])

@@ -8,6 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .. import _batch
 from .._solve import _raise_on_failure
 from .._x64 import require_x64
 from ..formulations import get_formulation
@@ -67,8 +68,11 @@ def solve(occupancy, goal, *, method: str | None = None, formulation: str = "ext
       batch: read ``occupancy`` as a batch (B, D, H, W) and ``goal`` as (B, 3). The sweeps run
         under ``jax.vmap`` of the one jitted loop (each grid keeps its own sweep count and
         status, and equals the same grid solved alone); "direct" solves the grids one by one.
-        Unlike a 2D batch on the CPU (a pool of slots, ``hpf_jax._batch``), every grid is
-        swept until the slowest stops (a finished grid is frozen, its sweep still computed).
+        The batch runs in groups, each one vmapped loop that sweeps its grids until its
+        slowest stops: on an accelerator one group of all the grids, on the CPU groups of as
+        many grids as fit in a core's cache (``hpf_jax._batch.default_width``; in the
+        extended form one grid at a time from about 24^3 voxels), so that a batch costs what
+        its grids cost alone.
 
     Returns a ``Solution`` whose arrays are (D, H, W) (with a leading B in a batch);
     ``stuck_cells`` counts free voxels with no strictly better face neighbour.
@@ -126,9 +130,15 @@ def _sweep(occ, goals, form, method, omega, spent, tol, patience, max_iters, dam
     reach = np.stack([_reachable(o, x) for o, x in zip(occ, goals)])
     occ_j, goals_j = jnp.asarray(occ), jnp.asarray(goals, jnp.int32)
     omega = jnp.asarray(omega, jnp.float64)
-    out = fn(occ_j, goals_j, jnp.asarray(reach), omega, jnp.float64(tol), jnp.int32(patience),
-             jnp.int32(max_iters))
     b = occ.shape[0]
+    # Groups of ``width`` grids, each group one vmapped loop: every grid of a group is swept
+    # until the group's slowest stops, so on the CPU a group is as many grids as fit in the
+    # cache (``_batch.default_width``), and on an accelerator the whole batch.
+    width = _batch.default_width(b, int(np.prod(_sweeps.pad_shape(occ.shape[1:]))), form.channels)
+    scalars = jnp.float64(tol), jnp.int32(patience), jnp.int32(max_iters)
+    parts = [fn(occ_j[i:i + width], goals_j[i:i + width], jnp.asarray(reach[i:i + width]), omega[i:i + width],
+                *scalars) for i in range(0, b, width)]
+    out = parts[0] if len(parts) == 1 else jax.tree.map(lambda *xs: jnp.concatenate(xs), *parts)
     return Solution(
         occupied=occ_j, reachable=jnp.asarray(reach), goal=goals_j,
         history=jnp.zeros((b, 0)), omega_iterations=jnp.asarray(spent, jnp.int32), method=method,
