@@ -1,20 +1,27 @@
-"""Smooth paths: follow the gradient of the bilinearly interpolated field in sub-cell steps.
+"""Smooth paths: follow the gradient of the multilinearly interpolated field in sub-cell steps.
+
+One engine for every number of dimensions (``follow``): ``streamline`` here for a 2D map
+(bilinear, four corners) and ``hpf_jax.voxels.streamline`` for a voxel grid (trilinear,
+eight corners) check their input and call it.
 
 The field used is ``sol.log_distance()`` = log(1 - phi) (0 at the goal, -inf at walls), which
-is well scaled in every formulation. Around a point, the four surrounding cell centres are
+is well scaled in every formulation. Around a point, the 2^n surrounding cell centres are
 shifted by their largest value and exponentiated, psi_i = exp(L_i - max): walls become 0
 (their true boundary value) and nothing under- or overflows; the step follows the gradient
-of the bilinear interpolation of these psi_i, which points the same way as the gradient of
-the interpolated 1 - phi. Where all four values are -inf (the paper formulation's flat,
-underflowed regions) or the gradient vanishes, the streamline is STUCK.
+of the multilinear interpolation of these psi_i, which points the same way as the gradient
+of the interpolated 1 - phi. The space outside the grid is a wall, as in the solve: the
+field is padded with one layer of -inf. Where all 2^n values are -inf (the paper
+formulation's flat, underflowed regions) or the gradient vanishes, the streamline is STUCK.
 
-Coordinates are (row, col) floats with cell (r, c) centred at (r, c), so the cell holding a
-point p is ``floor(p + 0.5)``. No sample point, and no midpoint of a step, lies in an
-occupied cell: a step that would enter one is shortened, or slid along the wall.
+Coordinates are floats with cell i centred at i, so the cell holding a point p is
+``floor(p + 0.5)``. No sample point, and no midpoint of a step, lies in an occupied cell: a
+blocked step is shortened, then slid along the wall by dropping one (in 3D also two) of its
+components, the candidate closest to the gradient's direction winning.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from typing import NamedTuple
 
@@ -22,7 +29,7 @@ import numpy as np
 
 from ._trace import PathStatus
 
-__all__ = ["Streamline", "streamline"]
+__all__ = ["Streamline", "streamline", "follow"]
 
 
 class Streamline(NamedTuple):
@@ -49,7 +56,7 @@ class Streamline(NamedTuple):
 
 
 def _cell(p):
-    return int(math.floor(p[0] + 0.5)), int(math.floor(p[1] + 0.5))
+    return tuple(int(math.floor(v + 0.5)) for v in p)
 
 
 def streamline(sol, start, step: float = 0.25, max_steps: int | None = None, *,
@@ -84,50 +91,65 @@ def streamline(sol, start, step: float = 0.25, max_steps: int | None = None, *,
         raise ValueError(f"start ({p[0]:g}, {p[1]:g}) lies outside the {h}x{w} grid")
     if occ[r0, c0]:
         raise ValueError(f"start ({p[0]:g}, {p[1]:g}) lies in occupied cell ({r0}, {c0})")
-    goal = np.asarray(sol.goal, np.float64)
     if not bool(np.asarray(sol.reachable)[r0, c0]):
         return Streamline(p[None, :].copy(), PathStatus.UNREACHABLE, resolution)
+    return follow(sol.log_distance(), occ, sol.goal, p, step, max_steps, patience, resolution)
+
+
+def follow(log_distance, occupied, goal, start, step: float, max_steps: int | None, patience: int | None,
+           resolution: float | None) -> Streamline:
+    """The streamline of a checked problem in any number of dimensions n: ``log_distance``
+    and ``occupied`` of one shape, ``goal`` a free cell reachable from ``start``, a point in
+    a free cell; ``step`` in (0, 0.5]. Defaults: ``max_steps`` 4 * free cells / step (at most
+    10 million), ``patience`` 4 / step."""
+    occ = np.asarray(occupied, bool)
+    shape, n = occ.shape, occ.ndim
+    p = np.asarray(start, np.float64)
+    goal = np.asarray(goal, np.float64)
     if max_steps is None:
         max_steps = int(min(4 * int((~occ).sum()) / step, 10_000_000))
     if patience is None:
         patience = int(math.ceil(4 / step))
+    # one layer of wall (-inf) around the grid: padded index = cell index + 1
+    L = np.pad(np.where(occ, -np.inf, np.asarray(log_distance, np.float64)), 1, constant_values=-np.inf)
+    corners = np.array(list(itertools.product((0, 1), repeat=n)), np.float64)  # (2^n, n), C order
+    sign = 2 * corners - 1  # d(weight) / d(fraction) along each axis
+    # slides: the axes whose component a blocked step drops, one axis, then two, ...
+    slides = [drop for k in range(1, n) for drop in itertools.combinations(range(n), k)]
 
-    L = np.asarray(sol.log_distance(), np.float64)
-    L = np.where(occ, -np.inf, L)
-
-    def corners(q):
-        i, j = int(math.floor(q[0])), int(math.floor(q[1]))
-        i = min(max(i, 0), h - 2)
-        j = min(max(j, 0), w - 2)
-        return i, j, L[i:i + 2, j:j + 2], q[0] - i, q[1] - j
+    def around(q):
+        """The 2^n corner values around q shifted so the largest is 0 and exponentiated, with
+        that largest and q's fractions in its cube; None when all are -inf."""
+        base = np.floor(q).astype(int)
+        v = L[tuple(slice(i + 1, i + 3) for i in base)].reshape(-1)
+        m = v.max()
+        if not np.isfinite(m):
+            return None
+        return m, np.exp(v - m), q - base
 
     def value(q):
-        _, _, v, fr, fc = corners(q)
-        m = np.max(v)
-        if not np.isfinite(m):
+        c = around(q)
+        if c is None:
             return -np.inf
-        e = np.exp(v - m)
-        psi = (e[0, 0] * (1 - fr) * (1 - fc) + e[1, 0] * fr * (1 - fc)
-               + e[0, 1] * (1 - fr) * fc + e[1, 1] * fr * fc)
+        m, e, f = c
+        psi = float(e @ np.prod(np.where(corners == 1, f, 1 - f), axis=1))
         return m + math.log(psi) if psi > 0 else -np.inf
 
     def direction(q):
-        _, _, v, fr, fc = corners(q)
-        m = np.max(v)
-        if not np.isfinite(m):
+        c = around(q)
+        if c is None:
             return None
-        e = np.exp(v - m)
-        gr = (e[1, 0] - e[0, 0]) * (1 - fc) + (e[1, 1] - e[0, 1]) * fc
-        gc = (e[0, 1] - e[0, 0]) * (1 - fr) + (e[1, 1] - e[1, 0]) * fr
-        g = np.array([gr, gc])
-        n = math.hypot(gr, gc)
-        if not n > 1e-300:
+        _, e, f = c
+        lin = np.where(corners == 1, f, 1 - f)  # (2^n, n) per-axis weights
+        g = np.array([e @ (sign[:, a] * np.prod(np.delete(lin, a, axis=1), axis=1)) for a in range(n)])
+        norm = float(np.sqrt(g @ g))
+        if not norm > 1e-300:
             return None
-        return g / n
+        return g / norm
 
     def free_point(q):
-        r, c = _cell(q)
-        return 0 <= r < h and 0 <= c < w and not occ[r, c]
+        c = _cell(q)
+        return all(0 <= x < s for x, s in zip(c, shape)) and not occ[c]
 
     def free_segment(a, b):
         return free_point(b) and free_point(0.5 * (a + b))
@@ -136,8 +158,8 @@ def streamline(sol, start, step: float = 0.25, max_steps: int | None = None, *,
     best, since = value(p), 0
     status = PathStatus.MAX_STEPS
     for _ in range(max_steps):
-        if math.hypot(*(p - goal)) <= 1.0:
-            if free_segment(p, goal) and free_point(0.75 * p + 0.25 * goal) and free_point(0.25 * p + 0.75 * goal):
+        if float(np.linalg.norm(p - goal)) <= 1.0:
+            if all(free_point(p + t * (goal - p)) for t in (0.25, 0.5, 0.75, 1.0)):
                 if np.any(p != goal):
                     points.append(goal.copy())
                 status = PathStatus.REACHED
@@ -153,17 +175,16 @@ def streamline(sol, start, step: float = 0.25, max_steps: int | None = None, *,
                 moved = q
                 break
         if moved is None:
-            # slide along the wall: drop the component that leads into the occupied cell
-            for axis in (0, 1):
+            best_dot = -np.inf
+            for drop in slides:
                 dd = d.copy()
-                dd[axis] = 0.0
-                n = math.hypot(*dd)
-                if n < 1e-12:
+                dd[list(drop)] = 0.0
+                norm = float(np.linalg.norm(dd))
+                if norm < 1e-12:
                     continue
-                q = p + step * dd / n
-                if free_segment(p, q):
-                    moved = q
-                    break
+                q = p + step * dd / norm
+                if free_segment(p, q) and dd @ d / norm > best_dot:
+                    moved, best_dot = q, dd @ d / norm
         if moved is None:
             status = PathStatus.STUCK
             break
