@@ -63,11 +63,24 @@ def _store(result, slots, idx, mask):
     return jax.tree.map(lambda r, s: r.at[where].set(s, mode="drop"), result, slots)
 
 
+def run_to(fns, state, problem, omega, tol, patience, limit):
+    """``fns["run"]`` to ``limit`` (per map), then ``fns["tail"]`` for the fewer than
+    ``check_every`` sweeps it leaves before a limit that is not a whole number of stretches
+    away (``core.loop``'s ``tail``): called, and so compiled, only when some map is still
+    running short of its limit."""
+    state = fns["run"](state, problem, omega, tol, patience, limit)
+    stopped = np.asarray(fns["done"](state, tol, patience, jnp.int32(np.iinfo(np.int32).max)))  # by the rule
+    short = (np.asarray(state.k) < np.asarray(limit)) & ~stopped
+    if short.any():
+        state = fns["tail"](state, problem, omega, tol, patience, limit)
+    return state
+
+
 def run_pool(fns, problem, omega, tol, patience, max_iters: int, check_every: int, width: int, report=None):
     """Sweep every map of the batched ``problem`` to its stop; the stacked final carries.
 
-    ``fns`` are the vmapped pieces of ``_solve._compiled`` (``init``, ``run`` with a per-map
-    sweep limit, ``done``); ``omega`` has one value per map. ``report(k, change)`` (or None)
+    ``fns`` are the vmapped pieces of ``_solve._compiled`` (``init``, ``run`` and ``tail``
+    with a per-map sweep limit (``run_to``), ``done``); ``omega`` has one value per map. ``report(k, change)`` (or None)
     is called after each chunk with the most sweeps done and the largest change of the maps
     still running."""
     n = int(problem.goal.shape[0])
@@ -86,7 +99,7 @@ def run_pool(fns, problem, omega, tol, patience, max_iters: int, check_every: in
         k = np.asarray(state.k)
         limit = jnp.asarray(np.minimum(k.astype(np.int64) + chunk, max_iters), jnp.int32)
         t0 = time.perf_counter()
-        state = fns["run"](state, sub_problem, sub_omega, tol, patience, limit)
+        state = run_to(fns, state, sub_problem, sub_omega, tol, patience, limit)
         finished = np.asarray(fns["done"](state, tol, patience, max_iters)) | (np.asarray(state.k) >= max_iters)
         dt = time.perf_counter() - t0
         if report is not None:

@@ -149,7 +149,7 @@ def solve(
         state = fns["init"](problem)
         limit = jnp.full(problem.goal.shape[:1], settings.max_iters, jnp.int32)
         state = _run_in_chunks(fns, state, problem, omega_used, tol_, pat_, settings, report) if report else \
-            fns["run"](state, problem, omega_used, tol_, pat_, limit)
+            _batch.run_to(fns, state, problem, omega_used, tol_, pat_, limit)
     else:
         cells = int(np.prod(problem.occupied.shape[1:]))
         width = _batch.default_width(int(occ.shape[0]), cells, form.channels)
@@ -305,7 +305,8 @@ def _omega(settings, occ, goals, batched):
 
 #: Per compiled piece, which arguments are per map (1) and which are shared (0): the vmap axes
 #: here, and which arguments a batch over devices splits (``sharding.BatchPlan.wrap_solver``).
-BATCHED_ARGS = dict(problem=(1, 1), init=(1,), run=(1, 1, 1, 0, 0, 1), finish=(1, 1, 0, 0), done=(1, 0, 0, 0))
+BATCHED_ARGS = dict(problem=(1, 1), init=(1,), run=(1, 1, 1, 0, 0, 1), tail=(1, 1, 1, 0, 0, 1), finish=(1, 1, 0, 0),
+                    done=(1, 0, 0, 0))
 
 
 @functools.lru_cache(maxsize=None)
@@ -315,7 +316,11 @@ def _compiled(method, form_name, history, damp_walls, check_every):
     pieces = dict(
         problem=core.make_problem,
         init=functools.partial(core.init, form=form, history=history),
-        run=functools.partial(core.run, method=method, form=form, damp_walls=damp_walls, check_every=check_every),
+        # the loop to its last whole stretch of check_every sweeps, and the sweeps left after
+        # it before max_iters (``core.loop``'s ``tail``; compiled only if a solve needs them)
+        run=functools.partial(core.run, method=method, form=form, damp_walls=damp_walls, check_every=check_every,
+                              tail=check_every == 1),
+        tail=functools.partial(core.run, method=method, form=form, damp_walls=damp_walls, check_every=1),
         finish=functools.partial(core.finish, form=form),
         done=functools.partial(core.done, form=form),
     )
@@ -330,7 +335,7 @@ def _run_in_chunks(fns, state, problem, omega, tol, patience, settings, report):
     while True:
         limit = min(limit + chunk, settings.max_iters)
         t0 = time.perf_counter()
-        state = fns["run"](state, problem, omega, tol, patience, jnp.full((n,), limit, jnp.int32))
+        state = _batch.run_to(fns, state, problem, omega, tol, patience, jnp.full((n,), limit, jnp.int32))
         finished = np.asarray(fns["done"](state, tol, patience, settings.max_iters))
         dt = time.perf_counter() - t0
         k = int(np.max(np.asarray(state.k)))

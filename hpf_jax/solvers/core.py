@@ -188,8 +188,9 @@ def stop_reason(c: Carry, tol, patience, max_iters, form: Formulation):
 
 
 def run(state: Carry, problem: Problem, omega, tol, patience, limit, *, method: str, form: Formulation,
-        damp_walls: bool, check_every: int = 1) -> Carry:
-    """Sweep until a stop condition holds or ``limit`` sweeps are done in all (``loop``)."""
+        damp_walls: bool, check_every: int = 1, tail: bool = True) -> Carry:
+    """Sweep until a stop condition holds or ``limit`` sweeps are done in all (``loop``;
+    ``tail=False``: to the last whole stretch of ``check_every`` sweeps before ``limit``)."""
     meth = get_method(method)
     masks = methods.make_masks(lattice.split(problem.free), meth)
     omega = jnp.asarray(omega, jnp.float64)
@@ -203,7 +204,7 @@ def run(state: Carry, problem: Problem, omega, tol, patience, limit, *, method: 
                               lambda x, fs: methods.sweep(x, masks, meth, FLIPPED, omega, fs))
 
     return loop(state, lambda phi: methods.sweep(phi, masks, meth, form, omega), tol, patience, limit,
-                form=form, check_every=check_every, settled=settled)
+                form=form, check_every=check_every, settled=settled, tail=tail)
 
 
 def backed_off(state: Carry, run_at, omega, tol, patience, limit, *, form: Formulation):
@@ -251,7 +252,7 @@ def measure(form: Formulation, since, before, after):
 
 
 def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_every: int = 1,
-         settled=None, give_up=None) -> Carry:
+         settled=None, give_up=None, tail: bool = True) -> Carry:
     """The ``lax.while_loop`` of ``sweep`` (a function of ``Carry.phi``, a tuple of arrays in
     any dimension) to its stop, shared by the 2D and the 3D solvers.
 
@@ -273,6 +274,14 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
     renormalisation; a cell that arrives (or leaves 0) ends the share.
 
     ``give_up(c)``, where given, ends the loop early as well (``backed_off``).
+
+    ``tail=False`` (with ``check_every`` > 1): the loop ends at the last whole stretch before
+    ``limit``, still running if fewer than ``check_every`` sweeps are left; the same loop with
+    ``check_every=1`` runs those last sweeps, the same sweeps as ``tail=True`` would. That
+    last piece is a loop of its own, with a copy of the sweep, that only a solve reaching
+    its ``max_iters`` runs: compiled apart, only when needed (``hpf_jax._batch``), it is out
+    of every other solve's compile. Measured: 2.8 s of the 7.1 s compile of 4-BLSOR's loop
+    in the extended form on a 64 x 64 maze.
     """
 
     def running(c):
@@ -322,6 +331,8 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
         else:
             state = jax.lax.while_loop(lambda c: main(c) & c.moving, tested(check_every - 1), state)
             state = jax.lax.while_loop(main, rescaled, state)
+        if not tail:
+            return state
     return jax.lax.while_loop(running, tested(0), state)
 
 
