@@ -126,7 +126,7 @@ def _sweep(occ, goals, form, method, omega, spent, tol, patience, max_iters, dam
     (B,), the Jacobi products an automatic omega took. The Solution's omega is each grid's
     last (smaller than the given one where the solve stalled and went on, ``core.backed_off``)."""
     # "gs" is "sor" at omega = 1, a traced argument: one compiled loop serves both
-    fn = _compiled_sweeps("sor" if method == "gs" else method, form.name, damp, check_every)
+    fns = _compiled_sweeps("sor" if method == "gs" else method, form.name, damp, check_every)
     reach = np.stack([_reachable(o, x) for o, x in zip(occ, goals)])
     occ_j, goals_j = jnp.asarray(occ), jnp.asarray(goals, jnp.int32)
     omega = jnp.asarray(omega, jnp.float64)
@@ -136,8 +136,15 @@ def _sweep(occ, goals, form, method, omega, spent, tol, patience, max_iters, dam
     # cache (``_batch.default_width``), and on an accelerator the whole batch.
     width = _batch.default_width(b, int(np.prod(_sweeps.pad_shape(occ.shape[1:]))), form.channels)
     scalars = jnp.float64(tol), jnp.int32(patience), jnp.int32(max_iters)
-    parts = [fn(occ_j[i:i + width], goals_j[i:i + width], jnp.asarray(reach[i:i + width]), omega[i:i + width],
-                *scalars) for i in range(0, b, width)]
+    parts = []
+    for i in range(0, b, width):
+        grids, gs, rs = occ_j[i:i + width], goals_j[i:i + width], jnp.asarray(reach[i:i + width])
+        state, used = fns["run"](grids, gs, omega[i:i + width], *scalars)
+        stopped = np.asarray(fns["done"](state, *scalars))
+        if check_every > 1 and np.any(~stopped & (np.asarray(state.k) < max_iters)):
+            # the sweeps left before max_iters, fewer than check_every (``core.loop``'s tail)
+            state = fns["tail"](state, grids, gs, used, *scalars)
+        parts.append(dict(fns["finish"](state, grids, gs, rs, *scalars[:2]), omega=used))
     out = parts[0] if len(parts) == 1 else jax.tree.map(lambda *xs: jnp.concatenate(xs), *parts)
     return Solution(
         occupied=occ_j, reachable=jnp.asarray(reach), goal=goals_j,
@@ -145,21 +152,33 @@ def _sweep(occ, goals, form, method, omega, spent, tol, patience, max_iters, dam
         formulation=form.name, tol=tol, max_iters=max_iters, patience=patience, **out)
 
 
-def _solve_one(occ, goal, reach, omega, tol, patience, max_iters, *, method, form, damp, check_every):
-    carry, potential, used = _sweeps.run(occ, goal, omega, tol, patience, max_iters, method=method, form=form,
-                                         damp_walls=damp, check_every=check_every)
+def _finish(state, occ, goal, reach, tol, patience, *, form):
+    """The per-grid fields of the Solution from a loop's final state."""
+    potential = _sweeps.field(state, occ.shape, form)
     goal_mask = stencil.at(occ.shape, goal)
     stuck = core.stuck_mask(potential, ~occ, reach, goal_mask, form)
-    return dict(potential=potential, iterations=carry.k, change=carry.change, best_change=carry.best,
-                best_iteration=carry.best_k, status=core.status_of(carry, tol, patience, form),
-                stuck_cells=jnp.sum(stuck).astype(jnp.int32), omega=used)
+    return dict(potential=potential, iterations=state.k, change=state.change, best_change=state.best,
+                best_iteration=state.best_k, status=core.status_of(state, tol, patience, form),
+                stuck_cells=jnp.sum(stuck).astype(jnp.int32))
 
 
 @functools.lru_cache(maxsize=None)
 def _compiled_sweeps(method, form_name, damp, check_every):
-    one = functools.partial(_solve_one, method=method, form=get_formulation(form_name), damp=damp,
-                            check_every=check_every)
-    return jax.jit(jax.vmap(one, in_axes=(0, 0, 0, 0, None, None, None)))
+    """The vmapped pieces of a batch's solve: ``run`` (to the last whole stretch of
+    ``check_every`` sweeps before max_iters, backing off omega on a stall; (state, omega)),
+    ``tail`` (the sweeps left, compiled only when a solve reaches them), ``done`` (stopped by
+    the rule) and ``finish``."""
+    form = get_formulation(form_name)
+    kw = dict(method=method, form=form, damp_walls=damp)
+    run = functools.partial(_sweeps.run, check_every=check_every, tail=check_every == 1, **kw)
+    pieces = dict(
+        run=(run, (0, 0, 0, None, None, None)),
+        tail=(functools.partial(_sweeps.run_tail, **kw), (0, 0, 0, 0, None, None, None)),
+        done=(lambda state, tol, patience, max_iters: core.done(state, tol, patience, np.iinfo(np.int32).max,
+                                                                form=form), (0, None, None, None)),
+        finish=(functools.partial(_finish, form=form), (0, 0, 0, 0, None, None)),
+    )
+    return {name: jax.jit(jax.vmap(fn, in_axes=axes)) for name, (fn, axes) in pieces.items()}
 
 
 def _direct(occ, goal, form, max_iters, tol, patience):

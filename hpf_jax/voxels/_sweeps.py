@@ -251,12 +251,9 @@ def problem(occupancy, goal):
     return occ, stencil.at(shape, goal)
 
 
-def run(occupancy, goal, omega, tol, patience, max_iters, *, method: str, form: Formulation, damp_walls: bool,
-        check_every: int = 1, history: int = 0):
-    """The loop of one grid: (``core.Carry`` at the stop, the decoded field cropped to the
-    grid, the omega of the last sweeps). The loop and its stopping test (every
-    ``check_every`` sweeps) are the 2D solver's (``core.loop``); a solve that stalls goes
-    on with a smaller omega (``core.backed_off``)."""
+def _prepared(occupancy, goal, method: str, form: Formulation, damp_walls: bool):
+    """(occupied voxels, goal mask, ``run_at(state, omega, give_up, check_every, tail)``: the
+    loop of one grid at one omega, ``core.loop``)."""
     meth = METHODS[method]
     occupied, goal_mask = problem(occupancy, goal)
     fixed = occupied | goal_mask
@@ -271,16 +268,41 @@ def run(occupancy, goal, omega, tol, patience, max_iters, *, method: str, form: 
             return tuple(jnp.where(n, 1.0, omega) for n in near_fixed)
         return (omega,) * len(CELLS)
 
-    def run_at(state, omega, give_up):
+    def run_at(state, omega, give_up, tol, patience, max_iters, check_every, tail=True):
         om = per_voxel(omega)
         settled = None
-        if hasattr(form, "settle"):
+        if hasattr(form, "settle") and check_every > 1:
             settled = core.held_sweeps(lambda e: scales(e, meth), lambda x, fs: sweep(x, masks, meth, FLIPPED, om, fs))
         return core.loop(state, lambda phi: sweep(phi, masks, meth, form, om), tol, patience, max_iters, form=form,
-                         check_every=check_every, settled=settled, give_up=give_up)
+                         check_every=check_every, settled=settled, give_up=give_up, tail=tail)
 
+    return occupied, goal_mask, run_at
+
+
+def run(occupancy, goal, omega, tol, patience, max_iters, *, method: str, form: Formulation, damp_walls: bool,
+        check_every: int = 1, history: int = 0, tail: bool = True):
+    """The loop of one grid: (``core.Carry`` at the stop, the omega of the last sweeps). The
+    loop and its stopping test (every ``check_every`` sweeps) are the 2D solver's
+    (``core.loop``); a solve that stalls goes on with a smaller omega (``core.backed_off``).
+    ``tail=False``: each loop ends at its last whole stretch of ``check_every`` sweeps before
+    ``max_iters``, and ``run_tail`` runs the sweeps left (``core.loop``'s ``tail``)."""
+    occupied, goal_mask, run_at = _prepared(occupancy, goal, method, form, damp_walls)
     values = jnp.where(occupied, form.wall, jnp.where(goal_mask, form.goal, form.init)).astype(jnp.float64)
     start = core.start(split(form.encode(values)), history)
-    out, used = core.backed_off(start, run_at, omega, tol, patience, max_iters, form=form)
-    d, h, w = occupancy.shape
-    return out, form.decode(merge(out.phi))[..., :d, :h, :w], used
+    return core.backed_off(start, lambda c, om, give_up: run_at(c, om, give_up, tol, patience, max_iters,
+                                                                check_every, tail),
+                           omega, tol, patience, max_iters, form=form)
+
+
+def run_tail(state, occupancy, goal, omega, tol, patience, max_iters, *, method: str, form: Formulation,
+             damp_walls: bool):
+    """The sweeps that ``run(..., tail=False)`` left before ``max_iters`` (fewer than its
+    ``check_every``), at the omega it ended with, the test every sweep."""
+    _, _, run_at = _prepared(occupancy, goal, method, form, damp_walls)
+    return run_at(state, omega, None, tol, patience, max_iters, 1)
+
+
+def field(state, shape, form: Formulation):
+    """The decoded field of a loop's state, cropped to the grid's ``shape``."""
+    d, h, w = shape
+    return form.decode(merge(state.phi))[..., :d, :h, :w]
