@@ -40,6 +40,18 @@ def default_width(n_maps: int, cells: int, channels: int) -> int:
     return int(max(1, min(n_maps, MAX_WIDTH, CACHE_BYTES // (8 * cells * channels))))
 
 
+def unbatched(fn, in_axes):
+    """``jax.vmap(fn, in_axes)`` for a batch of one, without vmap: ``fn`` on the one item, the
+    arguments mapped by ``in_axes`` (0; None: shared) losing their leading axis and the
+    results gaining one (reshapes, free inside a jit). A vmapped loop at batch size one took
+    about twice as long to compile (``benchmarks/RESULTS.md``), for the same results bit for bit."""
+    def call(*args):
+        inner = [a if axis is None else jax.tree.map(lambda x: x[0], a) for a, axis in zip(args, in_axes)]
+        return jax.tree.map(lambda x: x[None], fn(*inner))
+
+    return call
+
+
 @jax.jit
 def _take(tree, idx):
     """The maps ``idx`` of a batched pytree (compiled once per slot count)."""

@@ -130,14 +130,19 @@ def solve(
             _raise_on_failure(sol)
         return sol
 
-    # A single map runs as a batch of one: one code path, so a map solved alone and the same
-    # map inside a batch give bit-identical results (separately compiled unbatched code
-    # differed in the last ulp, and so in where the rounding floor was met).
+    # A single map runs as a batch of one: one code path for a map alone and inside a batch,
+    # whose results must be the same bit for bit (the tests check it). A pool of one slot
+    # compiles its loop unbatched (``_compiled_one``: half the compile time).
     if not batched:
         occ, goals = occ[None], goals[None]
     omega_used, omega_iters = _omega(settings, occ, goals, batched)
-    fns = _compiled(settings.method, form.name, settings.history, settings.damp_walls, settings.check_every)
     plan = sharding.plan_for(occ, devices) if batched else None
+    cells = int(np.prod(core.pad_shape(*occ.shape[1:])))
+    width = _batch.default_width(int(occ.shape[0]), cells, form.channels)
+    config = (settings.method, form.name, settings.history, settings.damp_walls, settings.check_every)
+    fns = _compiled(*config)
+    if plan is None and width == 1:
+        fns = dict(fns, **_compiled_one(*config))
     if plan is not None:
         occ, goals, omega_used, omega_iters = plan.place(occ, goals, omega_used, omega_iters)
         fns = plan.wrap_solver(fns, BATCHED_ARGS)
@@ -151,8 +156,6 @@ def solve(
         state = _run_in_chunks(fns, state, problem, omega_used, tol_, pat_, settings, report) if report else \
             _batch.run_to(fns, state, problem, omega_used, tol_, pat_, limit)
     else:
-        cells = int(np.prod(problem.occupied.shape[1:]))
-        width = _batch.default_width(int(occ.shape[0]), cells, form.channels)
         state = _batch.run_pool(fns, problem, omega_used, tol_, pat_, settings.max_iters, settings.check_every,
                                 width, report)
     out = fns["finish"](state, problem, tol_, pat_)
@@ -312,8 +315,15 @@ BATCHED_ARGS = dict(problem=(1, 1), init=(1,), run=(1, 1, 1, 0, 0, 1), tail=(1, 
 @functools.lru_cache(maxsize=None)
 def _compiled(method, form_name, history, damp_walls, check_every):
     """The jitted, vmapped pieces of a batched solve, one set per static configuration."""
-    form = get_formulation(form_name)
-    pieces = dict(
+    pieces = _pieces(method, get_formulation(form_name), history, damp_walls, check_every)
+    return {name: jax.jit(jax.vmap(fn, in_axes=tuple(0 if b else None for b in BATCHED_ARGS[name])))
+            for name, fn in pieces.items()}
+
+
+def _pieces(method, form, history, damp_walls, check_every):
+    """The per-map pieces of a solve: the problem, the start, the loop (``run``, and ``tail``
+    for the last sweeps before max_iters), the result and the stopping test."""
+    return dict(
         problem=core.make_problem,
         init=functools.partial(core.init, form=form, history=history),
         # the loop to its last whole stretch of check_every sweeps, and the sweeps left after
@@ -324,8 +334,17 @@ def _compiled(method, form_name, history, damp_walls, check_every):
         finish=functools.partial(core.finish, form=form),
         done=functools.partial(core.done, form=form),
     )
-    return {name: jax.jit(jax.vmap(fn, in_axes=tuple(0 if b else None for b in BATCHED_ARGS[name])))
-            for name, fn in pieces.items()}
+
+
+@functools.lru_cache(maxsize=None)
+def _compiled_one(method, form_name, history, damp_walls, check_every):
+    """``_compiled``'s pieces of a pool slot (``run``, ``tail``, ``done``) for a pool of one
+    slot (a map alone, or a batch of large maps on the CPU), compiled unbatched on the map in
+    the slot (``_batch.unbatched``): half the compile time, the same results bit for bit (as
+    they must be for a map alone to equal itself in a batch: the tests check it)."""
+    pieces = _pieces(method, get_formulation(form_name), history, damp_walls, check_every)
+    return {name: jax.jit(_batch.unbatched(pieces[name], tuple(0 if b else None for b in BATCHED_ARGS[name])))
+            for name in ("run", "tail", "done")}
 
 
 def _run_in_chunks(fns, state, problem, omega, tol, patience, settings, report):

@@ -126,15 +126,16 @@ def _sweep(occ, goals, form, method, omega, spent, tol, patience, max_iters, dam
     (B,), the Jacobi products an automatic omega took. The Solution's omega is each grid's
     last (smaller than the given one where the solve stalled and went on, ``core.backed_off``)."""
     # "gs" is "sor" at omega = 1, a traced argument: one compiled loop serves both
-    fns = _compiled_sweeps("sor" if method == "gs" else method, form.name, damp, check_every)
     reach = np.stack([_reachable(o, x) for o, x in zip(occ, goals)])
     occ_j, goals_j = jnp.asarray(occ), jnp.asarray(goals, jnp.int32)
     omega = jnp.asarray(omega, jnp.float64)
     b = occ.shape[0]
     # Groups of ``width`` grids, each group one vmapped loop: every grid of a group is swept
     # until the group's slowest stops, so on the CPU a group is as many grids as fit in the
-    # cache (``_batch.default_width``), and on an accelerator the whole batch.
+    # cache (``_batch.default_width``), and on an accelerator the whole batch. Groups of one
+    # run the loop compiled unbatched (``_compiled_sweeps``).
     width = _batch.default_width(b, int(np.prod(_sweeps.pad_shape(occ.shape[1:]))), form.channels)
+    fns = _compiled_sweeps("sor" if method == "gs" else method, form.name, damp, check_every, width == 1)
     scalars = jnp.float64(tol), jnp.int32(patience), jnp.int32(max_iters)
     parts = []
     for i in range(0, b, width):
@@ -163,11 +164,14 @@ def _finish(state, occ, goal, reach, tol, patience, *, form):
 
 
 @functools.lru_cache(maxsize=None)
-def _compiled_sweeps(method, form_name, damp, check_every):
+def _compiled_sweeps(method, form_name, damp, check_every, one: bool = False):
     """The vmapped pieces of a batch's solve: ``run`` (to the last whole stretch of
     ``check_every`` sweeps before max_iters, backing off omega on a stall; (state, omega)),
     ``tail`` (the sweeps left, compiled only when a solve reaches them), ``done`` (stopped by
-    the rule) and ``finish``."""
+    the rule) and ``finish``. ``one``: for groups of one grid, the same (1, ...) arguments and
+    results, each piece compiled unbatched on the grid inside: the vmapped loop at batch size
+    one compiled about twice as long, for the same results bit for bit (``benchmarks/RESULTS.md``;
+    the batch tests check that a batch equals its grids alone)."""
     form = get_formulation(form_name)
     kw = dict(method=method, form=form, damp_walls=damp)
     run = functools.partial(_sweeps.run, check_every=check_every, tail=check_every == 1, **kw)
@@ -178,6 +182,8 @@ def _compiled_sweeps(method, form_name, damp, check_every):
                                                                 form=form), (0, None, None, None)),
         finish=(functools.partial(_finish, form=form), (0, 0, 0, 0, None, None)),
     )
+    if one:
+        return {name: jax.jit(_batch.unbatched(fn, axes)) for name, (fn, axes) in pieces.items()}
     return {name: jax.jit(jax.vmap(fn, in_axes=axes)) for name, (fn, axes) in pieces.items()}
 
 
