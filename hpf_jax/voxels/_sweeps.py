@@ -252,8 +252,8 @@ def problem(occupancy, goal):
 
 
 def _prepared(occupancy, goal, method: str, form: Formulation, damp_walls: bool):
-    """(occupied voxels, goal mask, ``run_at(state, omega, give_up, check_every, tail)``: the
-    loop of one grid at one omega, ``core.loop``)."""
+    """(occupied voxels, goal mask, ``run_at(state, omega, give_up, tol, patience, max_iters,
+    check_every, tail)``: the loop of one grid at one omega, ``core.loop``)."""
     meth = METHODS[method]
     occupied, goal_mask = problem(occupancy, goal)
     fixed = occupied | goal_mask
