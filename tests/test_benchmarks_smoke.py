@@ -120,6 +120,16 @@ def test_voxels(tmp_path):
     assert len(direct) == 3 and all(r["stuck"] == 0 and r["path"] == "REACHED" for r in direct)
 
 
+def test_voxels_batch(tmp_path):
+    from benchmarks import voxels
+
+    payload = voxels.main(["--quick", "--batch", "3", "--repeats", "1", "--out", str(tmp_path)])
+    data = _check(tmp_path, "voxels", payload, {"size", "batch", "width", "batch_over_one_by_one",
+                                                "one_loop_over_one_by_one", "equal"})
+    (row,) = data["rows"]
+    assert row["batch"] == 3 and row["equal"] is True and row["sweeps_min"] <= row["sweeps_max"]
+
+
 def test_stop_rule(tmp_path):
     from benchmarks import stop_rule
 
