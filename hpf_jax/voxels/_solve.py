@@ -141,7 +141,7 @@ def _sweep(occ, goals, form, method, omega, spent, tol, patience, max_iters, dam
     for i in range(0, b, width):
         grids, gs, rs = occ_j[i:i + width], goals_j[i:i + width], jnp.asarray(reach[i:i + width])
         state, used = fns["run"](grids, gs, omega[i:i + width], *scalars)
-        stopped = np.asarray(fns["done"](state, *scalars))
+        stopped = np.asarray(fns["done"](state, *scalars[:2]))
         if check_every > 1 and np.any(~stopped & (np.asarray(state.k) < max_iters)):
             # the sweeps left before max_iters, fewer than check_every (``core.loop``'s tail)
             state = fns["tail"](state, grids, gs, used, *scalars)
@@ -178,8 +178,9 @@ def _compiled_sweeps(method, form_name, damp, check_every, one: bool = False):
     pieces = dict(
         run=(run, (0, 0, 0, None, None, None)),
         tail=(functools.partial(_sweeps.run_tail, **kw), (0, 0, 0, 0, None, None, None)),
-        done=(lambda state, tol, patience, max_iters: core.done(state, tol, patience, np.iinfo(np.int32).max,
-                                                                form=form), (0, None, None, None)),
+        # stopped by the rule (not by a sweep limit)
+        done=(lambda state, tol, patience: core.done(state, tol, patience, np.iinfo(np.int32).max, form=form),
+              (0, None, None)),
         finish=(functools.partial(_finish, form=form), (0, 0, 0, 0, None, None)),
     )
     if one:
