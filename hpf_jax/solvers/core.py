@@ -279,9 +279,9 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
     ``limit``, still running if fewer than ``check_every`` sweeps are left; the same loop with
     ``check_every=1`` runs those last sweeps, the same sweeps as ``tail=True`` would. That
     last piece is a loop of its own, with a copy of the sweep, that only a solve reaching
-    its ``max_iters`` runs: compiled apart, only when needed (``hpf_jax._batch``), it is out
-    of every other solve's compile. Measured: 2.8 s of the 7.1 s compile of 4-BLSOR's loop
-    in the extended form on a 64 x 64 maze.
+    its ``max_iters`` runs: compiled apart, only when needed (``hpf_jax._batch.run_to``), it
+    is out of every other solve's compile (about 40 % of a loop's compile time,
+    ``benchmarks/RESULTS.md``).
     """
 
     def running(c):
