@@ -158,13 +158,9 @@ def main(argv=None) -> dict:
             wide = None
             if args.also_wide and b > 1:
                 # the same batch as one vmapped loop over all its maps (what an accelerator runs)
-                saved = _batch.default_width
-                _batch.default_width = lambda n, cells, channels: n
-                try:
+                with common.one_loop():
                     tw = common.time_call(lambda: hpf.solve(occ, g, **kw), repeats=repeats,
                                           warmup=lambda: hpf.solve(occ, g, max_iters=1, **kw))
-                finally:
-                    _batch.default_width = saved
                 same = all(np.array_equal(np.asarray(getattr(tw["result"], f)), np.asarray(getattr(sol, f)))
                            for f in ("potential", "iterations", "status"))
                 wide = dict(one_loop_s=tw["median_s"], one_loop_over_one_by_one=tw["median_s"] / alone,

@@ -14,6 +14,7 @@ Timing rules (every benchmark follows them):
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import datetime
 import json
@@ -98,6 +99,20 @@ def progress(msg: str) -> None:
 
 
 # ---------------------------------------------------------------- timing
+
+
+@contextlib.contextmanager
+def one_loop():
+    """Inside: a batch solves as one vmapped loop over all its maps (what an accelerator
+    runs), not in the CPU's cache-sized slots or groups (``hpf_jax._batch.default_width``)."""
+    from hpf_jax import _batch
+
+    saved = _batch.default_width
+    _batch.default_width = lambda n_maps, cells, channels: n_maps
+    try:
+        yield
+    finally:
+        _batch.default_width = saved
 
 
 def block(x):

@@ -138,13 +138,9 @@ def batch_rows(sizes, b, method, form, omega, max_iters, repeats):
         t = common.time_call(lambda: voxels.solve(grids, goals, batch=True, **kw), repeats=repeats,
                              warmup=lambda: voxels.solve(grids, goals, batch=True, **dict(kw, max_iters=1)))
         sol = t["result"]
-        saved = _batch.default_width
-        _batch.default_width = lambda n_maps, cells, channels: n_maps   # one loop over all b
-        try:
+        with common.one_loop():
             tw = common.time_call(lambda: voxels.solve(grids, goals, batch=True, **kw), repeats=repeats,
                                   warmup=lambda: voxels.solve(grids, goals, batch=True, **dict(kw, max_iters=1)))
-        finally:
-            _batch.default_width = saved
         alone, same = 0.0, True
         for i in range(b):
             ti = common.time_call(lambda: voxels.solve(grids[i], goals[i], **kw), repeats=repeats,

@@ -75,17 +75,21 @@ def _store(result, slots, idx, mask):
     return jax.tree.map(lambda r, s: r.at[where].set(s, mode="drop"), result, slots)
 
 
-def run_to(fns, state, problem, omega, tol, patience, limit):
+def run_to(fns, state, problem, omega, tol, patience, limit, max_iters: int):
     """``fns["run"]`` to ``limit`` (per map), then ``fns["tail"]`` for the fewer than
     ``check_every`` sweeps it leaves before a limit that is not a whole number of stretches
     away (``core.loop``'s ``tail``): called, and so compiled, only when some map is still
-    running short of its limit."""
+    running short of its limit. Returns (the state, per map whether it is finished: stopped
+    by the rule or at ``max_iters``)."""
+    def stopped(s):  # by the rule, not by a sweep limit
+        return np.asarray(fns["done"](s, tol, patience, jnp.int32(np.iinfo(np.int32).max)))
+
     state = fns["run"](state, problem, omega, tol, patience, limit)
-    stopped = np.asarray(fns["done"](state, tol, patience, jnp.int32(np.iinfo(np.int32).max)))  # by the rule
-    short = (np.asarray(state.k) < np.asarray(limit)) & ~stopped
-    if short.any():
+    done = stopped(state)
+    if np.any(~done & (np.asarray(state.k) < np.asarray(limit))):
         state = fns["tail"](state, problem, omega, tol, patience, limit)
-    return state
+        done = stopped(state)
+    return state, done | (np.asarray(state.k) >= max_iters)
 
 
 def run_pool(fns, problem, omega, tol, patience, max_iters: int, check_every: int, width: int, report=None):
@@ -111,8 +115,7 @@ def run_pool(fns, problem, omega, tol, patience, max_iters: int, check_every: in
         k = np.asarray(state.k)
         limit = jnp.asarray(np.minimum(k.astype(np.int64) + chunk, max_iters), jnp.int32)
         t0 = time.perf_counter()
-        state = run_to(fns, state, sub_problem, sub_omega, tol, patience, limit)
-        finished = np.asarray(fns["done"](state, tol, patience, max_iters)) | (np.asarray(state.k) >= max_iters)
+        state, finished = run_to(fns, state, sub_problem, sub_omega, tol, patience, limit, max_iters)
         dt = time.perf_counter() - t0
         if report is not None:
             live = ~finished

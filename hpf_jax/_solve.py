@@ -154,7 +154,7 @@ def solve(
         state = fns["init"](problem)
         limit = jnp.full(problem.goal.shape[:1], settings.max_iters, jnp.int32)
         state = _run_in_chunks(fns, state, problem, omega_used, tol_, pat_, settings, report) if report else \
-            _batch.run_to(fns, state, problem, omega_used, tol_, pat_, limit)
+            _batch.run_to(fns, state, problem, omega_used, tol_, pat_, limit, settings.max_iters)[0]
     else:
         state = _batch.run_pool(fns, problem, omega_used, tol_, pat_, settings.max_iters, settings.check_every,
                                 width, report)
@@ -354,8 +354,8 @@ def _run_in_chunks(fns, state, problem, omega, tol, patience, settings, report):
     while True:
         limit = min(limit + chunk, settings.max_iters)
         t0 = time.perf_counter()
-        state = _batch.run_to(fns, state, problem, omega, tol, patience, jnp.full((n,), limit, jnp.int32))
-        finished = np.asarray(fns["done"](state, tol, patience, settings.max_iters))
+        state, finished = _batch.run_to(fns, state, problem, omega, tol, patience, jnp.full((n,), limit, jnp.int32),
+                                        settings.max_iters)
         dt = time.perf_counter() - t0
         k = int(np.max(np.asarray(state.k)))
         change = np.asarray(state.change)

@@ -271,7 +271,7 @@ def _prepared(occupancy, goal, method: str, form: Formulation, damp_walls: bool)
     def run_at(state, omega, give_up, tol, patience, max_iters, check_every, tail=True):
         om = per_voxel(omega)
         settled = None
-        if hasattr(form, "settle") and check_every > 1:
+        if hasattr(form, "settle"):
             settled = core.held_sweeps(lambda e: scales(e, meth), lambda x, fs: sweep(x, masks, meth, FLIPPED, om, fs))
         return core.loop(state, lambda phi: sweep(phi, masks, meth, form, om), tol, patience, max_iters, form=form,
                          check_every=check_every, settled=settled, give_up=give_up, tail=tail)
