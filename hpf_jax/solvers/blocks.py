@@ -21,6 +21,8 @@ for the four-point block, 1 = (r, c), 2 = (r, c+1), 3 = (r+1, c), 4 = (r+1, c+1)
 import jax.numpy as jnp
 import numpy as np
 
+from . import stencil
+
 #: The two-point block system of eq. (10): 4 x1 - x2 = b1, -x1 + 4 x2 = b2.
 TWO_POINT_MATRIX = np.array([[4.0, -1.0], [-1.0, 4.0]])
 
@@ -35,7 +37,7 @@ FOUR_POINT_MATRIX = np.array(
 )
 
 
-def two_point_block(b1, b2):
+def two_point_block(b1, b2, once=None):
     """Solve eq. (10) by eq. (12): b1, b2 are the sums of each cell's three outside neighbours.
 
     x1 = (3 b1 + c1) / 15 = (4 b1 + b2) / 15, x2 = (c1 + 3 b2) / 15, with c1 = b1 + b2.
@@ -43,13 +45,17 @@ def two_point_block(b1, b2):
     return (4.0 * b1 + b2) / 15.0, (b1 + 4.0 * b2) / 15.0
 
 
-def four_point_block(b1, b2, b3, b4):
+def four_point_block(b1, b2, b3, b4, once=None):
     """Solve eq. (14) by eq. (16): b_k is the sum of cell k's two outside neighbours.
 
     x1 = (6 b1 + c1)/24, x2 = (6 b2 + c2)/24, x3 = (6 b3 + c2)/24, x4 = (6 b4 + c1)/24 with
     c1 = 2 (b2 + b3) + b1 + b4 and c2 = 2 (b1 + b4) + b2 + b3; this is the corrected inverse
     (1/24) [[7,2,2,1],[2,7,1,2],[2,1,7,2],[1,2,2,7]] (``docs/paper-notes.md``).
     """
+    # Every output reads all four b (``once``: ``stencil.once_each``). A pair's two outputs
+    # recomputing both sums was measured no slower than computing them once, so the pair
+    # formulas leave theirs as they are.
+    b1, b2, b3, b4 = stencil.once_each(once, b1, b2, b3, b4)
     # 6 b + c1 = 8 b - b + c1 written as 4 b + 2 b + c1: exact scalings only.
     c1 = 2.0 * (b2 + b3) + (b1 + b4)
     c2 = 2.0 * (b1 + b4) + (b2 + b3)
@@ -61,7 +67,7 @@ def four_point_block(b1, b2, b3, b4):
     )
 
 
-def point(b1):
+def point(b1, once=None):
     """The point formula of eq. (3): the cell's value is a quarter of its neighbours' sum."""
     return (b1 / 4.0,)
 
@@ -122,7 +128,7 @@ def two_point_pattern(m1, m2):
     return m1, m2, jnp.where(m1 & m2, 15.0, 16.0)
 
 
-def two_point_block_fixed(pattern, s1, s2, v1, v2):
+def two_point_block_fixed(pattern, s1, s2, v1, v2, once=None):
     """The pair (r, c), (r, c + 1) with fixed cells (m1, m2 their free masks, s1, s2 the sums
     of their outside neighbours, v1, v2 their values). The free cells' system is
     4 x1 - m2 x2 = s1 + (1 - m2) v2, 4 x2 - m1 x1 = s2 + (1 - m1) v1, solved by
@@ -146,7 +152,7 @@ def four_point_pattern(m1, m2, m3, m4):
     return m1, m2, m3, m4, n, den
 
 
-def four_point_block_fixed(pattern, s1, s2, s3, s4, v1, v2, v3, v4):
+def four_point_block_fixed(pattern, s1, s2, s3, s4, v1, v2, v3, v4, once=None):
     """The 2 x 2 group with fixed cells, every one of its 16 patterns in one formula.
 
     Cells 1 = (r, c), 2 = (r, c+1), 3 = (r+1, c), 4 = (r+1, c+1); m_k says cell k is free, s_k
@@ -174,6 +180,7 @@ def four_point_block_fixed(pattern, s1, s2, s3, s4, v1, v2, v3, v4):
     out, not multiplied by 0), so it may hold anything, even inf.
     """
     m1, m2, m3, m4, n, den = pattern
+    s1, s2, s3, s4 = stencil.once_each(once, s1, s2, s3, s4)
     f14 = _fixed(m1, v1) + _fixed(m4, v4)     # the fixed ones of 2's and 3's group neighbours
     b2, b3 = s2 + f14, s3 + f14
     c = jnp.where(m2, b2, 4.0 * v2) + jnp.where(m3, b3, 4.0 * v3)

@@ -24,7 +24,7 @@ import jax.numpy as jnp
 
 from ..formulations import FLIPPED, Formulation
 from ..status import Status
-from . import lattice, methods
+from . import lattice, methods, stencil
 from .table import get_method
 
 #: A stall counts as "rounding floor" when the smallest change is below this level. Linear SOR
@@ -194,6 +194,7 @@ def run(state: Carry, problem: Problem, omega, tol, patience, limit, *, method: 
     meth = get_method(method)
     masks = methods.make_masks(lattice.split(problem.free), meth)
     omega = jnp.asarray(omega, jnp.float64)
+    unit = stencil.unit_of(omega)
     if damp_walls:
         omega = methods.wall_damped_omega(masks.free, omega)
     else:
@@ -201,9 +202,9 @@ def run(state: Carry, problem: Problem, omega, tol, patience, limit, *, method: 
     settled = None
     if hasattr(form, "settle"):
         settled = held_sweeps(lambda e: methods.scales(e, masks, meth),
-                              lambda x, fs: methods.sweep(x, masks, meth, FLIPPED, omega, fs))
+                              lambda x, fs: methods.sweep(x, masks, meth, FLIPPED, omega, fs, unit))
 
-    return loop(state, lambda phi: methods.sweep(phi, masks, meth, form, omega), tol, patience, limit,
+    return loop(state, lambda phi: methods.sweep(phi, masks, meth, form, omega, unit=unit), tol, patience, limit,
                 form=form, check_every=check_every, settled=settled, tail=tail)
 
 

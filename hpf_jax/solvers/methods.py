@@ -35,7 +35,7 @@ import functools
 import jax.numpy as jnp
 
 from ..formulations import held_factor
-from . import blocks
+from . import blocks, stencil
 from .lattice import CELLS, T, at, replace
 from .table import Method
 
@@ -116,10 +116,12 @@ def _point_pass(phi, mask, cells, form, omega, scale=None):
     return replace(phi, updates)
 
 
-def _group_pass(phi, masks, method: Method, colour, form, omega, scale=None):
+def _group_pass(phi, masks, method: Method, colour, form, omega, scale=None, unit=None):
     """One colour of the groups of ``method``: every group of that colour solves its block
     system (``method.block``) from the current values, over-relaxed cell by cell, where all its
-    cells are free. Eq. (13) for pairs, (17) for 2 x 2 groups."""
+    cells are free. Eq. (13) for pairs, (17) for 2 x 2 groups. ``unit``: a run-time 1.0
+    (``stencil.unit_of``), with which the terms of a block formula that several of its
+    outputs read are computed once (``stencil.computed_once``); None: as XLA fuses them."""
     updates = {}
     for corner in group_corners(method.group, colour):
         cells = group_cells(corner, method.group)
@@ -131,14 +133,18 @@ def _group_pass(phi, masks, method: Method, colour, form, omega, scale=None):
             near, own, back = scale[corner]
             outside = [[x * f for x, f in zip(xs, fs)] for xs, fs in zip(outside, near)]
             olds = tuple(o * f for o, f in zip(olds, own))
+        block = method.block
+        if method.full:
+            block = functools.partial(block, masks.patterns[corner])
+        if unit is not None:
+            block = functools.partial(block, once=functools.partial(stencil.computed_once, unit=unit))
         if method.full:
             # The cells' own values follow their outside sums (the block reads the fixed ones
             # as rhs terms), and only the free cells take the result.
-            block = functools.partial(method.block, masks.patterns[corner])
             new = form.update(olds, outside + [[o] for o in olds], block, omegas)
             keep = [masks.free[ca * T + cb] for ca, cb in cells]
         else:
-            new = form.update(olds, outside, method.block, omegas)
+            new = form.update(olds, outside, block, omegas)
             keep = [masks.group[corner]] * len(cells)
         for k, (ca, cb) in enumerate(cells):
             n = new[k] if scale is None else new[k] * back[k]
@@ -146,14 +152,15 @@ def _group_pass(phi, masks, method: Method, colour, form, omega, scale=None):
     return replace(phi, updates)
 
 
-def sweep(phi, masks, method: Method, form, omega, scales=None):
+def sweep(phi, masks, method: Method, form, omega, scales=None, unit=None):
     """One full sweep of ``method`` (a ``table.Method``); phi and omega are tuples of 16
     sub-lattices (omega's entries may be scalars). ``scales``: the factors of a sweep with
-    held exponents (``scales``), or None."""
+    held exponents (``scales``), or None. ``unit``: a run-time 1.0 for the group passes
+    (``_group_pass``)."""
     group, point = (None, None) if scales is None else scales
     if method.blocks:
-        phi = _group_pass(phi, masks, method, 0, form, omega, group)
-        phi = _group_pass(phi, masks, method, 1, form, omega, group)
+        phi = _group_pass(phi, masks, method, 0, form, omega, group, unit)
+        phi = _group_pass(phi, masks, method, 1, form, omega, group, unit)
         if method.full:
             return phi
     phi = _point_pass(phi, masks.point, RED, form, omega, point)

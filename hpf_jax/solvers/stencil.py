@@ -25,6 +25,36 @@ def neighbours(ndim: int) -> tuple:
     return tuple(o for o in offsets(ndim) if any(o))
 
 
+def unit_of(omega):
+    """A 1.0 that the compiler cannot see: omega / omega, exactly 1 for any finite omega != 0
+    (every omega a solve accepts), for ``computed_once``."""
+    return omega / omega
+
+
+def computed_once(x, unit):
+    """``x``, computed once into memory however many consumers read it.
+
+    XLA's CPU backend fuses a cheap elementwise producer into each of its consumers and
+    evaluates it again in each. Every output of a block formula reads every right-hand side
+    of its group, so a 2 x 2 square's four outputs each recompute all four sums (16 neighbour
+    reads where 4 would do; a cube's eight outputs, 24 each), and the shifted neighbour
+    arrays that several of them read are written out first. A division is one of the
+    operations XLA does not duplicate into several consumers, so ``x / unit``, with ``unit``
+    a run-time 1.0 (``unit_of``), is computed once, with its neighbour shifts fused into it.
+    x / 1.0 is x exactly: the results are bit for bit those without it. (A constant 1.0
+    would be folded away; a 1.0 in the loop's carry could be too.)
+
+    The block formulas say which of their terms several outputs read: each takes a keyword
+    ``once``, None or this function with its ``unit`` bound (``once_each``)."""
+    return x / unit
+
+
+def once_each(once, *xs):
+    """``xs``, each through ``once`` (``computed_once`` with its unit bound), or as they are
+    where ``once`` is None."""
+    return xs if once is None else tuple(once(x) for x in xs)
+
+
 def shift(x, off, fill):
     """``y[i] = x[i + off]``, ``fill`` outside the grid (offsets of -1, 0 or 1 per axis)."""
     shape = x.shape

@@ -48,21 +48,24 @@ import itertools
 
 import numpy as np
 
+from ..solvers import stencil
 
-def point(b):
+
+def point(b, once=None):
     """The 7-point formula: a voxel's value is a sixth of its six neighbours' sum."""
     return (b / 6.0,)
 
 
-def pair_block(b1, b2):
+def pair_block(b1, b2, once=None):
     """The pair (z, r, c), (z, r, c + 1): x = (1/35) [[6, 1], [1, 6]] b."""
     return (4.0 * b1 + 2.0 * b1 + b2) / 35.0, (4.0 * b2 + 2.0 * b2 + b1) / 35.0
 
 
-def square_block(b1, b2, b3, b4):
+def square_block(b1, b2, b3, b4, once=None):
     """The 2 x 2 square in the (H, W) plane, voxels 1 = (r, c), 2 = (r, c + 1), 3 = (r + 1, c),
     4 = (r + 1, c + 1): x = (1/96) [[17, 3, 3, 1], [3, 17, 1, 3], [3, 1, 17, 3], [1, 3, 3, 17]] b.
     Voxels 1, 4 share the neighbours 2, 3 and the other way round: c14, c23 below."""
+    b1, b2, b3, b4 = stencil.once_each(once, b1, b2, b3, b4)  # each read by every output
     c23 = b2 + b3
     c14 = b1 + b4
 
@@ -72,11 +75,12 @@ def square_block(b1, b2, b3, b4):
     return x(b1, c23, b4), x(b2, c14, b3), x(b3, c14, b2), x(b4, c23, b1)
 
 
-def cube_block(*b):
+def cube_block(*b, once=None):
     """The 2 x 2 x 2 cube, voxel 4 z + 2 r + c: x_v = (58 b_v + 11 s1 + 4 s2 + 2 s3) / 315,
     s_d the sum of b over the voxels at Hamming distance d from v."""
     if len(b) != 8:
         raise ValueError(f"the cube block takes 8 right-hand sides, got {len(b)}")
+    b = stencil.once_each(once, *b)  # each read by every output
     out = []
     for v in range(8):
         s1 = b[v ^ 1] + b[v ^ 2] + b[v ^ 4]

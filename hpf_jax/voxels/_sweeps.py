@@ -188,7 +188,10 @@ def _point_pass(phi, mask, cells, form, omega, scale=None):
     return _replace(phi, updates)
 
 
-def _group_pass(phi, masks, method: Method3D, colour, form, omega, scale=None):
+def _group_pass(phi, masks, method: Method3D, colour, form, omega, scale=None, unit=None):
+    block = method.block
+    if unit is not None:  # the formula's shared terms computed once (``stencil.computed_once``)
+        block = functools.partial(block, once=functools.partial(stencil.computed_once, unit=unit))
     updates = {}
     for base in group_bases(method.group):
         cells = group_cells(base, method.group)
@@ -198,7 +201,7 @@ def _group_pass(phi, masks, method: Method3D, colour, form, omega, scale=None):
             near, own, back = scale[base]
             outside = [[x * f for x, f in zip(xs, fs)] for xs, fs in zip(outside, near)]
             olds = tuple(o * f for o, f in zip(olds, own))
-        new = form.update(olds, outside, method.block, tuple(omega[index(c)] for c in cells))
+        new = form.update(olds, outside, block, tuple(omega[index(c)] for c in cells))
         if scale is not None:
             new = tuple(n * f for n, f in zip(new, back))
         ok = masks.group[base][colour]
@@ -207,16 +210,17 @@ def _group_pass(phi, masks, method: Method3D, colour, form, omega, scale=None):
     return _replace(phi, updates)
 
 
-def sweep(phi, masks, method: Method3D, form, omega, scales=None):
+def sweep(phi, masks, method: Method3D, form, omega, scales=None, unit=None):
     """One sweep of ``method``; phi and omega are tuples of 8 sub-lattices. ``scales``: the
-    factors of a sweep with held exponents (``scales``), or None."""
+    factors of a sweep with held exponents (``scales``), or None. ``unit``: a run-time 1.0
+    for the group passes (``stencil.computed_once``), or None."""
     group, point = (None, None) if scales is None else scales
     if method.blocks:
         # the two colours' passes are one loop body (the same code, another mask). Measured
         # on a 32^3 building (flipped, "8-blsor"): unrolled, a sweep took 2.1 ms instead of
         # 0.77 and the loop compiled in 6.5 s instead of 3.1.
         phi = jax.lax.fori_loop(
-            0, 2, lambda colour, p: _group_pass(p, masks, method, colour, form, omega, group), phi)
+            0, 2, lambda colour, p: _group_pass(p, masks, method, colour, form, omega, group, unit), phi)
     phi = _point_pass(phi, masks.point, RED, form, omega, point)
     return _point_pass(phi, masks.point, BLACK, form, omega, point)
 
@@ -270,11 +274,13 @@ def _prepared(occupancy, goal, method: str, form: Formulation, damp_walls: bool)
 
     def run_at(state, omega, give_up, tol, patience, max_iters, check_every, tail=True):
         om = per_voxel(omega)
+        unit = stencil.unit_of(jnp.asarray(omega, jnp.float64))
         settled = None
         if hasattr(form, "settle"):
-            settled = core.held_sweeps(lambda e: scales(e, meth), lambda x, fs: sweep(x, masks, meth, FLIPPED, om, fs))
-        return core.loop(state, lambda phi: sweep(phi, masks, meth, form, om), tol, patience, max_iters, form=form,
-                         check_every=check_every, settled=settled, give_up=give_up, tail=tail)
+            settled = core.held_sweeps(lambda e: scales(e, meth),
+                                       lambda x, fs: sweep(x, masks, meth, FLIPPED, om, fs, unit))
+        return core.loop(state, lambda phi: sweep(phi, masks, meth, form, om, unit=unit), tol, patience, max_iters,
+                         form=form, check_every=check_every, settled=settled, give_up=give_up, tail=tail)
 
     return occupied, goal_mask, run_at
 

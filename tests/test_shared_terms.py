@@ -1,0 +1,107 @@
+"""The block formulas' shared terms computed once (``stencil.computed_once``): a sweep with the
+run-time unit gives the same values, bit for bit, as the sweep without it, for every 2D and
+3D block method in the formulations whose block inputs differ (linear, exp-shifted, scaled
+mantissas, held exponents), on random maps whose groups touch walls and the goal.
+(The unit changes how XLA splits the sweep into kernels, never what a cell holds.)"""
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from hpf_jax.formulations import FLIPPED, get_formulation
+from hpf_jax.solvers import core, lattice, methods, stencil, table
+from hpf_jax.voxels import _sweeps
+
+FORMS = ("paper", "flipped", "log", "extended")
+SWEEPS = 6
+
+
+def test_computed_once_is_exact_and_not_folded():
+    unit = stencil.unit_of(jnp.float64(1.85))
+    x = jnp.asarray(np.random.default_rng(0).standard_normal(100) * 1e300)
+    assert float(unit) == 1.0
+    assert bool(jnp.array_equal(stencil.computed_once(x, unit), x))
+    # a traced omega keeps the division in the compiled program (a constant would fold it)
+    text = jax.jit(lambda v, w: stencil.computed_once(v, stencil.unit_of(w))).lower(x, 1.7).compile().as_text()
+    assert "divide" in text
+
+
+def _random_map(seed, shape):
+    """A random grid, its goal, and a random starting field (linear values in (0, 1))."""
+    rng = np.random.default_rng(seed)
+    grid = rng.random(shape) < 0.25
+    free = np.argwhere(~grid)
+    goal = tuple(int(v) for v in free[rng.integers(len(free))])
+    return grid, goal, rng.random(shape)
+
+
+def _start(occupied, goal_mask, start, form):
+    values = np.log(start) if form.name == "log" else start
+    return form.encode(jnp.where(occupied, form.wall, jnp.where(goal_mask, form.goal, values)).astype(jnp.float64))
+
+
+@functools.partial(jax.jit, static_argnames=("method", "form", "unit", "held"))
+def _run_2d(phi, free, omega, *, method, form, unit, held):
+    meth = table.get_method(method)
+    masks = methods.make_masks(lattice.split(free), meth)
+    om = methods.wall_damped_omega(masks.free, omega)
+    u = stencil.unit_of(omega) if unit else None
+    if held:  # the extended form's sweeps with held exponents, as ``core.loop`` runs them
+        settled = core.held_sweeps(lambda e: methods.scales(e, masks, meth),
+                                   lambda x, fs: methods.sweep(x, masks, meth, FLIPPED, om, fs, u))
+        m, e = zip(*(form.settle(p) for p in phi))
+        return settled(e)(m, SWEEPS)[1]
+    return jax.lax.fori_loop(0, SWEEPS, lambda i, p: methods.sweep(p, masks, meth, form, om, unit=u), phi)
+
+
+def _sweeps_2d(grid, goal, start, method, form, unit, held=False):
+    prob = core.make_problem(jnp.asarray(grid), jnp.asarray(goal))
+    padded = np.pad(start, [(0, p - n) for p, n in zip(prob.free.shape, start.shape)], constant_values=0.5)
+    phi = lattice.split(_start(prob.occupied, prob.goal_mask, padded, form))
+    return _run_2d(phi, prob.free, jnp.float64(1.8), method=method, form=form, unit=unit, held=held)
+
+
+# The pair formulas compute nothing once (measured no faster), so they are checked in one form.
+CASES_2D = [("4-blsor", f) for f in FORMS + ("held",)] + [("4-blsor-full", f) for f in ("paper", "flipped", "held")] + [
+    ("2-blsor", "paper"), ("2-blsor-full", "paper")]
+
+
+@pytest.mark.parametrize("method, form", CASES_2D)
+def test_2d_block_sweeps_unchanged(method, form):
+    held = form == "held"
+    f = get_formulation("extended" if held else form)
+    for seed in range(3):
+        grid, goal, start = _random_map(seed, (13, 18))
+        a = _sweeps_2d(grid, goal, start, method, f, False, held)
+        b = _sweeps_2d(grid, goal, start, method, f, True, held)
+        assert all(bool(jnp.array_equal(x, y)) for x, y in zip(a, b)), (method, form, seed)
+
+
+@functools.partial(jax.jit, static_argnames=("method", "form", "unit"))
+def _run_3d(phi, free, omega, *, method, form, unit):
+    meth = _sweeps.METHODS[method]
+    masks = _sweeps.make_masks(_sweeps.split(free), meth)
+    u = stencil.unit_of(omega) if unit else None
+    om = (omega,) * len(_sweeps.CELLS)
+    return jax.lax.fori_loop(0, SWEEPS, lambda i, p: _sweeps.sweep(p, masks, meth, form, om, unit=u), phi)
+
+
+def _sweeps_3d(grid, goal, start, method, form, unit):
+    occupied, goal_mask = _sweeps.problem(jnp.asarray(grid), jnp.asarray(goal))
+    padded = np.pad(start, [(0, p - n) for p, n in zip(occupied.shape, start.shape)], constant_values=0.5)
+    phi = _sweeps.split(_start(occupied, goal_mask, padded, form))
+    return _run_3d(phi, ~(occupied | goal_mask), jnp.float64(1.7), method=method, form=form, unit=unit)
+
+
+@pytest.mark.parametrize("form", ("flipped", "extended"))
+@pytest.mark.parametrize("method", ("4-blsor", "8-blsor"))
+def test_3d_block_sweeps_unchanged(method, form):
+    f = get_formulation(form)
+    for seed in range(2):
+        grid, goal, start = _random_map(seed, (5, 6, 7))
+        a = _sweeps_3d(grid, goal, start, method, f, False)
+        b = _sweeps_3d(grid, goal, start, method, f, True)
+        assert all(bool(jnp.array_equal(x, y)) for x, y in zip(a, b)), (method, form, seed)
