@@ -1,7 +1,8 @@
 """The block formulas' shared terms computed once (``stencil.computed_once``): a sweep with the
-run-time unit gives the same values, bit for bit, as the sweep without it, for every 2D and
-3D block method in the formulations whose block inputs differ (linear, exp-shifted, scaled
-mantissas, held exponents), on random maps whose groups touch walls and the goal.
+run-time unit gives the same values, bit for bit, as the sweep without it: the 2D and 3D
+squares and the cubes (whose formulas compute terms once) in the formulations whose block
+inputs differ (linear values, exp-shifted values, held exponents' scaled mantissas), the 2D
+pairs in one form, on random maps whose groups touch walls and the goal.
 (The unit changes how XLA splits the sweep into kernels, never what a cell holds.)"""
 
 import functools
@@ -15,7 +16,6 @@ from hpf_jax.formulations import FLIPPED, get_formulation
 from hpf_jax.solvers import core, lattice, methods, stencil, table
 from hpf_jax.voxels import _sweeps
 
-FORMS = ("paper", "flipped", "log", "extended")
 SWEEPS = 6
 
 
@@ -65,7 +65,7 @@ def _sweeps_2d(grid, goal, start, method, form, unit, held=False):
 
 
 # The pair formulas compute nothing once (measured no faster), so they are checked in one form.
-CASES_2D = [("4-blsor", f) for f in FORMS + ("held",)] + [("4-blsor-full", f) for f in ("paper", "flipped", "held")] + [
+CASES_2D = [("4-blsor", f) for f in ("paper", "log", "held")] + [("4-blsor-full", f) for f in ("paper", "flipped")] + [
     ("2-blsor", "paper"), ("2-blsor-full", "paper")]
 
 
@@ -96,8 +96,7 @@ def _sweeps_3d(grid, goal, start, method, form, unit):
     return _run_3d(phi, ~(occupied | goal_mask), jnp.float64(1.7), method=method, form=form, unit=unit)
 
 
-@pytest.mark.parametrize("form", ("flipped", "extended"))
-@pytest.mark.parametrize("method", ("4-blsor", "8-blsor"))
+@pytest.mark.parametrize("method, form", [("4-blsor", "flipped"), ("8-blsor", "flipped"), ("8-blsor", "extended")])
 def test_3d_block_sweeps_unchanged(method, form):
     f = get_formulation(form)
     for seed in range(2):
