@@ -36,13 +36,15 @@ def computed_once(x, unit):
 
     XLA's CPU backend fuses a cheap elementwise producer into each of its consumers and
     evaluates it again in each. Every output of a block formula reads every right-hand side
-    of its group, so a 2 x 2 square's four outputs each recompute all four sums (16 neighbour
-    reads where 4 would do; a cube's eight outputs, 24 each), and the shifted neighbour
-    arrays that several of them read are written out first. A division is one of the
-    operations XLA does not duplicate into several consumers, so ``x / unit``, with ``unit``
-    a run-time 1.0 (``unit_of``), is computed once, with its neighbour shifts fused into it.
-    x / 1.0 is x exactly: the results are bit for bit those without it. (A constant 1.0
-    would be folded away; a 1.0 in the loop's carry could be too.)
+    of its group, so each output recomputes all of them: one output of a 3D square reads 16
+    neighbours where its own sum needs 4, one of a cube 24 where 3 would do; and the shifted
+    neighbour arrays that several outputs read are written out first. A division is one of
+    the operations XLA does not duplicate into several consumers, so ``x / unit``, with
+    ``unit`` a run-time 1.0 (``unit_of``), is computed once, with its neighbour shifts fused
+    into it. x / 1.0 is x exactly: the results are bit for bit those without it. (A constant
+    1.0 would be folded away; a 1.0 in the loop's carry could be too.) The 3D block sweeps
+    are measured 1.6-2.2x faster for it; 2D ones, whose sub-lattices stay in cache, within
+    noise (``benchmarks/RESULTS.md``).
 
     The block formulas say which of their terms several outputs read: each takes a keyword
     ``once``, None or this function with its ``unit`` bound (``once_each``)."""
