@@ -42,9 +42,9 @@ def computed_once(x, unit):
     the operations XLA does not duplicate into several consumers, so ``x / unit``, with
     ``unit`` a run-time 1.0 (``unit_of``), is computed once, with its neighbour shifts fused
     into it. x / 1.0 is x exactly: the results are bit for bit those without it. (A constant
-    1.0 would be folded away; a 1.0 in the loop's carry could be too.) The 3D block sweeps
-    are measured 1.6-2.2x faster for it; 2D ones, whose sub-lattices stay in cache, within
-    noise (``benchmarks/RESULTS.md``).
+    1.0 would be folded away; a 1.0 in the loop's carry could be too.) Measured, it makes
+    the 3D squares' and cubes' sweeps much faster; the 2D ones, whose sub-lattices stay in
+    cache, change within noise (``benchmarks/RESULTS.md``, section 14).
 
     The block formulas say which of their terms several outputs read: each takes a keyword
     ``once``, None or this function with its ``unit`` bound (``once_each``)."""
