@@ -67,7 +67,7 @@ def four_point_block(b1, b2, b3, b4, once=None):
     )
 
 
-def point(b1, once=None):
+def point(b1):
     """The point formula of eq. (3): the cell's value is a quarter of its neighbours' sum."""
     return (b1 / 4.0,)
 

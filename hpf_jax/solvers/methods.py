@@ -136,8 +136,7 @@ def _group_pass(phi, masks, method: Method, colour, form, omega, scale=None, uni
         block = method.block
         if method.full:
             block = functools.partial(block, masks.patterns[corner])
-        if unit is not None:
-            block = functools.partial(block, once=functools.partial(stencil.computed_once, unit=unit))
+        block = stencil.sharing(block, unit)
         if method.full:
             # The cells' own values follow their outside sums (the block reads the fixed ones
             # as rhs terms), and only the free cells take the result.

@@ -47,8 +47,16 @@ def computed_once(x, unit):
     cache, change within noise (``benchmarks/RESULTS.md``, section 14).
 
     The block formulas say which of their terms several outputs read: each takes a keyword
-    ``once``, None or this function with its ``unit`` bound (``once_each``)."""
+    ``once``, None or this function with its ``unit`` bound (``sharing``, ``once_each``)."""
     return x / unit
+
+
+def sharing(block, unit):
+    """``block`` (a block formula) with its ``once`` bound to ``computed_once`` at ``unit``;
+    ``block`` itself where ``unit`` is None."""
+    if unit is None:
+        return block
+    return functools.partial(block, once=functools.partial(computed_once, unit=unit))
 
 
 def once_each(once, *xs):

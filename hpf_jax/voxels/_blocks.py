@@ -51,7 +51,7 @@ import numpy as np
 from ..solvers import stencil
 
 
-def point(b, once=None):
+def point(b):
     """The 7-point formula: a voxel's value is a sixth of its six neighbours' sum."""
     return (b / 6.0,)
 

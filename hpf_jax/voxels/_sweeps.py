@@ -189,9 +189,7 @@ def _point_pass(phi, mask, cells, form, omega, scale=None):
 
 
 def _group_pass(phi, masks, method: Method3D, colour, form, omega, scale=None, unit=None):
-    block = method.block
-    if unit is not None:  # the formula's shared terms computed once (``stencil.computed_once``)
-        block = functools.partial(block, once=functools.partial(stencil.computed_once, unit=unit))
+    block = stencil.sharing(method.block, unit)  # its shared terms computed once
     updates = {}
     for base in group_bases(method.group):
         cells = group_cells(base, method.group)
