@@ -104,7 +104,7 @@ def main(argv=None) -> dict:
                 row["best_iteration"] = int(sol.best_iteration)
                 row["ms_per_sweep"] = 1e3 * r["median_s"] / max(int(sol.iterations), 1)
             if method == "direct":
-                row["lu_nnz"] = int(direct.system_for(~grid).rows.shape[0])
+                row["lu_nnz"] = direct.pattern_size(direct.system_for(~grid), grid.shape)[1]
                 row["rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
                 row["min_log_psi"] = float(np.min(np.asarray(sol.potential)[np.asarray(sol.reachable)]))
             rows.append(row)

@@ -8,7 +8,7 @@ import pytest
 
 import hpf_jax as hpf
 import reference as ref
-from hpf_jax import mapgen
+from hpf_jax import _solve, mapgen
 from hpf_jax.solvers import direct
 
 
@@ -102,6 +102,42 @@ def test_deep_maze_needs_few_factorizations():
     assert np.min(np.asarray(sol.potential)[reach]) < -2000
     assert sol.status == hpf.Status.CONVERGED and int(sol.iterations) <= 6
     assert int(sol.stuck_cells) == 0
+
+
+@pytest.mark.parametrize("shape", [(13, 17), (6, 7, 5)])
+def test_pattern_sizes_depend_on_the_shape_alone(shape):
+    """Every mask of unknowns, from one free cell to all cells, gives a system of the sizes of
+    ``padded_size``: the free cells' own rows and entries, then dummy unknowns, with no
+    entry repeated and none between a dummy and a free cell."""
+    rng = np.random.default_rng(5)
+    masks = [np.zeros(shape, bool), np.ones(shape, bool)] + [rng.random(shape) < p for p in (0.05, 0.5, 0.95)]
+    masks[0].flat[7] = True
+    n_cap, nnz_cap = direct.padded_size(shape)
+    for unknown in masks:
+        system = direct.system_for(unknown)
+        rows, cols, cells = (np.asarray(x) for x in (system.rows, system.cols, system.cells))
+        assert rows.shape == (nnz_cap,) and cells.shape == (n_cap,)
+        n, nnz = direct.pattern_size(system, shape)
+        assert n == unknown.sum() and np.array_equal(cells[:n], np.flatnonzero(unknown))
+        assert len(set(zip(rows.tolist(), cols.tolist()))) == nnz_cap
+        assert not np.any((rows < n) != (cols < n)), "a dummy is coupled to a free cell"
+        assert np.all(cells[n:] == unknown.size)
+
+
+def test_a_new_map_of_a_shape_compiles_nothing_new():
+    """The direct solve of a shape is compiled once: a second map with other free cells (and
+    so another pattern) runs the same program."""
+    first, second = (mapgen.structured_room(40, 48, seed=s) for s in (3, 4))
+    assert first.sum() != second.sum()
+    goals = [tuple(np.argwhere(~m)[0]) for m in (first, second)]
+    hpf.solve(first, goals[0], method="direct", formulation="extended")
+    compiled = _solve._compiled_direct("extended", direct.MAX_ROUNDS, "klu")
+    size = compiled._cache_size()
+    sol = hpf.solve(second, goals[1], method="direct", formulation="extended")
+    assert compiled._cache_size() == size
+    exact = ref.direct(second, goals[1], wall=0.0, goal_value=1.0)
+    reach = np.asarray(sol.reachable)
+    assert log_units(np.log(exact[reach]), np.asarray(sol.potential)[reach]) < 1e-12
 
 
 def test_batch_equals_maps_alone():

@@ -128,11 +128,14 @@ def _klujax():
 class System(NamedTuple):
     """The sparsity pattern of the 5-point system on a set of cells (the unknowns), as jit
     arguments. Unknown i is grid cell ``cells[i]`` (row-major flat index); its row holds its
-    diagonal and its neighbours among the unknowns, in column order, so (rows, cols) is sorted."""
+    diagonal and its neighbours among the unknowns, in column order, so (rows, cols) is sorted.
+    The sizes n and nnz are those of ``padded_size`` (the grid's shape alone): the unknowns
+    past the free cells are dummies (``_dummies``), with no cell (``cells`` = the grid's size)."""
 
     rows: jax.Array     # (nnz,) int32
     cols: jax.Array     # (nnz,) int32
-    take: jax.Array     # (nnz,) int32: index into the (h * w * 5) stack of coefficient planes
+    take: jax.Array     # (nnz,) int32: index into the (h * w * 5) stack of coefficient planes,
+                        # then its 1.0 and 0.0 for the dummies
     cells: jax.Array    # (n,) int32
     handle: jax.Array   # () uint64: KLU's symbolic analysis of the pattern
 
@@ -149,6 +152,11 @@ def system_for(unknown: np.ndarray) -> System:
     walls cut a structured map into rooms joined by narrow doors, small separators that the
     fill-reducing ordering finds only when the walls are not in the pattern. Measured
     (``benchmarks/RESULTS.md``), the free-cell pattern factorizes several times faster.
+
+    The arrays have sizes that depend on the grid's shape only (``padded_size``): the free
+    cells' system is completed by dummy unknowns, decoupled from it, so that every map of a
+    shape runs the same compiled solve (with sizes taken from the free cells, each new map
+    was compiled anew, seconds for a solve of milliseconds).
     """
     unknown = np.ascontiguousarray(np.asarray(unknown, bool))
     key = (unknown.shape, hash(unknown.tobytes()))
@@ -156,6 +164,7 @@ def system_for(unknown: np.ndarray) -> System:
     if hit is not None and np.array_equal(hit[2], unknown):
         return hit[0]
     shape = unknown.shape
+    size = unknown.size
     index = np.full(shape, -1, np.int64)
     cells = np.flatnonzero(unknown)
     index.reshape(-1)[cells] = np.arange(len(cells))
@@ -171,18 +180,80 @@ def system_for(unknown: np.ndarray) -> System:
         rows.append(np.flatnonzero(ok))
         cols.append(nb[ok])
         take.append(cells[ok] * len(offsets) + k)
-    rows, cols, take = (np.concatenate(x) for x in (rows, cols, take))
+    d_rows, d_cols, d_take = _dummies(shape, len(cells), sum(len(r) for r in rows), size * len(offsets))
+    rows, cols, take = (np.concatenate(x + [y]) for x, y in ((rows, d_rows), (cols, d_cols), (take, d_take)))
     order = np.lexsort((cols, rows))
     rows, cols, take = (x[order].astype(np.int32) for x in (rows, cols, take))
+    n_cap, _ = padded_size(shape)
+    cells = np.concatenate([cells, np.full(n_cap - len(cells), size)])  # dummies: no cell
     klu = _klujax()
     with jax.ensure_compile_time_eval():  # a real handle even when first asked for inside jit
-        symbolic = klu.analyze(rows, cols, len(cells))
+        symbolic = klu.analyze(rows, cols, n_cap)
     system = System(jnp.asarray(rows), jnp.asarray(cols), jnp.asarray(take),
                     jnp.asarray(cells.astype(np.int32)), jnp.asarray(symbolic.raw, jnp.uint64))
     if len(_SYMBOLIC) >= _SYMBOLIC_LIMIT:
         _SYMBOLIC.pop(next(iter(_SYMBOLIC)))
     _SYMBOLIC[key] = (system, symbolic, unknown)
     return system
+
+
+#: Dummy unknowns beyond the grid's cells (``padded_size``): enough for the band of
+#: ``_dummies`` to hold every entry the free cells' system leaves over (2D needs 4, 3D 5).
+DUMMY_SLACK = 8
+
+
+def padded_size(shape) -> tuple:
+    """(unknowns, entries) of every system on a grid of ``shape``: the grid's cells plus
+    ``DUMMY_SLACK``, and one diagonal per unknown plus both directions of every face-neighbour
+    pair of the full grid. The free cells' own system has fewer of each; dummy unknowns
+    (``_dummies``) make up the difference."""
+    size = math.prod(shape)
+    pairs = sum(size // n * (n - 1) for n in shape)
+    n_cap = size + DUMMY_SLACK
+    return n_cap, n_cap + 2 * pairs
+
+
+def _dummies(shape, n, nnz, base):
+    """The pattern of the dummy unknowns n, n + 1, ... that complete a system of ``n``
+    unknowns and ``nnz`` entries to ``padded_size(shape)``: each dummy has its diagonal
+    (value 1: ``take`` = ``base``, the index of the 1.0 appended to the coefficients) and the
+    entries left over go in symmetric pairs (value 0: ``take`` = ``base + 1``) between dummies
+    i and i + d, d = 1, 2, ... in turn: a band of at most 2 ndim + 1 diagonals, factorized at
+    almost no cost and without fill beyond the band. The dummies touch no free cell, so the
+    free cells' block of the matrix, and its solution, are those of the free cells' system.
+
+    Why the band fits: every face-neighbour pair of the full grid that is not a pair of
+    unknowns has a non-unknown cell among its ends, so the pairs left over are at most
+    2 ndim times the cells that are not unknowns, and the band of 2 ndim + 1 diagonals on
+    that many dummies plus ``DUMMY_SLACK`` holds them."""
+    n_cap, nnz_cap = padded_size(shape)
+    count = n_cap - n
+    left = (nnz_cap - nnz - count) // 2  # the real entries are n diagonals + pairs: even
+    lo, hi = [], []
+    d = 1
+    while left > 0:
+        if d >= count:  # pragma: no cover - excluded by the count above
+            raise AssertionError(f"the dummy band cannot hold {left} more pairs")
+        i = np.arange(min(left, count - d))
+        lo.append(i)
+        hi.append(i + d)
+        left -= len(i)
+        d += 1
+    lo = np.concatenate(lo) if lo else np.zeros(0, np.int64)
+    hi = np.concatenate(hi) if hi else np.zeros(0, np.int64)
+    diag = np.arange(count)
+    rows = n + np.concatenate([diag, lo, hi])
+    cols = n + np.concatenate([diag, hi, lo])
+    take = np.concatenate([np.full(count, base), np.full(2 * len(lo), base + 1)])
+    return rows, cols, take
+
+
+def pattern_size(system: System, shape) -> tuple:
+    """(unknowns, entries) of the free cells' own system inside ``system`` on a grid of
+    ``shape``, without the dummies of ``padded_size``."""
+    size = math.prod(shape)
+    return (int(np.sum(np.asarray(system.cells) < size)),
+            int(np.sum(np.asarray(system.take) < size * len(stencil.offsets(len(shape))))))
 
 
 def _superlu_host(rows, cols, values, b):
@@ -208,8 +279,10 @@ def _lu_solve(planes, rhs, system: System, lu: str = "klu"):
     factorization with the system's symbolic analysis (KLU), or one with diagonal pivots
     (SuperLU, note 1a), and the triangular solves. Cells that are not unknowns come back 0."""
     n = system.cells.shape[0]
-    values = jnp.moveaxis(planes, 0, -1).reshape(-1)[system.take]
-    b = rhs.reshape(-1)[system.cells]
+    # the dummies' entries (``_dummies``): a 1 on their diagonal, 0 between them; no cell
+    coefficients = jnp.concatenate([jnp.moveaxis(planes, 0, -1).reshape(-1), jnp.array([1.0, 0.0])])
+    values = coefficients[system.take]
+    b = jnp.take(rhs.reshape(-1), system.cells, mode="fill", fill_value=0.0)
     if lu == "superlu":
         x = jax.pure_callback(_superlu_host, jax.ShapeDtypeStruct((n,), jnp.float64),
                               system.rows, system.cols, values, b, vmap_method="sequential")
@@ -220,7 +293,7 @@ def _lu_solve(planes, rhs, system: System, lu: str = "klu"):
         # under vmap klujax's batching rule stacks the maps.
         x = _klujax().solve_with_symbol_f64.bind(system.rows, system.cols, values[None, :],
                                                   b.reshape(1, n, 1), system.handle)
-    return jnp.zeros(rhs.size, x.dtype).at[system.cells].set(x.reshape(n)).reshape(rhs.shape)
+    return jnp.zeros(rhs.size, x.dtype).at[system.cells].set(x.reshape(n), mode="drop").reshape(rhs.shape)
 
 
 def _backward_error(planes, rhs, phi, cells):
