@@ -807,9 +807,10 @@ def cmd_scen(args):
     goals = list(by_goal)
     bsz = min(args.batch, len(goals))
     chunks = [goals[lo:lo + bsz] for lo in range(0, len(goals), bsz)]
-    # The trace's step limit: a few times the longest optimal length, not the free cells (a
-    # trace costs about steps x limit); a path that meets it is traced again with the full
-    # limit, so the results are those of an unlimited trace.
+    # The trace's step limit: a few times the longest optimal length, not the free cells (each
+    # path holds a buffer of limit + 1 cells, so more starts fit in one call); a path that
+    # meets it is traced again with the full limit, so the results are those of an unlimited
+    # trace.
     longest = max(float(scens[i].optimal_length) for i in ids)
     stretch = TRACE_STEPS_FACTOR * (math.sqrt(2) if args.connectivity == 4 else 1.0)
     max_steps = int(min(free, math.ceil(stretch * longest) + TRACE_STEPS_SLACK))

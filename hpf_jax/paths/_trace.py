@@ -215,12 +215,13 @@ def _steps(ndim: int, connectivity: int):
     return jnp.asarray(moves, jnp.int32), jnp.asarray(subs, jnp.int32)
 
 
-def _trace_one(potential, free, reachable, goal, start, *, max_steps, connectivity, descend):
+def _walker(potential, free, goal, *, connectivity, descend):
+    """One step of the descent on one map: ``step(pos)`` -> (the best free neighbour of
+    ``pos``, whether it is strictly better, whether ``pos`` is the goal)."""
     shape = potential.shape
     ndim = len(shape)
     offs, subs = _steps(ndim, connectivity)
     worst = jnp.inf if descend else -jnp.inf
-    start = start.astype(jnp.int32)
     goal = goal.astype(jnp.int32)
     upper = jnp.asarray(shape, jnp.int32) - 1
 
@@ -229,14 +230,7 @@ def _trace_one(potential, free, reachable, goal, start, *, max_steps, connectivi
         c = jnp.clip(cells, 0, upper)
         return inside & free[tuple(c[..., a] for a in range(ndim))]
 
-    buf = jnp.full((max_steps + 1, ndim), -1, jnp.int32).at[0].set(start)
-    status0 = jnp.where(reachable[tuple(start)], _RUNNING, PathStatus.UNREACHABLE).astype(jnp.int32)
-
-    def cond(state):
-        return state[3] == _RUNNING
-
-    def body(state):
-        i, pos, buf, _ = state
+    def step(pos):
         nbs = pos[None, :] + offs
         # a move must not cut a corner: every cell it brushes free (``_steps``)
         ok = free_at(nbs) & jnp.all(free_at(pos[None, None, :] + subs), axis=-1)
@@ -244,31 +238,76 @@ def _trace_one(potential, free, reachable, goal, start, *, max_steps, connectivi
         vals = jnp.where(ok, potential[tuple(nbc[:, a] for a in range(ndim))], worst)
         k = jnp.argmin(vals) if descend else jnp.argmax(vals)
         improves = ok[k] & better(vals[k], potential[tuple(pos)], descend)
-        at_goal = jnp.all(pos == goal)
+        return nbs[k], improves, jnp.all(pos == goal)
+
+    return step
+
+
+def _walk(potential, free, reachable, goal, start, *, max_steps, connectivity, descend):
+    """One path's descent to its end, without recording it: (steps taken, its status)."""
+    step = _walker(potential, free, goal, connectivity=connectivity, descend=descend)
+    start = start.astype(jnp.int32)
+    status0 = jnp.where(reachable[tuple(start)], _RUNNING, PathStatus.UNREACHABLE).astype(jnp.int32)
+
+    def body(state):
+        i, pos, _ = state
+        new_pos, improves, at_goal = step(pos)
         status = jnp.where(
             at_goal, PathStatus.REACHED,
             jnp.where(i >= max_steps, PathStatus.MAX_STEPS,
                       jnp.where(improves, _RUNNING, PathStatus.STUCK))).astype(jnp.int32)
         move = status == _RUNNING
-        new_pos = jnp.where(move, nbs[k], pos)
-        i_new = i + move.astype(jnp.int32)
-        buf = buf.at[jnp.minimum(i_new, max_steps)].set(jnp.where(move, new_pos, buf[jnp.minimum(i_new, max_steps)]))
-        return i_new, new_pos, buf, status
+        return i + move.astype(jnp.int32), jnp.where(move, new_pos, pos), status
 
-    i, _, buf, status = jax.lax.while_loop(cond, body, (jnp.int32(0), start, buf, status0))
-    return buf, i + 1, status
+    i, _, status = jax.lax.while_loop(lambda s: s[2] == _RUNNING, body, (jnp.int32(0), start, status0))
+    return i, status
+
+
+def _record(potential, free, goal, start, steps, longest, *, max_steps, connectivity, descend):
+    """The cells of one path of ``steps`` steps (``_walk``), replayed: a buffer of
+    ``max_steps + 1`` cells, -1 after its end. ``longest``, the most steps of any path traced
+    with it, is the one trip count of all (not per path)."""
+    step = _walker(potential, free, goal, connectivity=connectivity, descend=descend)
+    start = start.astype(jnp.int32)
+    buf = jnp.full((max_steps + 1, start.shape[0]), -1, jnp.int32).at[0].set(start)
+
+    def body(t, state):
+        pos, buf = state
+        move = t < steps
+        pos = jnp.where(move, step(pos)[0], pos)
+        return pos, buf.at[t + 1].set(jnp.where(move, pos, -1))
+
+    return jax.lax.fori_loop(0, longest, body, (start, buf))[1]
 
 
 @functools.lru_cache(maxsize=None)
 def _compiled(max_steps: int, connectivity: int, descend: bool, mode: str):
     """mode: "one" (one start), "many" (K starts, one map), "batch1" ((B,) maps, one start
-    each), "batchK" ((B, K) starts)."""
-    f = functools.partial(_trace_one, max_steps=max_steps, connectivity=connectivity, descend=descend)
+    each), "batchK" ((B, K) starts).
+
+    Two passes, because of how a vmapped ``while_loop`` runs: each path's loop ends on its
+    own step, so its carry is frozen by a select over all of it at every step, and a carried
+    buffer of ``max_steps + 1`` cells made a step cost the whole buffer (16 starts on a
+    512 x 512 map: 7 s, against 2 ms for one). So the first pass walks every path to its end
+    carrying its position only (``_walk``); the second replays them in one loop of as many
+    steps as the longest took, whose trip count is the same for every path, writing each
+    step's cells in place (``_record``)."""
+    kw = dict(max_steps=max_steps, connectivity=connectivity, descend=descend)
+    walk = functools.partial(_walk, **kw)
+    record = functools.partial(_record, **kw)
     if mode in ("many", "batchK"):
-        f = jax.vmap(f, in_axes=(None, None, None, None, 0))
+        walk = jax.vmap(walk, in_axes=(None, None, None, None, 0))
+        record = jax.vmap(record, in_axes=(None, None, None, 0, 0, None))
     if mode in ("batch1", "batchK"):
-        f = jax.vmap(f, in_axes=(0, 0, 0, 0, 0))
-    return jax.jit(f)
+        walk = jax.vmap(walk, in_axes=(0, 0, 0, 0, 0))
+        record = jax.vmap(record, in_axes=(0, 0, 0, 0, 0, None))
+
+    def trace_all(potential, free, reachable, goal, starts):
+        steps, status = walk(potential, free, reachable, goal, starts)
+        buf = record(potential, free, goal, starts, steps, jnp.max(steps))
+        return buf, steps + 1, status
+
+    return jax.jit(trace_all)
 
 
 # ---------------------------------------------------------------- input checks
@@ -287,6 +326,15 @@ def validate_starts(starts, occupied, *, name="start", batched=False):
 # ---------------------------------------------------------------- entry point
 
 
+def default_max_steps(free_cells: int, cells: int) -> int:
+    """The default step limit: the number of free cells (a strictly monotone path never takes
+    more steps) rounded up to a power of two, at most the grid's ``cells``. The limit sizes
+    the path buffer, so it is compiled in: the free count itself would compile the trace
+    anew for every map; rounded, the maps of a grid shape share one or two programs."""
+    free_cells = max(int(free_cells), 1)
+    return max(min(1 << (free_cells - 1).bit_length(), int(cells)), free_cells)
+
+
 def trace(sol, start=None, *, starts=None, connectivity: int = 4, max_steps: int | None = None,
           resolution: float | None = None, devices=None) -> Path:
     """Gradient-descent path(s) from ``start`` to the goal of a solved field.
@@ -296,8 +344,9 @@ def trace(sol, start=None, *, starts=None, connectivity: int = 4, max_steps: int
       start: (row, col), or (K, 2) starts; for a batched Solution (B, 2) (one start per map),
         (B, K, 2), or one (row, col) for every map. ``starts=`` is an alias.
       connectivity: 4 (the paper) or 8 (diagonal steps too, never cutting a corner).
-      max_steps: step limit per path (default: the number of free cells, which a strictly
-        monotone path can never exceed). Each path holds a buffer of ``max_steps + 1`` cells.
+      max_steps: step limit per path (default: ``default_max_steps``, at least the number of
+        free cells, which a strictly monotone path can never exceed). Each path holds a
+        buffer of ``max_steps + 1`` cells.
       resolution: metres per cell, to get ``Path.length_m``.
       devices: for a batched Solution, split the maps over devices as ``hpf.solve`` does
         (``hpf_jax.sharding``); None follows the sharding of ``sol.potential``.
@@ -318,7 +367,7 @@ def trace(sol, start=None, *, starts=None, connectivity: int = 4, max_steps: int
     s = validate_starts(s_in, occupied, batched=batched)
     if max_steps is None:
         free_cells = (~occupied).reshape(-1, occupied.shape[-2] * occupied.shape[-1]).sum(axis=1).max()
-        max_steps = max(int(free_cells), 1)
+        max_steps = default_max_steps(int(free_cells), occupied.shape[-2] * occupied.shape[-1])
     max_steps = int(max_steps)
     if max_steps < 0:
         raise ValueError(f"max_steps must be >= 0, got {max_steps}")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from ..paths._trace import Path, _compiled
+from ..paths._trace import Path, _compiled, default_max_steps
 
 
 def trace(sol, start=None, *, starts=None, connectivity: int = 26, max_steps: int | None = None,
@@ -18,7 +18,8 @@ def trace(sol, start=None, *, starts=None, connectivity: int = 26, max_steps: in
       start: (z, row, col), or (K, 3) starts. ``starts=`` is an alias.
       connectivity: 6 (face neighbours) or 26 (edges and corners too; a step never cuts past
         an occupied voxel: every voxel it brushes is free).
-      max_steps: step limit per path (default: the number of free voxels).
+      max_steps: step limit per path (default: the free voxels' count rounded up to a power
+        of two, at most the grid's voxels: ``paths._trace.default_max_steps``).
       resolution: metres per voxel, to get ``Path.length_m``.
 
     Returns a ``Path`` of (n, 3) voxel cells.
@@ -41,7 +42,7 @@ def trace(sol, start=None, *, starts=None, connectivity: int = 26, max_steps: in
         if occupied[c]:
             raise ValueError(f"start {c} lies on an occupied voxel")
     if max_steps is None:
-        max_steps = max(int((~occupied).sum()), 1)
+        max_steps = default_max_steps(int((~occupied).sum()), occupied.size)
     if int(max_steps) < 0:
         raise ValueError(f"max_steps must be >= 0, got {max_steps}")
     fn = _compiled(int(max_steps), connectivity, bool(sol.form.descend), "one" if s.ndim == 1 else "many")
