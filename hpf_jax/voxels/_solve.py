@@ -139,13 +139,19 @@ def _sweep(occ, goals, form, method, omega, spent, tol, patience, max_iters, dam
     scalars = jnp.float64(tol), jnp.int32(patience), jnp.int32(max_iters)
     parts = []
     for i in range(0, b, width):
-        grids, gs, rs = occ_j[i:i + width], goals_j[i:i + width], jnp.asarray(reach[i:i + width])
-        state, used = fns["run"](grids, gs, omega[i:i + width], *scalars)
+        # A last group of fewer grids is filled up with copies of its first, so that every
+        # group runs the one compiled width (a copy stops on the sweep its grid stops on, and
+        # its results are dropped).
+        n = min(width, b - i)
+        take = jnp.asarray(np.concatenate([np.arange(i, i + n), np.full(width - n, i)]))
+        grids, gs, rs = occ_j[take], goals_j[take], jnp.asarray(reach)[take]
+        state, used = fns["run"](grids, gs, omega[take], *scalars)
         stopped = np.asarray(fns["done"](state, *scalars[:2]))
         if check_every > 1 and np.any(~stopped & (np.asarray(state.k) < max_iters)):
             # the sweeps left before max_iters, fewer than check_every (``core.loop``'s tail)
             state = fns["tail"](state, grids, gs, used, *scalars)
-        parts.append(dict(fns["finish"](state, grids, gs, rs, *scalars[:2]), omega=used))
+        part = dict(fns["finish"](state, grids, gs, rs, *scalars[:2]), omega=used)
+        parts.append(jax.tree.map(lambda x: x[:n], part))
     out = parts[0] if len(parts) == 1 else jax.tree.map(lambda *xs: jnp.concatenate(xs), *parts)
     return Solution(
         occupied=occ_j, reachable=jnp.asarray(reach), goal=goals_j,
