@@ -143,11 +143,14 @@ def solve(
     fns = _compiled(*config)
     if plan is None and width == 1:
         fns = dict(fns, **_compiled_one(*config))
+    # the reachable cells by a labelling on the host (``core.reachable_host``)
+    occ_np, goals_np = np.asarray(occ), np.asarray(goals)
+    reach = np.stack([core.reachable_host(o, g) for o, g in zip(occ_np, goals_np)])
     if plan is not None:
-        occ, goals, omega_used, omega_iters = plan.place(occ, goals, omega_used, omega_iters)
+        occ, goals, reach, omega_used, omega_iters = plan.place(occ, goals, reach, omega_used, omega_iters)
         fns = plan.wrap_solver(fns, BATCHED_ARGS)
     tol_, pat_ = jnp.float64(settings.tol), jnp.int32(settings.patience)
-    problem = fns["problem"](occ, goals)
+    problem = fns["problem"](occ, goals, reach)
     report = (_stderr_progress if progress is True else progress) if progress else None
     if plan is not None:
         # Sharded: every device sweeps its share of the batch in one vmapped loop.
@@ -308,7 +311,7 @@ def _omega(settings, occ, goals, batched):
 
 #: Per compiled piece, which arguments are per map (1) and which are shared (0): the vmap axes
 #: here, and which arguments a batch over devices splits (``sharding.BatchPlan.wrap_solver``).
-BATCHED_ARGS = dict(problem=(1, 1), init=(1,), run=(1, 1, 1, 0, 0, 1), tail=(1, 1, 1, 0, 0, 1), finish=(1, 1, 0, 0),
+BATCHED_ARGS = dict(problem=(1, 1, 1), init=(1,), run=(1, 1, 1, 0, 0, 1), tail=(1, 1, 1, 0, 0, 1), finish=(1, 1, 0, 0),
                     done=(1, 0, 0, 0))
 
 

@@ -30,3 +30,17 @@ def test_inside_jit_and_vmap_equals_solve(settings):
 def test_direct_is_refused_with_a_reason():
     with pytest.raises(ValueError, match="host work"):
         hpf.solve_problem(jnp.zeros((6, 6), bool), jnp.array([2, 2]), hpf.SolverSettings("direct"))
+
+
+def test_host_labelling_finds_the_flood_fills_cells():
+    """``hpf.solve`` labels the reachable cells on the host; the pure path floods them in JAX:
+    the same cells, on maps with free edges, enclosed pockets and a mostly walled map."""
+    from hpf_jax.solvers import core
+
+    rng = np.random.default_rng(12)
+    maps = [ref.random_map(rng, 13, 17, density=d, free_edges=True) for d in (0.1, 0.3, 0.45, 0.6)]
+    for occ, goal in maps:
+        problem = core.make_problem(jnp.asarray(occ), jnp.asarray(goal))
+        host = core.reachable_host(occ, goal)
+        np.testing.assert_array_equal(host, np.asarray(problem.reachable))
+        assert host.sum() >= 1 and not host[occ.shape[0]:].any() and not host[:, occ.shape[1]:].any()

@@ -23,6 +23,7 @@ CODE = textwrap.dedent(
     import hpf_jax as hpf
     from hpf_jax import sharding, Status
     import hpf_jax._solve as solve_mod
+    from hpf_jax.solvers import core
 
     out = {"devices": len(jax.devices()), "x64": bool(jax.config.jax_enable_x64)}
     H, W = 16, 20
@@ -72,8 +73,10 @@ CODE = textwrap.dedent(
     fns = solve_mod._compiled("sor", "paper", 0, False, 8)
     plan = sharding.plan_for(occ_s)
     wrapped = plan.wrap_solver(fns, solve_mod.BATCHED_ARGS)
-    g_s, om_s, oi_s, lim_s = plan.place(goals, np.full(8, 1.85), np.zeros(8, np.int32), np.full(8, 10, np.int32))
-    problem = wrapped["problem"](occ_s, g_s)
+    reach = np.stack([core.reachable_host(o, g) for o, g in zip(occ, goals)])
+    g_s, r_s, om_s, oi_s, lim_s = plan.place(goals, reach, np.full(8, 1.85), np.zeros(8, np.int32),
+                                             np.full(8, 10, np.int32))
+    problem = wrapped["problem"](occ_s, g_s, r_s)
     state = wrapped["init"](problem)
     hlo = wrapped["run"].lower(state, problem, om_s, 1e-16, np.int32(200), lim_s).compile().as_text()
     out["hlo_collectives"] = sorted(set(re.findall(r"all-reduce|all-gather|all-to-all|collective-permute", hlo)))

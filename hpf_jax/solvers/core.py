@@ -21,6 +21,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ..formulations import FLIPPED, Formulation
 from ..status import Status
@@ -120,11 +121,15 @@ class Problem(NamedTuple):
         return ~(self.occupied | self.goal_mask)
 
 
-def make_problem(occupancy, goal) -> Problem:
-    """The ``Problem`` of an (h, w) map (True = occupied) and its goal cell."""
+def make_problem(occupancy, goal, reach=None) -> Problem:
+    """The ``Problem`` of an (h, w) map (True = occupied) and its goal cell. ``reach``: its
+    reachable cells on the padded grid where already known (``reachable_host``); None: found
+    here by the flood fill of ``reachable``, so that the function stays pure JAX."""
     goal = jnp.asarray(goal, jnp.int32)
     occ, goal_mask = fixed_cells(occupancy, goal)
-    return Problem(jnp.asarray(occupancy, bool), goal, occ, goal_mask, reachable(~occ, goal_mask))
+    if reach is None:
+        reach = reachable(~occ, goal_mask)
+    return Problem(jnp.asarray(occupancy, bool), goal, occ, goal_mask, jnp.asarray(reach, bool))
 
 
 class Carry(NamedTuple):
@@ -416,6 +421,25 @@ def shift(x, dr, dc, fill):
     h, w = x.shape
     x = jnp.pad(x, ((1, 1), (1, 1)), constant_values=fill)
     return x[1 + dr : 1 + dr + h, 1 + dc : 1 + dc + w]
+
+
+def reachable_host(occupancy, goal) -> np.ndarray:
+    """``Problem.reachable`` of an (h, w) map and its goal, on the host: the cells of the
+    padded grid 4-connected to the goal through free cells, by a connected-component
+    labelling (scipy.ndimage), the same cells as the flood fill of ``reachable``. Why on the
+    host: the flood fill takes one step per cell of the farthest cell's distance, 0.33 s on
+    a 270 x 330 structured room (half a solve's sweeps there), and a vmapped batch runs its
+    maps' fills until the deepest is done; the labelling takes milliseconds."""
+    from scipy import ndimage
+
+    occupancy = np.asarray(occupancy, bool)
+    h, w = occupancy.shape
+    hp, wp = pad_shape(h, w)
+    free = np.zeros((hp, wp), bool)
+    free[:h, :w] = ~occupancy
+    labels, _ = ndimage.label(free)  # face neighbours (the default structure)
+    r, c = (int(v) for v in np.asarray(goal))
+    return labels == labels[r, c]
 
 
 def reachable(passable, goal_mask):
