@@ -427,9 +427,9 @@ def reachable_host(occupancy, goal) -> np.ndarray:
     """``Problem.reachable`` of an (h, w) map and its goal, on the host: the cells of the
     padded grid 4-connected to the goal through free cells, by a connected-component
     labelling (scipy.ndimage), the same cells as the flood fill of ``reachable``. Why on the
-    host: the flood fill takes one step per cell of the farthest cell's distance, 0.33 s on
-    a 270 x 330 structured room (half a solve's sweeps there), and a vmapped batch runs its
-    maps' fills until the deepest is done; the labelling takes milliseconds."""
+    host: the flood fill takes one step per cell of the farthest cell's distance, a third of
+    a structured room's whole solve, and a vmapped batch runs its maps' fills until the
+    deepest is done; the labelling takes milliseconds (``benchmarks/RESULTS.md``, section 15)."""
     from scipy import ndimage
 
     occupancy = np.asarray(occupancy, bool)

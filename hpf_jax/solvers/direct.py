@@ -156,7 +156,8 @@ def system_for(unknown: np.ndarray) -> System:
     The arrays have sizes that depend on the grid's shape only (``padded_size``): the free
     cells' system is completed by dummy unknowns, decoupled from it, so that every map of a
     shape runs the same compiled solve (with sizes taken from the free cells, each new map
-    was compiled anew, seconds for a solve of milliseconds).
+    was compiled anew: seconds, for a solve of milliseconds; ``benchmarks/RESULTS.md``,
+    section 15).
     """
     unknown = np.ascontiguousarray(np.asarray(unknown, bool))
     key = (unknown.shape, hash(unknown.tobytes()))
