@@ -289,10 +289,9 @@ def _compiled(max_steps: int, connectivity: int, descend: bool, mode: str):
     own step, so its carry is frozen by a select over all of it at every step, and a carried
     buffer of ``max_steps + 1`` cells made a step cost the whole buffer (16 starts took 170
     times one start's time on a 512 x 512 map, ``benchmarks/RESULTS.md``, section 15). So
-    the first pass walks every path to its end
-    carrying its position only (``_walk``); the second replays them in one loop of as many
-    steps as the longest took, whose trip count is the same for every path, writing each
-    step's cells in place (``_record``)."""
+    the first pass walks every path to its end carrying its position only (``_walk``); the
+    second replays them in one loop of as many steps as the longest took, whose trip count
+    is the same for every path, writing each step's cells in place (``_record``)."""
     kw = dict(max_steps=max_steps, connectivity=connectivity, descend=descend)
     walk = functools.partial(_walk, **kw)
     record = functools.partial(_record, **kw)
