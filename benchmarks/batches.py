@@ -60,17 +60,6 @@ def distinct_maps(n: int, h: int, w: int, cache_dir) -> np.ndarray:
     return arr
 
 
-def _cells(occ):
-    from hpf_jax.solvers.core import pad_shape
-
-    hp, wp = pad_shape(*occ.shape[-2:])
-    return hp * wp
-
-
-def _channels(formulation):
-    return hpf.formulations.get_formulation(formulation).channels
-
-
 def _base_map(name):
     from hpf_jax.io import load_map, project_map_names
 
@@ -166,7 +155,7 @@ def main(argv=None) -> dict:
                 wide = dict(one_loop_s=tw["median_s"], one_loop_over_one_by_one=tw["median_s"] / alone,
                             one_loop_equal=same)
             here.append(dict(kind=kind, batch=b, seconds=t["median_s"], maps_per_s=b / t["median_s"],
-                             width=_batch.default_width(b, _cells(occ), _channels(args.formulation)),
+                             width=_batch.default_width(b),
                              **(wide or {}),
                              one_by_one_s=alone, batch_over_one_by_one=t["median_s"] / alone if alone else None,
                              max_iterations=int(its.max()), mean_iterations=float(its.mean()),

@@ -104,11 +104,11 @@ def progress(msg: str) -> None:
 @contextlib.contextmanager
 def one_loop():
     """Inside: a batch solves as one vmapped loop over all its maps (what an accelerator
-    runs), not in the CPU's cache-sized slots or groups (``hpf_jax._batch.default_width``)."""
+    runs), not in the CPU's one slot (``hpf_jax._batch.default_width``)."""
     from hpf_jax import _batch
 
     saved = _batch.default_width
-    _batch.default_width = lambda n_maps, cells, channels: n_maps
+    _batch.default_width = lambda n_maps: n_maps
     try:
         yield
     finally:

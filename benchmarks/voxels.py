@@ -125,8 +125,6 @@ def main(argv=None) -> dict:
 def batch_rows(sizes, b, method, form, omega, max_iters, repeats):
     """A batch of ``b`` buildings per size against one vmapped loop and one by one."""
     from hpf_jax import _batch, voxels
-    from hpf_jax.formulations import get_formulation
-    from hpf_jax.voxels import _sweeps
 
     rows = []
     for n in sizes:
@@ -153,8 +151,7 @@ def batch_rows(sizes, b, method, form, omega, max_iters, repeats):
                              and int(other.iterations[i]) == int(one.iterations))
         its = np.asarray(sol.iterations)
         rows.append(dict(size=n, batch=b, method=method, formulation=form,
-                         width=_batch.default_width(b, int(np.prod(_sweeps.pad_shape(grids.shape[1:]))),
-                                                    get_formulation(form).channels),
+                         width=_batch.default_width(b),
                          sweeps_min=int(its.min()), sweeps_max=int(its.max()), batch_s=t["median_s"],
                          one_loop_s=tw["median_s"], one_by_one_s=alone, batch_over_one_by_one=t["median_s"] / alone,
                          one_loop_over_one_by_one=tw["median_s"] / alone, equal=same,

@@ -5,8 +5,9 @@ Why not one vmapped loop over the whole batch: a vmapped ``while_loop`` sweeps e
 the slowest is done (a finished map is frozen by a select, but its sweep is still computed),
 and a batch whose state does not fit in the cache streams from memory on every sweep. Both
 made a batch cost more than its maps solved one by one on the CPU (``benchmarks/RESULTS.md``).
-In the pool a map leaves its slot at the end of the chunk in which it stops, and ``width``
-is chosen so that the slots' state fits in a core's cache.
+In the pool a map leaves its slot at the end of the chunk in which it stops. On the CPU the
+pool has one slot (``default_width``): each map is swept to its stop in one call, then the
+next.
 
 The result of every map is the same, bit for bit, as when it is solved alone: a map's sweeps
 do not depend on its slot mates (vmap is elementwise over maps), and the chunks end on
@@ -22,22 +23,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-#: The slots' state should fit in this many bytes (a quarter of a core's 2 MiB L2 cache here).
-#: Room-sized maps (1.4 MB of state each) ran fastest in one slot; for 64 x 64 maps 4-7 slots
-#: and one loop over all of them were within this machine's noise of each other
-#: (``benchmarks/RESULTS.md``).
-CACHE_BYTES = 1 << 19
-#: The most slots on the CPU (a cap on the compiled batch size, not a measured optimum).
-MAX_WIDTH = 64
-
-
-def default_width(n_maps: int, cells: int, channels: int) -> int:
-    """Slots for ``n_maps`` maps of ``cells`` padded cells each, ``channels`` float64 values a
-    cell: on an accelerator all maps at once (its throughput needs wide batches); on the CPU
-    as many as keep the state within ``CACHE_BYTES``, at least one."""
+def default_width(n_maps: int) -> int:
+    """Slots for a batch of ``n_maps`` maps: on an accelerator all maps at once (its
+    throughput needs wide batches); on the CPU one. Measured on the CPU
+    (``benchmarks/RESULTS.md``, sections 10c and 15): maps swept side by side in one vmapped
+    loop cost no less per map than alone on two cores, and a pool of 4 or 7 slots, refilled
+    chunk by chunk, cost 1.4-1.7x the same 64 x 64 maps one by one, one slot 0.7-1.1x."""
     if jax.default_backend() != "cpu":
         return n_maps
-    return int(max(1, min(n_maps, MAX_WIDTH, CACHE_BYTES // (8 * cells * channels))))
+    return 1
 
 
 def unbatched(fn, in_axes):
@@ -110,8 +104,10 @@ def run_pool(fns, problem, omega, tol, patience, max_iters: int, check_every: in
     state, sub_problem, sub_omega = _take((result, problem, omega), idx)
     chunk = first_chunk(check_every)
     while True:
-        if report is None and pending >= n:
-            chunk = max_iters          # nothing to refill and nobody watching: run to the end
+        if report is None and (pending >= n or width == 1):
+            # nothing to refill, or one slot (whose map holds up no other), and nobody
+            # watching: run to the end (measured: chunks cost a tenth more with one slot)
+            chunk = max_iters
         k = np.asarray(state.k)
         limit = jnp.asarray(np.minimum(k.astype(np.int64) + chunk, max_iters), jnp.int32)
         t0 = time.perf_counter()

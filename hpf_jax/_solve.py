@@ -137,8 +137,7 @@ def solve(
         occ, goals = occ[None], goals[None]
     omega_used, omega_iters = _omega(settings, occ, goals, batched)
     plan = sharding.plan_for(occ, devices) if batched else None
-    cells = int(np.prod(core.pad_shape(*occ.shape[1:])))
-    width = _batch.default_width(int(occ.shape[0]), cells, form.channels)
+    width = _batch.default_width(int(occ.shape[0]))
     config = (settings.method, form.name, settings.history, settings.damp_walls, settings.check_every)
     fns = _compiled(*config)
     if plan is None and width == 1:

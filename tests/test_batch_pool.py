@@ -30,7 +30,7 @@ def test_pool_equals_each_map_alone(maps, width, max_iters, monkeypatch):
         assert all(int(s.iterations) == 37 and s.status == hpf.Status.MAX_ITERS for s in alone)
     else:
         assert len({int(s.iterations) for s in alone}) > 1, "the maps should stop at different sweeps"
-    monkeypatch.setattr(_batch, "default_width", lambda n, cells, channels: width)
+    monkeypatch.setattr(_batch, "default_width", lambda n: width)
     seen = []
     batch = hpf.solve(grids, goals, progress=(lambda k, c: seen.append(k)) if width == 2 else None, **kw)
     for i, one in enumerate(alone):
@@ -42,8 +42,5 @@ def test_pool_equals_each_map_alone(maps, width, max_iters, monkeypatch):
 
 
 @pytest.mark.skipif(jax.default_backend() != "cpu", reason="the pool's width rule is the CPU's")
-def test_default_width_fits_the_cache():
-    # on the CPU: as many maps as keep the state within CACHE_BYTES, at least one
-    assert _batch.default_width(100, 68 * 84, 1) == min(64, _batch.CACHE_BYTES // (8 * 68 * 84))
-    assert _batch.default_width(100, 1024 * 1024, 2) == 1
-    assert _batch.default_width(3, 16, 1) == 3
+def test_default_width_is_one_slot_on_the_cpu():
+    assert _batch.default_width(100) == 1 and _batch.default_width(1) == 1

@@ -119,7 +119,7 @@ def test_batch_equals_each_grid_alone(width, monkeypatch):
     sweeps and statuses. ``width=2``: the batch of 3 runs as groups of 2 and 1 grids (as a
     batch of larger grids does on the CPU, ``_batch.default_width``); None: one group."""
     if width is not None:
-        monkeypatch.setattr(_batch, "default_width", lambda n_maps, cells, channels: width)
+        monkeypatch.setattr(_batch, "default_width", lambda n_maps: width)
     pairs = grids(14, 3)
     occ = np.stack([g for g, _ in pairs])
     goals = np.array([x for _, x in pairs])

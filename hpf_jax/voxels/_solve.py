@@ -69,10 +69,9 @@ def solve(occupancy, goal, *, method: str | None = None, formulation: str = "ext
         under ``jax.vmap`` of the one jitted loop (each grid keeps its own sweep count and
         status, and equals the same grid solved alone); "direct" solves the grids one by one.
         The batch runs in groups, each one vmapped loop that sweeps its grids until its
-        slowest stops: on an accelerator one group of all the grids, on the CPU groups of as
-        many grids as fit in a core's cache (``hpf_jax._batch.default_width``; in the
-        extended form one grid at a time from about 24^3 voxels), so that a batch costs what
-        its grids cost alone.
+        slowest stops: on an accelerator one group of all the grids, on the CPU one grid at a
+        time (``hpf_jax._batch.default_width``), so that a batch costs what its grids cost
+        alone.
 
     Returns a ``Solution`` whose arrays are (D, H, W) (with a leading B in a batch);
     ``stuck_cells`` counts free voxels with no strictly better face neighbour.
@@ -131,10 +130,10 @@ def _sweep(occ, goals, form, method, omega, spent, tol, patience, max_iters, dam
     omega = jnp.asarray(omega, jnp.float64)
     b = occ.shape[0]
     # Groups of ``width`` grids, each group one vmapped loop: every grid of a group is swept
-    # until the group's slowest stops, so on the CPU a group is as many grids as fit in the
-    # cache (``_batch.default_width``), and on an accelerator the whole batch. Groups of one
-    # run the loop compiled unbatched (``_compiled_sweeps``).
-    width = _batch.default_width(b, int(np.prod(_sweeps.pad_shape(occ.shape[1:]))), form.channels)
+    # until the group's slowest stops, so on the CPU a group is one grid
+    # (``_batch.default_width``), and on an accelerator the whole batch. Groups of one run
+    # the loop compiled unbatched (``_compiled_sweeps``).
+    width = _batch.default_width(b)
     fns = _compiled_sweeps("sor" if method == "gs" else method, form.name, damp, check_every, width == 1)
     scalars = jnp.float64(tol), jnp.int32(patience), jnp.int32(max_iters)
     parts = []
