@@ -12,8 +12,8 @@ First with a fixed number of sweeps (``max_iters=--sweeps``, tol 1e-300, patienc
 throw=False), so the comparison is per-sweep throughput: maps/s, ms per map, and the cost per
 map relative to B = 1. Then to convergence (tol 1e-16, throw=False) for the batches
 B <= --converge-max, set beside the same maps solved one at a time. A batch runs as a pool of
-slots (``hpf_jax._batch``: as many maps at once as fit in the cache, each replaced by the next
-as it stops); ``--also-wide`` times it too as one vmapped loop over all its maps, the
+slots (``hpf_jax._batch``: on the CPU one, each map swept to its stop, then the next);
+``--also-wide`` times it too as one vmapped loop over all its maps, the
 accelerator's way, in which every map is swept until the slowest stops ("idle %" is the share
 of such sweeps spent on maps already done). ``--map`` sets the base map of the ``goals`` kind.
 """

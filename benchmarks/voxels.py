@@ -18,7 +18,7 @@ resident memory after the direct solves of that world.
 
 ``--batch B`` (B > 0): instead, per size, B generated buildings (seeds 0 .. B-1, each its own
 goal) solved by the first of ``--methods`` in the first of ``--formulations``: as one batch
-(``voxels.solve(..., batch=True)``, in groups that fit the cache on the CPU), as one vmapped
+(``voxels.solve(..., batch=True)``, one grid at a time on the CPU), as one vmapped
 loop over all B (the accelerator's way: every grid swept until the slowest stops) and one by
 one, in the same process, with the ratios to one by one and whether the results are equal.
 """
