@@ -374,15 +374,11 @@ def _furnish(g, room, rng, t):
                 c = int(rng.integers(c0 + 3, c1 - 3 - t))
                 a = r0 if side == 0 else r1 - length
                 trial[a:a + length, c:c + t] = True
-                # keep the cells in front of the wall's doors clear
-                near = trial[max(r0 - 1, 0):r1 + 1, max(c - 2, 0):c + t + 2]
             else:
                 length = int(frac * ww)
                 r = int(rng.integers(r0 + 3, r1 - 3 - t))
                 a = c0 if side == 2 else c1 - length
                 trial[r:r + t, a:a + length] = True
-                near = trial[max(r - 2, 0):r + t + 2, max(c0 - 1, 0):c1 + 1]
-            del near
             if connected_components(~trial)[1] == connected_components(~g)[1]:
                 g[:] = trial
                 break

@@ -5,7 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hpf_jax.io import (READERS, MapFormatError, OccupancyMap, image_channels, load_map, read_pgm,
+from hpf_jax.io import (READERS, OccupancyMap, image_channels, load_map, read_pgm,
                         read_png, save_png)
 from hpf_jax.io.formats import MapReader, reader_for
 from hpf_jax.io.images import grey_from_channels, image_suffixes

@@ -3,7 +3,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hpf_jax.io import MapFormatError, OccupancyMap, Scenario, load_map, load_scenarios, read_movingai_map
+from hpf_jax.io import OccupancyMap, Scenario, load_map, load_scenarios, read_movingai_map
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "maps"
 

@@ -96,7 +96,7 @@ def test_raw_mode(tmp_path):
 def test_image_relative_to_yaml_folder(tmp_path, monkeypatch):
     sub = tmp_path / "sub"
     sub.mkdir()
-    y = write_yaml(sub, "image: m.pgm\nresolution: 0.5\n")
+    write_yaml(sub, "image: m.pgm\nresolution: 0.5\n")
     monkeypatch.chdir(tmp_path)
     m = load_map(Path("sub") / "m.yaml")
     assert m.shape == (2, 6) and m.origin == (0.0, 0.0, 0.0)

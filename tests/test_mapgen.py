@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from hpf_jax import mapgen as mg
-from hpf_jax.io import MapFormatError, OccupancyMap, load_map, project_map, project_pairs
+from hpf_jax.io import OccupancyMap, project_map, project_pairs
 
 MAPS = Path(__file__).resolve().parents[1] / "maps"
 

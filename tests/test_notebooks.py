@@ -5,7 +5,6 @@ folder, headless (MPLBACKEND=Agg) and in float64 (JAX_ENABLE_X64=1). The four to
 a few minutes on a 2-core CPU, mostly JAX compiles.
 """
 
-import os
 import pathlib
 
 import pytest

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import MapFormatError, check_has_free, read_bytes, read_text, text_head
+from .errors import MapFormatError, check_has_free, read_text, text_head
 from .map_value import OccupancyMap
 
 __all__ = ["read_movingai_map", "load_scenarios", "sniff_movingai", "Scenario", "PASSABLE", "BLOCKED"]

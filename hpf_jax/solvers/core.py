@@ -426,20 +426,15 @@ def shift(x, dr, dc, fill):
 def reachable_host(occupancy, goal) -> np.ndarray:
     """``Problem.reachable`` of an (h, w) map and its goal, on the host: the cells of the
     padded grid 4-connected to the goal through free cells, by a connected-component
-    labelling (scipy.ndimage), the same cells as the flood fill of ``reachable``. Why on the
+    labelling (``stencil.component_host``), the same cells as the flood fill of ``reachable``. Why on the
     host: the flood fill takes one step per cell of the farthest cell's distance, a third of
     a structured room's whole solve, and a vmapped batch runs its maps' fills until the
     deepest is done; the labelling takes milliseconds (``benchmarks/RESULTS.md``, section 15)."""
-    from scipy import ndimage
-
     occupancy = np.asarray(occupancy, bool)
     h, w = occupancy.shape
-    hp, wp = pad_shape(h, w)
-    free = np.zeros((hp, wp), bool)
+    free = np.zeros(pad_shape(h, w), bool)
     free[:h, :w] = ~occupancy
-    labels, _ = ndimage.label(free)  # face neighbours (the default structure)
-    r, c = (int(v) for v in np.asarray(goal))
-    return labels == labels[r, c]
+    return stencil.component_host(free, goal)
 
 
 def reachable(passable, goal_mask):
@@ -463,8 +458,6 @@ def reachable(passable, goal_mask):
 def stuck_mask(potential, passable, reach, goal_mask, form: Formulation):
     """Reachable free cells (goal excluded) with no strictly better passable face neighbour
     (4 on a map, 6 in a voxel grid): gradient descent (or ascent) started there cannot move."""
-    from . import stencil
-
     worst = jnp.inf if form.descend else -jnp.inf
     p = jnp.where(passable, potential, worst)
     any_better = jnp.zeros(potential.shape, bool)

@@ -103,6 +103,16 @@ def graph(free: np.ndarray):
     return csr_matrix((np.ones(len(i), np.int8), (i, j)), shape=(free.size, free.size))
 
 
+def component_host(free, cell) -> np.ndarray:
+    """The cells face-connected to ``cell`` through ``free`` cells (a bool mask of any
+    dimension), by a connected-component labelling on the host (scipy.ndimage, whose default
+    structure is the face neighbours)."""
+    from scipy import ndimage
+
+    labels, _ = ndimage.label(np.asarray(free, bool))
+    return labels == labels[tuple(int(v) for v in np.asarray(cell))]
+
+
 def bfs_host(free, goal):
     """Steps from ``goal`` to every cell through free face neighbours, -1 where unreachable
     (a breadth-first search on the host, scipy.sparse.csgraph)."""

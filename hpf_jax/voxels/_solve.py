@@ -125,7 +125,7 @@ def _sweep(occ, goals, form, method, omega, spent, tol, patience, max_iters, dam
     (B,), the Jacobi products an automatic omega took. The Solution's omega is each grid's
     last (smaller than the given one where the solve stalled and went on, ``core.backed_off``)."""
     # "gs" is "sor" at omega = 1, a traced argument: one compiled loop serves both
-    reach = np.stack([_reachable(o, x) for o, x in zip(occ, goals)])
+    reach = np.stack([stencil.component_host(~o, x) for o, x in zip(occ, goals)])
     occ_j, goals_j = jnp.asarray(occ), jnp.asarray(goals, jnp.int32)
     omega = jnp.asarray(omega, jnp.float64)
     b = occ.shape[0]
@@ -205,14 +205,6 @@ def _direct(occ, goal, form, max_iters, tol, patience):
     return Solution(goal=jnp.asarray(goal, jnp.int32), omega=jnp.float64(jnp.nan), history=jnp.zeros((0,)),
                     omega_iterations=jnp.int32(0), method="direct", formulation=form.name, tol=tol,
                     max_iters=rounds, patience=patience, **out)
-
-
-def _reachable(occ, goal):
-    """Free voxels face-connected to the goal (a labelling on the host)."""
-    from scipy import ndimage
-
-    labels, _ = ndimage.label(~occ)
-    return labels == labels[tuple(goal)]
 
 
 def _as_grids(occupancy, batch) -> np.ndarray:
