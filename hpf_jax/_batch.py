@@ -104,9 +104,12 @@ def run_pool(fns, problem, omega, tol, patience, max_iters: int, check_every: in
     state, sub_problem, sub_omega = _take((result, problem, omega), idx)
     chunk = first_chunk(check_every)
     while True:
-        if report is None and (pending >= n or width == 1):
-            # nothing to refill, or one slot (whose map holds up no other), and nobody
-            # watching: run to the end (measured: chunks cost a tenth more with one slot)
+        # Short chunks serve two ends: a progress report, and refills, where a slot whose map
+        # stopped idles until the chunk ends (with one slot, no map waits on another's).
+        # Otherwise a chunk runs to the end: each chunk re-enters the loop (measured: chunks
+        # made one slot a tenth slower).
+        refilling = width > 1 and pending < n
+        if report is None and not refilling:
             chunk = max_iters
         k = np.asarray(state.k)
         limit = jnp.asarray(np.minimum(k.astype(np.int64) + chunk, max_iters), jnp.int32)
@@ -131,7 +134,7 @@ def run_pool(fns, problem, omega, tol, patience, max_iters: int, check_every: in
             state, sub_problem, sub_omega = _load((state, sub_problem, sub_omega), (result, problem, omega),
                                                   jnp.asarray(slot_map, jnp.int32), jnp.asarray(refill))
         chunk = next_chunk(chunk, dt, check_every)
-        if pending < n:
+        if width > 1 and pending < n:
             # While maps wait for a slot, a chunk is at most an eighth of the sweeps the maps
             # done so far took (64 before the first is done), so a slot idles that long at most.
             done_k = np.asarray(result.k)[stored]

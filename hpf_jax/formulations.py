@@ -67,8 +67,6 @@ class Formulation:
     relative_change: bool
     #: False: the field can round to exactly flat far from the goal (``_LogPotential``: True).
     never_underflows = False
-    #: float64 values per cell in the loop's state.
-    channels = 1
 
     def update(self, olds, rhs_terms, block, omegas):
         """One (block) SOR update of a group of cells, eq. (4), (13), (17).
@@ -249,8 +247,6 @@ class ExtendedFormulation(_LogPotential, Formulation):
     ``_normalise`` flushes a result below 2 ** -1022 relative to the largest value its update
     read to 0; that needs a near-exact cancellation, and the cell is recomputed next sweep.
     """
-
-    channels = 2
 
     def encode(self, values):
         return _normalise(values, jnp.zeros_like(values))

@@ -142,8 +142,8 @@ def _sweep(occ, goals, form, method, omega, spent, tol, patience, max_iters, dam
         # group runs the one compiled width (a copy stops on the sweep its grid stops on, and
         # its results are dropped).
         n = min(width, b - i)
-        take = jnp.asarray(np.concatenate([np.arange(i, i + n), np.full(width - n, i)]))
-        grids, gs, rs = occ_j[take], goals_j[take], jnp.asarray(reach)[take]
+        take = np.concatenate([np.arange(i, i + n), np.full(width - n, i)])
+        grids, gs, rs = occ_j[take], goals_j[take], jnp.asarray(reach[take])
         state, used = fns["run"](grids, gs, omega[take], *scalars)
         stopped = np.asarray(fns["done"](state, *scalars[:2]))
         if check_every > 1 and np.any(~stopped & (np.asarray(state.k) < max_iters)):
