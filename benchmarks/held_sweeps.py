@@ -58,11 +58,11 @@ def measure(grid, goal, method, sweeps, repeats, omega=1.85):
     every = settings.DEFAULT_CHECK_EVERY * core.HELD_STRETCHES
 
     settled = core.held_sweeps(lambda e: methods.scales(e, masks, meth),
-                               lambda x, fs: methods.sweep(x, masks, meth, flip, w, fs))
+                               lambda x, fs, probe: methods.sweep(x, masks, meth, flip, w, fs, probe=probe))
 
     def held_block(phi):  # as ``core.loop`` runs a renormalisation's stretches, tests aside
         m, e = zip(*(ext.settle(p) for p in phi))
-        _, m = settled(e)(m, every)
+        m, _ = settled(e)(m, every)
         return tuple(jnp.stack([x, y]) for x, y in zip(m, e))
 
     runs = {

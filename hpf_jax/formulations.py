@@ -67,6 +67,13 @@ class Formulation:
     relative_change: bool
     #: False: the field can round to exactly flat far from the goal (``_LogPotential``: True).
     never_underflows = False
+    #: Whether the solver's loop has a tested sweep measure its own change (one copy of the
+    #: sweep in the compiled loop; ``solvers/core.py``, ``stretch``). That keeps each
+    #: rewritten sub-lattice's old values live until its change is taken, so XLA copies the
+    #: field into the loop's carry every sweep, where a cheap update writes in place:
+    #: worth it only where the update is dear to compile and copies its results anyway
+    #: (the extended form's).
+    measured_in_sweep = False
 
     def update(self, olds, rhs_terms, block, omegas):
         """One (block) SOR update of a group of cells, eq. (4), (13), (17).
@@ -238,6 +245,8 @@ class ExtendedFormulation(_LogPotential, Formulation):
     rounding of a sum that holds a term of size >= 1.
 
     The change between sweeps is the flipped form's relative one, on the values themselves.
+    Each update writes a new stacked (2, ...) array that the solver's loop copies into its
+    carry in any case, so a tested sweep measures its own change (``measured_in_sweep``).
     ``Solution.potential`` is u = log(psi), as in "log" (walls and unreached cells -inf), so
     tracing, stuck-cell counts and pictures are those of the log form. A cell whose psi is
     negative also decodes to -inf: over-relaxation can overshoot below 0 far from the solution
@@ -247,6 +256,8 @@ class ExtendedFormulation(_LogPotential, Formulation):
     ``_normalise`` flushes a result below 2 ** -1022 relative to the largest value its update
     read to 0; that needs a near-exact cancellation, and the cell is recomputed next sweep.
     """
+
+    measured_in_sweep = True
 
     def encode(self, values):
         return _normalise(values, jnp.zeros_like(values))

@@ -207,9 +207,10 @@ def run(state: Carry, problem: Problem, omega, tol, patience, limit, *, method: 
     settled = None
     if hasattr(form, "settle"):
         settled = held_sweeps(lambda e: methods.scales(e, masks, meth),
-                              lambda x, fs: methods.sweep(x, masks, meth, FLIPPED, omega, fs, unit))
+                              lambda x, fs, probe: methods.sweep(x, masks, meth, FLIPPED, omega, fs, unit, probe))
 
-    return loop(state, lambda phi: methods.sweep(phi, masks, meth, form, omega, unit=unit), tol, patience, limit,
+    return loop(state, lambda phi, probe: methods.sweep(phi, masks, meth, form, omega, unit=unit, probe=probe),
+                tol, patience, limit,
                 form=form, check_every=check_every, settled=settled, tail=tail)
 
 
@@ -248,19 +249,43 @@ def backed_off(state: Carry, run_at, omega, tol, patience, limit, *, form: Formu
     return c, om
 
 
-def measure(form: Formulation, since, before, after):
-    """The stopping test of a stretch: (the max-norm change of its last sweep, ``before`` to
-    ``after``; whether cells arrived since its start, ``since`` to ``after``)."""
-    change = jnp.max(functools.reduce(jnp.maximum, [form.change(o, n) for o, n in zip(before, after)]))
+def arrivals(form: Formulation, since, after):
+    """Whether cells arrived (``form.arrived``) in a stretch, from its start ``since`` to its
+    end ``after``; False for the forms that do not track them."""
     if not form.relative_change:
-        return change, jnp.array(False)
-    return change, jnp.any(functools.reduce(jnp.logical_or, [form.arrived(o, n) for o, n in zip(since, after)]))
+        return jnp.array(False)
+    return jnp.any(functools.reduce(jnp.logical_or, [form.arrived(o, n) for o, n in zip(since, after)]))
+
+
+def stretch(sweep, phi, n: int, form: Formulation):
+    """``n`` sweeps from ``phi``: (the field after them, the max-norm change of the last,
+    ``form.change``). ``sweep(phi, probe)``: one sweep, measuring its own change where
+    ``probe`` holds (``methods.sweep``).
+
+    Two ways, by ``form.measured_in_sweep``: the loop of ``n - 1`` bare sweeps, then one more
+    copy of the sweep and the change from the fields before and after it; or, for a sweep
+    that is dear to compile, one loop of ``n`` sweeps of one copy, the last measured by the
+    sweep itself (``stencil.pass_change``). Measured on room1 (270 x 330), the second takes
+    one of the extended sweep's two copies out of the compiled loop, 2-17 % of its compile
+    time; for a cheap sweep (the linear forms', the held one) it made XLA copy the field
+    into the loop's carry every sweep, as the compiled program shows (the old values stay
+    live until measured), where the first writes in place (``benchmarks/RESULTS.md``,
+    section 16)."""
+    if form.measured_in_sweep:
+        if n == 1:
+            return sweep(phi, True)
+        return jax.lax.fori_loop(0, n, lambda i, pc: sweep(pc[0], i == n - 1), (phi, jnp.zeros((), jnp.float64)))
+    before = jax.lax.fori_loop(0, n - 1, lambda i, p: sweep(p, None), phi) if n > 1 else phi
+    after = sweep(before, None)
+    change = jnp.max(functools.reduce(jnp.maximum, [form.change(o, x) for o, x in zip(before, after)]))
+    return after, change
 
 
 def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_every: int = 1,
          settled=None, give_up=None, tail: bool = True) -> Carry:
-    """The ``lax.while_loop`` of ``sweep`` (a function of ``Carry.phi``, a tuple of arrays in
-    any dimension) to its stop, shared by the 2D and the 3D solvers.
+    """The ``lax.while_loop`` of ``sweep`` to its stop, shared by the 2D and the 3D solvers.
+    ``sweep(phi, probe)``: one sweep of ``Carry.phi`` (a tuple of arrays in any dimension),
+    returning (the new phi, its max-norm change where ``probe`` holds), as ``stretch`` asks.
 
     The stopping test runs every ``check_every`` sweeps (on the sweep counts that are
     multiples of it, and on every sweep of a last stretch shorter than ``check_every`` before
@@ -294,15 +319,12 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
         going = stop_reason(c, tol, patience, limit, form) == RUNNING
         return going if give_up is None else going & ~give_up(c)
 
-    def tested(bare):
-        """``bare`` sweeps without the test, then one with it."""
+    def tested(n):
+        """A stretch of ``n`` sweeps, then the test."""
 
         def body(c):
-            phi = c.phi
-            if bare:
-                phi = jax.lax.fori_loop(0, bare, lambda i, p: sweep(p), phi)
-            new = sweep(phi)
-            return advance(c, new, c.k + (bare + 1), *measure(form, c.phi, phi, new))
+            new, change = stretch(sweep, c.phi, n, form)
+            return advance(c, new, c.k + n, change, arrivals(form, c.phi, new))
 
         return body
 
@@ -314,14 +336,14 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
         """Stretches with the exponents held, then the state is renormalised: its mantissas
         stay far inside float64's range in between (``HELD_RANGE``)."""
         m, e = zip(*(form.settle(p) for p in c.phi))
-        stretch = settled(e)
+        held = settled(e)
 
         def body(ic):
             cc, i, _ = ic
-            before, after = stretch(cc.phi, check_every)
-            big = functools.reduce(jnp.maximum, [jnp.max(jnp.abs(x)) for x in after])
             # the mantissas share their exponents: the flipped form's change and arrivals
-            return advance(cc, after, cc.k + check_every, *measure(FLIPPED, cc.phi, before, after)), i + 1, \
+            after, change = held(cc.phi, check_every)
+            big = functools.reduce(jnp.maximum, [jnp.max(jnp.abs(x)) for x in after])
+            return advance(cc, after, cc.k + check_every, change, arrivals(FLIPPED, cc.phi, after)), i + 1, \
                 ~(big < HELD_RANGE)
 
         def more(ic):
@@ -333,13 +355,13 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
 
     if check_every > 1:
         if settled is None:
-            state = jax.lax.while_loop(main, tested(check_every - 1), state)
+            state = jax.lax.while_loop(main, tested(check_every), state)
         else:
-            state = jax.lax.while_loop(lambda c: main(c) & c.moving, tested(check_every - 1), state)
+            state = jax.lax.while_loop(lambda c: main(c) & c.moving, tested(check_every), state)
             state = jax.lax.while_loop(main, rescaled, state)
         if not tail:
             return state
-    return jax.lax.while_loop(running, tested(0), state)
+    return jax.lax.while_loop(running, tested(1), state)
 
 
 # ------------------------------------------------------------------ held exponents
@@ -363,16 +385,12 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
 
 def held_sweeps(scales, sweep):
     """``loop``'s ``settled`` for a sweep with held exponents: ``scales(e)`` the factors of
-    exponents e, ``sweep(m, factors)`` one flipped sweep of mantissas m."""
+    exponents e, ``sweep(m, factors, probe)`` one flipped sweep of mantissas m (measured
+    where ``probe`` holds, as ``stretch`` asks)."""
 
     def settled(exponents):
         fs = scales(tuple(exponents))
-
-        def stretch(x, n):
-            before = jax.lax.fori_loop(0, n - 1, lambda i, y: sweep(y, fs), x) if n > 1 else x
-            return before, sweep(before, fs)
-
-        return stretch
+        return lambda x, n: stretch(lambda y, probe: sweep(y, fs, probe), x, n, FLIPPED)
 
     return settled
 

@@ -105,7 +105,14 @@ def make_masks(free, method: Method):
     return Masks(free=free, point=point, group=group)
 
 
-def _point_pass(phi, mask, cells, form, omega, scale=None):
+def _replaced(phi, updates, form, probe):
+    """(phi with ``updates`` in place, the change of the cells they rewrote where ``probe``
+    asks for it: ``stencil.pass_change``)."""
+    olds = [phi[a * T + b] for a, b in updates]
+    return replace(phi, updates), stencil.pass_change(form, probe, olds, list(updates.values()))
+
+
+def _point_pass(phi, mask, cells, form, omega, scale=None, probe=None):
     updates = {}
     for a, b in cells:
         near = [at(phi, a, b, dr, dc) for dr, dc in _STEPS]
@@ -113,10 +120,10 @@ def _point_pass(phi, mask, cells, form, omega, scale=None):
             near = [x * f for x, f in zip(near, scale[(a, b)])]
         (new,) = form.update((phi[a * T + b],), [near], blocks.point, (omega[a * T + b],))
         updates[(a, b)] = jnp.where(mask[a * T + b], new, phi[a * T + b])
-    return replace(phi, updates)
+    return _replaced(phi, updates, form, probe)
 
 
-def _group_pass(phi, masks, method: Method, colour, form, omega, scale=None, unit=None):
+def _group_pass(phi, masks, method: Method, colour, form, omega, scale=None, unit=None, probe=None):
     """One colour of the groups of ``method``: every group of that colour solves its block
     system (``method.block``) from the current values, over-relaxed cell by cell, where all its
     cells are free. Eq. (13) for pairs, (17) for 2 x 2 groups. ``unit``: a run-time 1.0
@@ -148,23 +155,27 @@ def _group_pass(phi, masks, method: Method, colour, form, omega, scale=None, uni
         for k, (ca, cb) in enumerate(cells):
             n = new[k] if scale is None else new[k] * back[k]
             updates[(ca, cb)] = jnp.where(keep[k], n, phi[ca * T + cb])
-    return replace(phi, updates)
+    return _replaced(phi, updates, form, probe)
 
 
-def sweep(phi, masks, method: Method, form, omega, scales=None, unit=None):
+def sweep(phi, masks, method: Method, form, omega, scales=None, unit=None, probe=None):
     """One full sweep of ``method`` (a ``table.Method``); phi and omega are tuples of 16
     sub-lattices (omega's entries may be scalars). ``scales``: the factors of a sweep with
     held exponents (``scales``), or None. ``unit``: a run-time 1.0 for the group passes
-    (``_group_pass``)."""
+    (``_group_pass``). ``probe``: None, the new phi; a bool, traced or not: (the new phi, the
+    sweep's max-norm change ``form.change``, or 0 where ``probe`` is False), measured pass by
+    pass (``stencil.pass_change``)."""
     group, point = (None, None) if scales is None else scales
+    change = None
     if method.blocks:
-        phi = _group_pass(phi, masks, method, 0, form, omega, group, unit)
-        phi = _group_pass(phi, masks, method, 1, form, omega, group, unit)
-        if method.full:
-            return phi
-    phi = _point_pass(phi, masks.point, RED, form, omega, point)
-    phi = _point_pass(phi, masks.point, BLACK, form, omega, point)
-    return phi
+        phi, change = _group_pass(phi, masks, method, 0, form, omega, group, unit, probe)
+        phi, c = _group_pass(phi, masks, method, 1, form, omega, group, unit, probe)
+        change = stencil.larger(change, c)
+    if not method.full:
+        for cells in (RED, BLACK):
+            phi, c = _point_pass(phi, masks.point, cells, form, omega, point, probe)
+            change = stencil.larger(change, c)
+    return phi if probe is None else (phi, change)
 
 
 # ------------------------------------------------------------------ held exponents

@@ -1,6 +1,7 @@
 """The face-neighbour stencil in any number of dimensions: 5 points on a 2D map, 7 in a 3D
 voxel grid. Used by the direct method and the 3D sweeps; the 2D sweeps work on the 4 x 4
-sub-lattices of ``lattice.py`` instead."""
+sub-lattices of ``lattice.py`` instead, and share with the 3D ones the helpers for block
+formulas (``computed_once``) and for a sweep that measures its own change (``pass_change``)."""
 
 from __future__ import annotations
 
@@ -63,6 +64,37 @@ def once_each(once, *xs):
     """``xs``, each through ``once`` (``computed_once`` with its unit bound), or as they are
     where ``once`` is None."""
     return xs if once is None else tuple(once(x) for x in xs)
+
+
+def pass_change(form, probe, olds, news):
+    """The largest change ``form.change(old, new)`` over the sub-lattices a pass rewrote, where
+    ``probe`` holds; None where ``probe`` is None (the sweep is not measured).
+
+    This is how a sweep measures itself: each pass reports the change of the cells it wrote
+    (each cell is written by one pass of a sweep, and the others keep it, so the largest of
+    the passes' changes is the sweep's), while its old values are still live. A traced
+    ``probe`` (the last sweep of a stretch, ``core.loop``) puts the reduction under a
+    ``lax.cond``: an unmeasured sweep pays a branch, not a pass over its field, and a stretch
+    of sweeps is one loop of one copy of the sweep, where measuring the last sweep from
+    outside needs it compiled twice (the bare sweeps, then the measured one) or the field
+    copied every sweep to keep its old values. ``probe=True``: measured, no branch."""
+    if probe is None:
+        return None
+
+    def largest(olds, news):
+        return functools.reduce(jnp.maximum, [jnp.max(form.change(o, n)) for o, n in zip(olds, news)])
+
+    if probe is True:
+        return largest(olds, news)
+    return jax.lax.cond(probe, largest, lambda o, n: jnp.zeros((), jnp.float64), olds, news)
+
+
+def larger(a, b):
+    """The larger of two passes' changes (``pass_change``); either may be None (no pass yet,
+    or a sweep not measured)."""
+    if a is None or b is None:
+        return b if a is None else a
+    return jnp.maximum(a, b)
 
 
 def shift(x, off, fill):

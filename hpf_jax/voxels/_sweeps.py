@@ -169,14 +169,17 @@ def make_masks(free, method: Method3D):
     return Masks(free=free, point=point, group=group)
 
 
-def _replace(subs, updates):
+def _replace(subs, updates, form, probe):
+    """(subs with ``updates`` in place, the change of the voxels they rewrote where ``probe``
+    asks for it: ``stencil.pass_change``)."""
     out = list(subs)
     for cell, x in updates.items():
         out[index(cell)] = x
-    return tuple(out)
+    olds = [subs[index(cell)] for cell in updates]
+    return tuple(out), stencil.pass_change(form, probe, olds, list(updates.values()))
 
 
-def _point_pass(phi, mask, cells, form, omega, scale=None):
+def _point_pass(phi, mask, cells, form, omega, scale=None, probe=None):
     updates = {}
     for cell in cells:
         i = index(cell)
@@ -185,10 +188,10 @@ def _point_pass(phi, mask, cells, form, omega, scale=None):
             near = [x * f for x, f in zip(near, scale[cell])]
         (new,) = form.update((phi[i],), [near], _blocks.point, (omega[i],))
         updates[cell] = jnp.where(mask[i], new, phi[i])
-    return _replace(phi, updates)
+    return _replace(phi, updates, form, probe)
 
 
-def _group_pass(phi, masks, method: Method3D, colour, form, omega, scale=None, unit=None):
+def _group_pass(phi, masks, method: Method3D, colour, form, omega, scale=None, unit=None, probe=None):
     block = stencil.sharing(method.block, unit)  # its shared terms computed once
     updates = {}
     for base in group_bases(method.group):
@@ -205,22 +208,33 @@ def _group_pass(phi, masks, method: Method3D, colour, form, omega, scale=None, u
         ok = masks.group[base][colour]
         for c, n in zip(cells, new):
             updates[c] = jnp.where(ok, n, phi[index(c)])
-    return _replace(phi, updates)
+    return _replace(phi, updates, form, probe)
 
 
-def sweep(phi, masks, method: Method3D, form, omega, scales=None, unit=None):
+def sweep(phi, masks, method: Method3D, form, omega, scales=None, unit=None, probe=None):
     """One sweep of ``method``; phi and omega are tuples of 8 sub-lattices. ``scales``: the
     factors of a sweep with held exponents (``scales``), or None. ``unit``: a run-time 1.0
-    for the group passes (``stencil.computed_once``), or None."""
+    for the group passes (``stencil.computed_once``), or None. ``probe``: None, the new phi;
+    a bool, traced or not: (the new phi, the sweep's max-norm change, 0 where ``probe`` is
+    False), as the 2D ``solvers.methods.sweep``."""
     group, point = (None, None) if scales is None else scales
+    change = None
     if method.blocks:
         # the two colours' passes are one loop body (the same code, another mask). Measured
         # on a 32^3 building (flipped, "8-blsor"): unrolled, a sweep took 2.1 ms instead of
         # 0.77 and the loop compiled in 6.5 s instead of 3.1.
-        phi = jax.lax.fori_loop(
-            0, 2, lambda colour, p: _group_pass(p, masks, method, colour, form, omega, group, unit), phi)
-    phi = _point_pass(phi, masks.point, RED, form, omega, point)
-    return _point_pass(phi, masks.point, BLACK, form, omega, point)
+        def colour_pass(colour, pc):
+            p, c = _group_pass(pc[0], masks, method, colour, form, omega, group, unit, probe)
+            return p, stencil.larger(pc[1], c)
+
+        if probe is None:
+            phi = jax.lax.fori_loop(0, 2, lambda colour, p: colour_pass(colour, (p, None))[0], phi)
+        else:
+            phi, change = jax.lax.fori_loop(0, 2, colour_pass, (phi, jnp.zeros((), jnp.float64)))
+    for cells in (RED, BLACK):
+        phi, c = _point_pass(phi, masks.point, cells, form, omega, point, probe)
+        change = stencil.larger(change, c)
+    return phi if probe is None else (phi, change)
 
 
 # ------------------------------------------------------------------ held exponents
@@ -276,8 +290,9 @@ def _prepared(occupancy, goal, method: str, form: Formulation, damp_walls: bool)
         settled = None
         if hasattr(form, "settle"):
             settled = core.held_sweeps(lambda e: scales(e, meth),
-                                       lambda x, fs: sweep(x, masks, meth, FLIPPED, om, fs, unit))
-        return core.loop(state, lambda phi: sweep(phi, masks, meth, form, om, unit=unit), tol, patience, max_iters,
+                                       lambda x, fs, probe: sweep(x, masks, meth, FLIPPED, om, fs, unit, probe))
+        return core.loop(state, lambda phi, probe: sweep(phi, masks, meth, form, om, unit=unit, probe=probe),
+                         tol, patience, max_iters,
                          form=form, check_every=check_every, settled=settled, give_up=give_up, tail=tail)
 
     return occupied, goal_mask, run_at
