@@ -4,10 +4,12 @@ no point pass), with the ratios to SOR beside the paper's Table I (0.80 and 0.46
 
     python -m benchmarks.block_time [--quick] [--repeats 3] [--formulations paper,extended]
                                     [--omega 1.85] [--tol 1e-14] [--no-passes]
+                                    [--maps room1,room2,authors_room1]
 
-Maps: the project's room1 (goal at its centre, (135, 165), the README's Table I example) and,
-when ``../shared/maps/authors/room1_330x270.png`` is present (skipped with a message
-otherwise), the first author's room with goal (40, 40). Each solve is warm (compiled apart by a
+Maps (``--maps``): the project's room1 (goal at its centre, (135, 165), the README's Table I
+example) and, when ``../shared/maps/authors/room1_330x270.png`` is present (skipped with a
+message otherwise), the first author's room with goal (40, 40); ``room2`` (goal (147, 145),
+the free cell nearest its centre) on request. Each solve is warm (compiled apart by a
 ``max_iters=1`` call), blocked until ready, the median of ``--repeats``; all methods of a map
 run side by side in this process. In the relative forms the solve at tol 1e-14 ends at the
 rounding floor, ``patience`` sweeps after its smallest change; ``s@best`` scales the seconds
@@ -47,20 +49,29 @@ PAPER_SWEEPS = {"2-blsor": 3519 / 4609, "4-blsor": 2361 / 4609}
 AUTHORS_MAP = common.SHARED / "maps" / "authors" / "room1_330x270.png"
 AUTHORS_GOAL = (40, 40)
 ROOM1_GOAL = (135, 165)
+#: The project's rooms by name, each with its goal: room1's centre, and room2's free cell
+#: nearest its centre (145, 145).
+PROJECT_GOALS = {"room1": ROOM1_GOAL, "room2": (147, 145)}
 #: Rows with more stuck cells than this share of the reachable ones are a flat field, not a
 #: convergence comparison (as in ``benchmarks.table1``).
 FLAT_LIMIT = 0.01
 
 
 def maps_for(args):
-    """[(name, grid, goal)]."""
+    """[(name, grid, goal)] of ``--maps`` (room1 and the authors' room by default)."""
     if args.quick:
         return [("small64", project_map("small64").grid, tuple(project_pairs("small64")[0]["goal"]))]
-    out = [("room1", project_map("room1").grid, ROOM1_GOAL)]
-    if AUTHORS_MAP.is_file():
-        out.append(("authors_room1", load_map(AUTHORS_MAP).grid, AUTHORS_GOAL))
-    else:
-        print(f"authors' map not found at {AUTHORS_MAP}: skipped (it lives in ../shared/maps/)")
+    names = common.split_list(getattr(args, "maps", None)) or ["room1", "authors_room1"]
+    out = []
+    for name in names:
+        if name in PROJECT_GOALS:
+            out.append((name, project_map(name).grid, PROJECT_GOALS[name]))
+        elif name != "authors_room1":
+            raise SystemExit(f"unknown map {name!r}: choose from {', '.join([*PROJECT_GOALS, 'authors_room1'])}")
+        elif AUTHORS_MAP.is_file():
+            out.append(("authors_room1", load_map(AUTHORS_MAP).grid, AUTHORS_GOAL))
+        else:
+            print(f"authors' map not found at {AUTHORS_MAP}: skipped (it lives in ../shared/maps/)")
     return out
 
 
@@ -232,6 +243,7 @@ def main(argv=None) -> dict:
     p = common.parser(NAME, "Seconds and sweeps of SOR, the paper's block methods and the full-block sweeps.",
                       repeats=3)
     p.add_argument("--formulations", default="paper,extended", help="comma list (default paper,extended)")
+    p.add_argument("--maps", default=None, help="comma list of room1, room2, authors_room1 (default room1,authors_room1)")
     p.add_argument("--methods", default=",".join(METHODS))
     p.add_argument("--omega", type=float, default=1.85)
     p.add_argument("--tol", type=float, default=1e-14)
