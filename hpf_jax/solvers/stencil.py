@@ -73,11 +73,13 @@ def pass_change(form, probe, olds, news):
     This is how a sweep measures itself: each pass reports the change of the cells it wrote
     (each cell is written by one pass of a sweep, and the others keep it, so the largest of
     the passes' changes is the sweep's), while its old values are still live. A traced
-    ``probe`` (the last sweep of a stretch, ``core.loop``) puts the reduction under a
-    ``lax.cond``: an unmeasured sweep pays a branch, not a pass over its field, and a stretch
-    of sweeps is one loop of one copy of the sweep, where measuring the last sweep from
-    outside needs it compiled twice (the bare sweeps, then the measured one) or the field
-    copied every sweep to keep its old values. ``probe=True``: measured, no branch."""
+    ``probe`` (the last sweep of a stretch, ``core.stretch``) puts the reduction under a
+    ``lax.cond``: an unmeasured sweep pays a branch, not a pass over its field, so a stretch
+    can be one loop of one copy of the sweep, where measuring the last sweep from outside
+    compiles it twice (the bare sweeps, then the measured one). The price: the rewritten
+    sub-lattices' old values stay live until measured, so XLA writes the passes out of place
+    (``Formulation.measured_in_sweep`` says where that is worth it). ``probe=True``:
+    measured, no branch."""
     if probe is None:
         return None
 
