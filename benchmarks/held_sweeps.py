@@ -58,11 +58,13 @@ def measure(grid, goal, method, sweeps, repeats, omega=1.85):
     every = settings.DEFAULT_CHECK_EVERY * core.HELD_STRETCHES
 
     settled = core.held_sweeps(lambda e: methods.scales(e, masks, meth),
-                               lambda x, fs, probe: methods.sweep(x, masks, meth, flip, w, fs, probe=probe))
+                               lambda x, fs, probe: methods.sweep(x, masks, meth, flip, w, fs, probe=probe),
+                               lambda m, e: methods.align(m, e, meth))
 
     def held_block(phi):  # as ``core.loop`` runs a renormalisation's stretches, tests aside
         m, e = zip(*(ext.settle(p) for p in phi))
-        m, _ = settled(e)(m, every)
+        m, e, held = settled(m, e)
+        m, _ = held(m, every)
         return tuple(jnp.stack([x, y]) for x, y in zip(m, e))
 
     runs = {

@@ -207,7 +207,8 @@ def run(state: Carry, problem: Problem, omega, tol, patience, limit, *, method: 
     settled = None
     if hasattr(form, "settle"):
         settled = held_sweeps(lambda e: methods.scales(e, masks, meth),
-                              lambda x, fs, probe: methods.sweep(x, masks, meth, FLIPPED, omega, fs, unit, probe))
+                              lambda x, fs, probe: methods.sweep(x, masks, meth, FLIPPED, omega, fs, unit, probe),
+                              lambda m, e: methods.align(m, e, meth))
 
     return loop(state, lambda phi, probe: methods.sweep(phi, masks, meth, form, omega, unit=unit, probe=probe),
                 tol, patience, limit,
@@ -335,8 +336,8 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
     def rescaled(c):
         """Stretches with the exponents held, then the state is renormalised: its mantissas
         stay far inside float64's range in between (``HELD_RANGE``)."""
-        m, e = zip(*(form.settle(p) for p in c.phi))
-        held = settled(e)
+        m, e0 = zip(*(form.settle(p) for p in c.phi))
+        m, e, held = settled(m, e0)
 
         def body(ic):
             cc, i, _ = ic
@@ -351,7 +352,15 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
             return main(cc) & (i < HELD_STRETCHES) & ~big & ((i == 0) | ~cc.moving)
 
         cc, _, _ = jax.lax.while_loop(more, body, (c._replace(phi=m), jnp.int32(0), jnp.array(False)))
-        return cc._replace(phi=tuple(jnp.stack([x, y]) for x, y in zip(cc.phi, e)))
+        if e is e0:
+            return cc._replace(phi=tuple(jnp.stack([x, y]) for x, y in zip(cc.phi, e)))
+        # rescaled (``align``): each cell's own exponent again, and 0 with the one it had, so
+        # that the state is the one the unaligned sweeps leave, bit for bit
+        phi = []
+        for x, y, y0 in zip(cc.phi, e, e0):
+            mm, ee = form.settle(jnp.stack([x, y]))
+            phi.append(jnp.stack([mm, jnp.where(mm == 0, y0, ee)]))
+        return cc._replace(phi=tuple(phi))
 
     if check_every > 1:
         if settled is None:
@@ -383,14 +392,18 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
 # exponent of its own to hold (the extended update gives it its neighbours').
 
 
-def held_sweeps(scales, sweep):
+def held_sweeps(scales, sweep, align=None):
     """``loop``'s ``settled`` for a sweep with held exponents: ``scales(e)`` the factors of
     exponents e, ``sweep(m, factors, probe)`` one flipped sweep of mantissas m (measured
-    where ``probe`` holds, as ``stretch`` asks)."""
+    where ``probe`` holds, as ``stretch`` asks), ``align(m, e)`` (or None) the state
+    rescaled to the exponents the sweep holds (``methods.align``). ``settled(m, e)`` returns
+    (m, e) so rescaled and the stretch function."""
 
-    def settled(exponents):
+    def settled(mantissas, exponents):
+        if align is not None:
+            mantissas, exponents = align(mantissas, exponents)
         fs = scales(tuple(exponents))
-        return lambda x, n: stretch(lambda y, probe: sweep(y, fs, probe), x, n, FLIPPED)
+        return mantissas, exponents, lambda x, n: stretch(lambda y, probe: sweep(y, fs, probe), x, n, FLIPPED)
 
     return settled
 

@@ -139,7 +139,8 @@ def _group_pass(phi, masks, method: Method, colour, form, omega, scale=None, uni
         if scale is not None:  # every value in the group's scale, the results back (``scales``)
             near, own, back = scale[corner]
             outside = [[x * f for x, f in zip(xs, fs)] for xs, fs in zip(outside, near)]
-            olds = tuple(o * f for o, f in zip(olds, own))
+            if own is not None:  # None: the group's cells share its exponent (``align``)
+                olds = tuple(o * f for o, f in zip(olds, own))
         block = method.block
         if method.full:
             block = functools.partial(block, masks.patterns[corner])
@@ -153,7 +154,7 @@ def _group_pass(phi, masks, method: Method, colour, form, omega, scale=None, uni
             new = form.update(olds, outside, block, omegas)
             keep = [masks.group[corner]] * len(cells)
         for k, (ca, cb) in enumerate(cells):
-            n = new[k] if scale is None else new[k] * back[k]
+            n = new[k] if scale is None or back is None else new[k] * back[k]
             updates[(ca, cb)] = jnp.where(keep[k], n, phi[ca * T + cb])
     return _replaced(phi, updates, form, probe)
 
@@ -194,15 +195,42 @@ def scales(exponents, masks, method: Method):
         for corner in group_corners(method.group):
             cells = group_cells(corner, method.group)
             own = [exponents[ca * T + cb] for ca, cb in cells]
-            ref = functools.reduce(jnp.maximum, own)
+            # a full-block method's groups share one exponent (``align``): the first cell's
+            ref = own[0] if method.full else functools.reduce(jnp.maximum, own)
             near = [[held_factor(at(exponents, ca, cb, dr, dc), ref) for dr, dc in outside_neighbours((ca, cb), cells)]
                     for ca, cb in cells]
-            group[corner] = (near, [held_factor(e, ref) for e in own], [held_factor(ref, e) for e in own])
+            if method.full:
+                group[corner] = (near, None, None)
+            else:
+                group[corner] = (near, [held_factor(e, ref) for e in own], [held_factor(ref, e) for e in own])
     point = None
     if not method.full:
         point = {(a, b): [held_factor(at(exponents, a, b, dr, dc), exponents[a * T + b]) for dr, dc in _STEPS]
                  for a, b in CELLS}
     return group, point
+
+
+def align(mantissas, exponents, method: Method):
+    """A held state (``core.held_sweeps``) rescaled so that the cells of each group of a
+    full-block method share one exponent, the group's largest: m' = m 2 ** (e - E), E the
+    group's. The same values, exactly (cells within a group differ by far less than 2 ** 1022,
+    whose factor would flush to 0; walls and unreached cells hold 0 at any scale).
+
+    Why: a group pass reads all its cells at the group's scale and writes them back at their
+    own, so with per-cell exponents every held update multiplies its olds by one factor array
+    each and its results by another (``scales``' own and back factors: 8 of a 2 x 2 group's
+    16 factor arrays). With the group's exponent shared, its cells are at its scale already.
+    Other methods (their point passes read cells at the cells' own scale): as given."""
+    if not method.full:
+        return mantissas, exponents
+    m, e = list(mantissas), list(exponents)
+    for corner in group_corners(method.group):
+        idx = [ca * T + cb for ca, cb in group_cells(corner, method.group)]
+        ref = functools.reduce(jnp.maximum, [exponents[i] for i in idx])
+        for i in idx:
+            m[i] = mantissas[i] * held_factor(exponents[i], ref)
+            e[i] = ref
+    return tuple(m), tuple(e)
 
 
 #: Cells within this many cells (in rows and columns) of a wall or the goal relax with omega = 1.
