@@ -187,7 +187,8 @@ def scales(exponents, masks, method: Method):
     """The factors of a sweep with held exponents (``core.held_sweeps``) from the 16 exponent
     sub-lattices: (group, point), with ``group`` {corner: (outside factors per cell, own
     factors, back factors)} for a block method's group passes (the group's largest exponent
-    is its scale), and ``point`` {cell: its 4 neighbours' factors} for the point passes (None
+    is its scale; own and back None for a full-block method, whose groups' cells share it:
+    ``align``), and ``point`` {cell: its 4 neighbours' factors} for the point passes (None
     where the method has none)."""
     group = None
     if method.blocks:
