@@ -59,7 +59,7 @@ def measure(grid, goal, method, sweeps, repeats, omega=1.85):
 
     settled = core.held_sweeps(lambda e: methods.scales(e, masks, meth),
                                lambda x, fs, probe: methods.sweep(x, masks, meth, flip, w, fs, probe=probe),
-                               lambda m, e: methods.align(m, e, meth))
+                               lambda m, e: methods.align(m, e, meth, masks))
 
     def held_block(phi):  # as ``core.loop`` runs a renormalisation's stretches, tests aside
         m, e = zip(*(ext.settle(p) for p in phi))

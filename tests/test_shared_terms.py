@@ -52,7 +52,7 @@ def _run_2d(phi, free, omega, *, method, form, unit, held):
     if held:  # the extended form's sweeps with held exponents, as ``core.loop`` runs them
         settled = core.held_sweeps(lambda e: methods.scales(e, masks, meth),
                                    lambda x, fs, probe: methods.sweep(x, masks, meth, FLIPPED, om, fs, u, probe),
-                                   lambda m, e: methods.align(m, e, meth))
+                                   lambda m, e: methods.align(m, e, meth, masks))
         m, e, held = settled(*zip(*(form.settle(p) for p in phi)))
         return held(m, SWEEPS)[0]
     return jax.lax.fori_loop(0, SWEEPS, lambda i, p: methods.sweep(p, masks, meth, form, om, unit=u), phi)

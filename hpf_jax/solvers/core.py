@@ -208,7 +208,7 @@ def run(state: Carry, problem: Problem, omega, tol, patience, limit, *, method: 
     if hasattr(form, "settle"):
         settled = held_sweeps(lambda e: methods.scales(e, masks, meth),
                               lambda x, fs, probe: methods.sweep(x, masks, meth, FLIPPED, omega, fs, unit, probe),
-                              lambda m, e: methods.align(m, e, meth))
+                              lambda m, e: methods.align(m, e, meth, masks))
 
     return loop(state, lambda phi, probe: methods.sweep(phi, masks, meth, form, omega, unit=unit, probe=probe),
                 tol, patience, limit,

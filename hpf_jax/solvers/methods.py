@@ -136,11 +136,9 @@ def _group_pass(phi, masks, method: Method, colour, form, omega, scale=None, uni
                    for ca, cb in cells]
         olds = tuple(phi[ca * T + cb] for ca, cb in cells)
         omegas = tuple(omega[ca * T + cb] for ca, cb in cells)
-        if scale is not None:  # every value in the group's scale, the results back (``scales``)
-            near, own, back = scale[corner]
-            outside = [[x * f for x, f in zip(xs, fs)] for xs, fs in zip(outside, near)]
-            if own is not None:  # None: the group's cells share its exponent (``align``)
-                olds = tuple(o * f for o, f in zip(olds, own))
+        if scale is not None:  # the outside neighbours in the group's scale, its cells' own
+            # (``align``, ``scales``)
+            outside = [[x * f for x, f in zip(xs, fs)] for xs, fs in zip(outside, scale[corner])]
         block = method.block
         if method.full:
             block = functools.partial(block, masks.patterns[corner])
@@ -154,8 +152,7 @@ def _group_pass(phi, masks, method: Method, colour, form, omega, scale=None, uni
             new = form.update(olds, outside, block, omegas)
             keep = [masks.group[corner]] * len(cells)
         for k, (ca, cb) in enumerate(cells):
-            n = new[k] if scale is None or back is None else new[k] * back[k]
-            updates[(ca, cb)] = jnp.where(keep[k], n, phi[ca * T + cb])
+            updates[(ca, cb)] = jnp.where(keep[k], new[k], phi[ca * T + cb])
     return _replaced(phi, updates, form, probe)
 
 
@@ -185,10 +182,9 @@ def sweep(phi, masks, method: Method, form, omega, scales=None, unit=None, probe
 
 def scales(exponents, masks, method: Method):
     """The factors of a sweep with held exponents (``core.held_sweeps``) from the 16 exponent
-    sub-lattices: (group, point), with ``group`` {corner: (outside factors per cell, own
-    factors, back factors)} for a block method's group passes (the group's largest exponent
-    is its scale; own and back None for a full-block method, whose groups' cells share it:
-    ``align``), and ``point`` {cell: its 4 neighbours' factors} for the point passes (None
+    sub-lattices: (group, point), with ``group`` {corner: outside factors per cell} for a
+    block method's group passes (the group's exponent is its scale, shared by the cells of
+    every group its pass updates: ``align``), and ``point`` {cell: its 4 neighbours' factors} for the point passes (None
     where the method has none)."""
     group = None
     if method.blocks:
@@ -196,14 +192,11 @@ def scales(exponents, masks, method: Method):
         for corner in group_corners(method.group):
             cells = group_cells(corner, method.group)
             own = [exponents[ca * T + cb] for ca, cb in cells]
-            # a full-block method's groups share one exponent (``align``): the first cell's
-            ref = own[0] if method.full else functools.reduce(jnp.maximum, own)
+            # the cells of a group that its pass updates share one exponent (``align``)
+            ref = own[0]
             near = [[held_factor(at(exponents, ca, cb, dr, dc), ref) for dr, dc in outside_neighbours((ca, cb), cells)]
                     for ca, cb in cells]
-            if method.full:
-                group[corner] = (near, None, None)
-            else:
-                group[corner] = (near, [held_factor(e, ref) for e in own], [held_factor(ref, e) for e in own])
+            group[corner] = near
     point = None
     if not method.full:
         point = {(a, b): [held_factor(at(exponents, a, b, dr, dc), exponents[a * T + b]) for dr, dc in _STEPS]
@@ -211,26 +204,32 @@ def scales(exponents, masks, method: Method):
     return group, point
 
 
-def align(mantissas, exponents, method: Method):
-    """A held state (``core.held_sweeps``) rescaled so that the cells of each group of a
-    full-block method share one exponent, the group's largest: m' = m 2 ** (e - E), E the
-    group's. The same values, exactly (cells within a group differ by far less than 2 ** 1022,
-    whose factor would flush to 0; walls and unreached cells hold 0 at any scale).
+def align(mantissas, exponents, method: Method, masks: Masks):
+    """A held state (``core.held_sweeps``) rescaled so that the cells of each group a group
+    pass updates (every group of a full-block method, the all-free ones of the paper's)
+    share one exponent, the group's largest: m' = m 2 ** (e - E), E the group's. The same
+    values, exactly (cells within a group differ by far less than 2 ** 1022, whose factor
+    would flush to 0; walls and unreached cells hold 0 at any scale). The other cells (the
+    point passes') keep their own; the point factors work with any exponents.
 
     Why: a group pass reads all its cells at the group's scale and writes them back at their
     own, so with per-cell exponents every held update multiplies its olds by one factor array
-    each and its results by another (``scales``' own and back factors: 8 of a 2 x 2 group's
-    16 factor arrays). With the group's exponent shared, its cells are at its scale already.
-    Other methods (their point passes read cells at the cells' own scale): as given."""
-    if not method.full:
+    each and its results by another (8 of a 2 x 2 group's 16 factor arrays). With the
+    group's exponent shared, its cells are at its scale already (``scales``: no own and back
+    factors; a group pass's results for the groups it does not update are dropped anyway)."""
+    if not method.blocks:
         return mantissas, exponents
     m, e = list(mantissas), list(exponents)
     for corner in group_corners(method.group):
         idx = [ca * T + cb for ca, cb in group_cells(corner, method.group)]
         ref = functools.reduce(jnp.maximum, [exponents[i] for i in idx])
         for i in idx:
-            m[i] = mantissas[i] * held_factor(exponents[i], ref)
-            e[i] = ref
+            scaled = mantissas[i] * held_factor(exponents[i], ref)
+            if method.full:
+                m[i], e[i] = scaled, ref
+            else:
+                ok = masks.group[corner]
+                m[i], e[i] = jnp.where(ok, scaled, mantissas[i]), jnp.where(ok, ref, exponents[i])
     return tuple(m), tuple(e)
 
 

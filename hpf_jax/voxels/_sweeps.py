@@ -198,13 +198,10 @@ def _group_pass(phi, masks, method: Method3D, colour, form, omega, scale=None, u
         cells = group_cells(base, method.group)
         outside = [[at(phi, c, off) for off in STEPS if not inside(c, off, method.group)] for c in cells]
         olds = tuple(phi[index(c)] for c in cells)
-        if scale is not None:  # every value in the group's scale, the results back (``scales``)
-            near, own, back = scale[base]
-            outside = [[x * f for x, f in zip(xs, fs)] for xs, fs in zip(outside, near)]
-            olds = tuple(o * f for o, f in zip(olds, own))
+        if scale is not None:  # the outside neighbours in the group's scale, its voxels' own
+            # (``align``, ``scales``)
+            outside = [[x * f for x, f in zip(xs, fs)] for xs, fs in zip(outside, scale[base])]
         new = form.update(olds, outside, block, tuple(omega[index(c)] for c in cells))
-        if scale is not None:
-            new = tuple(n * f for n, f in zip(new, back))
         ok = masks.group[base][colour]
         for c, n in zip(cells, new):
             updates[c] = jnp.where(ok, n, phi[index(c)])
@@ -241,21 +238,35 @@ def sweep(phi, masks, method: Method3D, form, omega, scales=None, unit=None, pro
 # (the extended formulation's cheap sweeps, ``core.held_sweeps``, as in 2D)
 
 
+def align(mantissas, exponents, method: Method3D, masks: Masks):
+    """The held state with the voxels of every all-free group (those a group pass updates)
+    at the group's largest exponent, as in 2D (``solvers/methods.align``)."""
+    if not method.blocks:
+        return mantissas, exponents
+    m, e = list(mantissas), list(exponents)
+    for base in group_bases(method.group):
+        idx = [index(c) for c in group_cells(base, method.group)]
+        ref = functools.reduce(jnp.maximum, [exponents[i] for i in idx])
+        ok = masks.group[base][0] | masks.group[base][1]
+        for i in idx:
+            m[i] = jnp.where(ok, mantissas[i] * held_factor(exponents[i], ref), mantissas[i])
+            e[i] = jnp.where(ok, ref, exponents[i])
+    return tuple(m), tuple(e)
+
+
 def scales(exponents, method: Method3D):
     """The factors of a sweep with held exponents from the 8 exponent sub-lattices, as in 2D
-    (``solvers/methods.scales``): (group, point), ``group`` {base: (outside factors per voxel,
-    own factors, back factors)} with the group's largest exponent as its scale, ``point``
-    {cell: its 6 neighbours' factors}."""
+    (``solvers/methods.scales``): (group, point), ``group`` {base: outside factors per voxel}
+    with the group's exponent as its scale (shared by the voxels of the groups its pass
+    updates: ``align``), ``point`` {cell: its 6 neighbours' factors}."""
     group = None
     if method.blocks:
         group = {}
         for base in group_bases(method.group):
             cells = group_cells(base, method.group)
-            own = [exponents[index(c)] for c in cells]
-            ref = functools.reduce(jnp.maximum, own)
-            near = [[held_factor(at(exponents, c, off), ref) for off in STEPS if not inside(c, off, method.group)]
-                    for c in cells]
-            group[base] = (near, [held_factor(e, ref) for e in own], [held_factor(ref, e) for e in own])
+            ref = exponents[index(cells[0])]
+            group[base] = [[held_factor(at(exponents, c, off), ref) for off in STEPS if not inside(c, off, method.group)]
+                           for c in cells]
     point = {cell: [held_factor(at(exponents, cell, off), exponents[index(cell)]) for off in STEPS] for cell in CELLS}
     return group, point
 
@@ -290,7 +301,8 @@ def _prepared(occupancy, goal, method: str, form: Formulation, damp_walls: bool)
         settled = None
         if hasattr(form, "settle"):
             settled = core.held_sweeps(lambda e: scales(e, meth),
-                                       lambda x, fs, probe: sweep(x, masks, meth, FLIPPED, om, fs, unit, probe))
+                                       lambda x, fs, probe: sweep(x, masks, meth, FLIPPED, om, fs, unit, probe),
+                                       lambda m, e: align(m, e, meth, masks))
         return core.loop(state, lambda phi, probe: sweep(phi, masks, meth, form, om, unit=unit, probe=probe),
                          tol, patience, max_iters,
                          form=form, check_every=check_every, settled=settled, give_up=give_up, tail=tail)
