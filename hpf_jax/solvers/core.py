@@ -387,12 +387,11 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
 # flipped form's values bit for bit, as the extended update does, wherever both stay in
 # float64's normal range. The reference exponent E_ref is the cell's own for a point update
 # and the group's largest for a block (whose formula mixes its cells' values, so they must
-# share one scale); a block's results are scaled back to each cell's exponent, except in the
-# full-block methods, whose cells are all in groups: there the held state itself gives each
-# group's cells the group's exponent (``methods.align``), and each cell gets its own back
-# after the stretches. The loop starts holding once the front of nonzero values has passed:
-# a cell still at 0 has no exponent of its own to hold (the extended update gives it its
-# neighbours').
+# share one scale): the held state itself gives the cells of every group a pass updates
+# the group's exponent (``methods.align``; the other cells keep their own for the point
+# passes), and each cell gets its own back after the stretches. The loop starts holding
+# once the front of nonzero values has passed: a cell still at 0 has no exponent of its own
+# to hold (the extended update gives it its neighbours').
 
 
 def held_sweeps(scales, sweep, align=None):

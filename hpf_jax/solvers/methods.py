@@ -136,8 +136,8 @@ def _group_pass(phi, masks, method: Method, colour, form, omega, scale=None, uni
                    for ca, cb in cells]
         olds = tuple(phi[ca * T + cb] for ca, cb in cells)
         omegas = tuple(omega[ca * T + cb] for ca, cb in cells)
-        if scale is not None:  # the outside neighbours in the group's scale, its cells' own
-            # (``align``, ``scales``)
+        if scale is not None:  # the outside neighbours brought to the group's scale
+            # (``scales``); the group's own cells are at it already (``align``)
             outside = [[x * f for x, f in zip(xs, fs)] for xs, fs in zip(outside, scale[corner])]
         block = method.block
         if method.full:
@@ -184,8 +184,8 @@ def scales(exponents, masks, method: Method):
     """The factors of a sweep with held exponents (``core.held_sweeps``) from the 16 exponent
     sub-lattices: (group, point), with ``group`` {corner: outside factors per cell} for a
     block method's group passes (the group's exponent is its scale, shared by the cells of
-    every group its pass updates: ``align``), and ``point`` {cell: its 4 neighbours' factors} for the point passes (None
-    where the method has none)."""
+    every group its pass updates: ``align``), and ``point`` {cell: its 4 neighbours'
+    factors} for the point passes (None where the method has none)."""
     group = None
     if method.blocks:
         group = {}

@@ -198,8 +198,8 @@ def _group_pass(phi, masks, method: Method3D, colour, form, omega, scale=None, u
         cells = group_cells(base, method.group)
         outside = [[at(phi, c, off) for off in STEPS if not inside(c, off, method.group)] for c in cells]
         olds = tuple(phi[index(c)] for c in cells)
-        if scale is not None:  # the outside neighbours in the group's scale, its voxels' own
-            # (``align``, ``scales``)
+        if scale is not None:  # the outside neighbours brought to the group's scale
+            # (``scales``); the group's own voxels are at it already (``align``)
             outside = [[x * f for x, f in zip(xs, fs)] for xs, fs in zip(outside, scale[base])]
         new = form.update(olds, outside, block, tuple(omega[index(c)] for c in cells))
         ok = masks.group[base][colour]
