@@ -127,3 +127,23 @@ def five_point_matrix(cells):
             if j is not None:
                 a[i, j] = -1.0
     return idx, a
+
+
+def random_field(seed, shape):
+    """A random grid (any dimension), a goal on a free cell, and a random starting field
+    (linear values in (0, 1)), for tests of single sweeps."""
+    rng = np.random.default_rng(seed)
+    grid = rng.random(shape) < 0.25
+    free = np.argwhere(~grid)
+    goal = tuple(int(v) for v in free[rng.integers(len(free))])
+    return grid, goal, rng.random(shape)
+
+
+def start_state(occupied, goal_mask, start, form):
+    """``form``'s state of the padded solver grid (``occupied``, ``goal_mask``) holding the
+    walls, the goal and ``start`` (unpadded; the padding's free entries 0.5) elsewhere."""
+    import jax.numpy as jnp
+
+    start = np.pad(start, [(0, p - n) for p, n in zip(occupied.shape, start.shape)], constant_values=0.5)
+    values = np.log(start) if form.name == "log" else start
+    return form.encode(jnp.where(occupied, form.wall, jnp.where(goal_mask, form.goal, values)).astype(jnp.float64))

@@ -16,6 +16,8 @@ from hpf_jax.formulations import FLIPPED, get_formulation
 from hpf_jax.solvers import core, lattice, methods, stencil, table
 from hpf_jax.voxels import _sweeps
 
+import reference as ref
+
 SWEEPS = 6
 
 
@@ -27,20 +29,6 @@ def test_computed_once_is_exact_and_not_folded():
     # a traced omega keeps the division in the compiled program (a constant would fold it)
     text = jax.jit(lambda v, w: stencil.computed_once(v, stencil.unit_of(w))).lower(x, 1.7).compile().as_text()
     assert "divide" in text
-
-
-def _random_map(seed, shape):
-    """A random grid, its goal, and a random starting field (linear values in (0, 1))."""
-    rng = np.random.default_rng(seed)
-    grid = rng.random(shape) < 0.25
-    free = np.argwhere(~grid)
-    goal = tuple(int(v) for v in free[rng.integers(len(free))])
-    return grid, goal, rng.random(shape)
-
-
-def _start(occupied, goal_mask, start, form):
-    values = np.log(start) if form.name == "log" else start
-    return form.encode(jnp.where(occupied, form.wall, jnp.where(goal_mask, form.goal, values)).astype(jnp.float64))
 
 
 @functools.partial(jax.jit, static_argnames=("method", "form", "unit", "held"))
@@ -60,8 +48,7 @@ def _run_2d(phi, free, omega, *, method, form, unit, held):
 
 def _sweeps_2d(grid, goal, start, method, form, unit, held=False):
     prob = core.make_problem(jnp.asarray(grid), jnp.asarray(goal))
-    padded = np.pad(start, [(0, p - n) for p, n in zip(prob.free.shape, start.shape)], constant_values=0.5)
-    phi = lattice.split(_start(prob.occupied, prob.goal_mask, padded, form))
+    phi = lattice.split(ref.start_state(prob.occupied, prob.goal_mask, start, form))
     return _run_2d(phi, prob.free, jnp.float64(1.8), method=method, form=form, unit=unit, held=held)
 
 
@@ -75,7 +62,7 @@ def test_2d_block_sweeps_unchanged(method, form):
     held = form == "held"
     f = get_formulation("extended" if held else form)
     for seed in range(3):
-        grid, goal, start = _random_map(seed, (13, 18))
+        grid, goal, start = ref.random_field(seed, (13, 18))
         a = _sweeps_2d(grid, goal, start, method, f, False, held)
         b = _sweeps_2d(grid, goal, start, method, f, True, held)
         assert all(bool(jnp.array_equal(x, y)) for x, y in zip(a, b)), (method, form, seed)
@@ -92,8 +79,7 @@ def _run_3d(phi, free, omega, *, method, form, unit):
 
 def _sweeps_3d(grid, goal, start, method, form, unit):
     occupied, goal_mask = _sweeps.problem(jnp.asarray(grid), jnp.asarray(goal))
-    padded = np.pad(start, [(0, p - n) for p, n in zip(occupied.shape, start.shape)], constant_values=0.5)
-    phi = _sweeps.split(_start(occupied, goal_mask, padded, form))
+    phi = _sweeps.split(ref.start_state(occupied, goal_mask, start, form))
     return _run_3d(phi, ~(occupied | goal_mask), jnp.float64(1.7), method=method, form=form, unit=unit)
 
 
@@ -101,7 +87,7 @@ def _sweeps_3d(grid, goal, start, method, form, unit):
 def test_3d_block_sweeps_unchanged(method, form):
     f = get_formulation(form)
     for seed in range(2):
-        grid, goal, start = _random_map(seed, (5, 6, 7))
+        grid, goal, start = ref.random_field(seed, (5, 6, 7))
         a = _sweeps_3d(grid, goal, start, method, f, False)
         b = _sweeps_3d(grid, goal, start, method, f, True)
         assert all(bool(jnp.array_equal(x, y)) for x, y in zip(a, b)), (method, form, seed)

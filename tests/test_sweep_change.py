@@ -9,25 +9,13 @@ import functools
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 import pytest
 
 from hpf_jax.formulations import get_formulation
 from hpf_jax.solvers import core, lattice, methods, stencil, table
 from hpf_jax.voxels import _sweeps
 
-
-def _random_field(seed, shape):
-    rng = np.random.default_rng(seed)
-    grid = rng.random(shape) < 0.25
-    free = np.argwhere(~grid)
-    goal = tuple(int(v) for v in free[rng.integers(len(free))])
-    return grid, goal, rng.random(shape)
-
-
-def _field(occupied, goal_mask, start, form):
-    padded = np.pad(start, [(0, p - n) for p, n in zip(occupied.shape, start.shape)], constant_values=0.5)
-    return form.encode(jnp.where(occupied, form.wall, jnp.where(goal_mask, form.goal, padded)).astype(jnp.float64))
+import reference as ref
 
 
 def _largest(form, before, after):
@@ -63,14 +51,14 @@ def test_measured_sweep_is_the_sweep_and_its_change(dim, method, form_name):
     form = get_formulation(form_name)
     for seed in range(6):
         if dim == 2:
-            grid, goal, start = _random_field(seed, (13, 18))
+            grid, goal, start = ref.random_field(seed, (13, 18))
             prob = core.make_problem(jnp.asarray(grid), jnp.asarray(goal))
-            phi = lattice.split(_field(prob.occupied, prob.goal_mask, start, form))
+            phi = lattice.split(ref.start_state(prob.occupied, prob.goal_mask, start, form))
             free = lattice.split(prob.free)
         else:
-            grid, goal, start = _random_field(seed, (5, 6, 7))
+            grid, goal, start = ref.random_field(seed, (5, 6, 7))
             occupied, goal_mask = _sweeps.problem(jnp.asarray(grid), jnp.asarray(goal))
-            phi = _sweeps.split(_field(occupied, goal_mask, start, form))
+            phi = _sweeps.split(ref.start_state(occupied, goal_mask, start, form))
             free = _sweeps.split(~(occupied | goal_mask))
         for probe in (True, False):
             bare, (traced, change), (fixed, always) = _three_ways(phi, free, jnp.array(probe), method=method,
