@@ -61,7 +61,7 @@ def maps_for(args):
     """[(name, grid, goal)] of ``--maps`` (room1 and the authors' room by default)."""
     if args.quick:
         return [("small64", project_map("small64").grid, tuple(project_pairs("small64")[0]["goal"]))]
-    names = common.split_list(getattr(args, "maps", None)) or ["room1", "authors_room1"]
+    names = common.split_list(args.maps) or ["room1", "authors_room1"]
     out = []
     for name in names:
         if name in PROJECT_GOALS:
