@@ -1,9 +1,12 @@
 """Test configuration: float64 everywhere (as the library requires), headless matplotlib,
-and the location of the shared real maps (tests that need them skip when it is absent)."""
+one on-disk cache of compiled programs for the whole run, and the location of the shared real
+maps (tests that need them skip when it is absent)."""
 
 import os
 import pathlib
+import shutil
 import sys
+import tempfile
 
 import jax
 
@@ -16,6 +19,37 @@ import pytest  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared"
+
+
+#: The run's cache of compiled programs, shared by the pytest-xdist workers and by every
+#: process a test starts (the notebooks' kernels, the command line, the sharding check): most
+#: of the suite's time is XLA compiling the same solver loops in several processes, and a
+#: program compiled once is then read back (a first extended 4-BLSOR solve of a small map:
+#: 7.8 s compiled, 2.1 s read back). JAX keys an entry by the program, its options and the
+#: devices, so the results are those of a fresh compile. The run makes the folder and removes
+#: it; a folder of the user's own (``JAX_COMPILATION_CACHE_DIR`` set before the run) is used
+#: and kept.
+CACHE_VARIABLE = "JAX_COMPILATION_CACHE_DIR"
+
+
+def pytest_configure(config):
+    if hasattr(config, "workerinput"):  # an xdist worker: it inherited the controller's folder
+        return
+    if not os.environ.get(CACHE_VARIABLE):
+        os.environ[CACHE_VARIABLE] = tempfile.mkdtemp(prefix="hpf_jax-tests-xla-")
+        config._hpf_jax_cache = os.environ[CACHE_VARIABLE]
+    # programs that compile fast are cached too: the suite compiles thousands of them
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.2")
+    # this process (the only one without xdist) imported jax before the variables were set
+    jax.config.update("jax_compilation_cache_dir", os.environ[CACHE_VARIABLE])
+    jax.config.update("jax_persistent_cache_min_compile_time_secs",
+                      float(os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"]))
+
+
+def pytest_unconfigure(config):
+    path = getattr(config, "_hpf_jax_cache", None)
+    if path:
+        shutil.rmtree(path, ignore_errors=True)
 
 
 @pytest.fixture
