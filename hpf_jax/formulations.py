@@ -35,6 +35,7 @@ of nonzero values still moves through the map the solve neither converges nor st
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import jax
@@ -75,7 +76,7 @@ class Formulation:
     #: (the extended form's).
     measured_in_sweep = False
 
-    def update(self, olds, rhs_terms, block, omegas):
+    def update(self, olds, rhs_terms, block, omegas, alone=None):
         """One (block) SOR update of a group of cells, eq. (4), (13), (17).
 
         Args:
@@ -83,13 +84,26 @@ class Formulation:
           rhs_terms: per cell, the list of its neighbours outside the group. The full-block
             methods append one more list per cell, holding the cell's own value, so that a
             group's fixed cells reach the block as values (``blocks.four_point_block_fixed``);
-            ``block`` gets every list's sum and returns one value per cell of ``olds``.
+            ``block`` gets every list's sum and returns one value per cell of ``olds``. List
+            i belongs to cell i mod len(olds).
           block: ``blocks.point``, ``blocks.two_point_block`` or ``blocks.four_point_block``
             (or a full-block formula with its group's pattern bound).
           omegas: per cell, its relaxation factor (scalar or array).
+          alone: None, or a bool array: the groups whose cells' results each depend on that
+            cell's own lists and old value only (two free cells on a diagonal, walls in the
+            other two). The forms that scale a group's values to one scale (``LogFormulation``,
+            ``ExtendedFormulation``) then scale each such cell to its own: the two cells may lie
+            on the two sides of a wall, with values too far apart for one float64 scale.
+            The linear forms have no scale and ignore it.
         """
         targets = block(*[_sum(terms) for terms in rhs_terms])
         return tuple(o + w * (t - o) for o, t, w in zip(olds, targets, omegas))
+
+    def unused(self, x, used):
+        """``x`` where ``used`` holds; elsewhere a value that no update reads and that takes no
+        part in a group's scale: an exact 0 in the forms that scale (-inf in "log"). Where the
+        form does not scale, ``x`` itself (the block formulas never read those values)."""
+        return x
 
     def encode(self, values):
         """The loop's state for a field of values (walls, goal and free cells set)."""
@@ -152,28 +166,29 @@ class _LogPotential:
 class LogFormulation(_LogPotential, Formulation):
     """u = log(psi). See the module docstring."""
 
-    def update(self, olds, rhs_terms, block, omegas):
+    def update(self, olds, rhs_terms, block, omegas, alone=None):
         # 1. Shift by m, the largest value the group touches (neighbours and own old values),
         #    so that every exp below is <= 1 and none overflows; m = -inf (nothing reached
         #    yet) is replaced by 0, which keeps exp(-inf - 0) = 0 and avoids -inf - -inf.
+        #    Where ``alone`` holds, each cell by the largest of its own values (``Formulation.update``).
         # 2. The block formula runs on the shifted linear values: it has positive weights.
         # 3. Over-relaxation in the linear domain, psi_new = omega t - (omega - 1) psi_old,
         #    where it keeps at least half of the Gauss-Seidel value t; where it would not
         #    (the old value far above its target, far from the solution) the update falls
         #    back to Gauss-Seidel. So log() never sees a value <= 0 except an exact 0,
         #    which is -inf: no NaN, no overflow, and plain SOR near the solution.
-        values = [x for terms in rhs_terms for x in terms] + list(olds)
-        m = values[0]
-        for x in values[1:]:
-            m = jnp.maximum(m, x)
-        m = jnp.where(jnp.isfinite(m), m, 0.0)
-        targets = block(*[_sum([jnp.exp(x - m) for x in terms]) for terms in rhs_terms])
+        shifts = [jnp.where(jnp.isfinite(m), m, 0.0) for m in _scales(olds, rhs_terms, alone, lambda x: x)]
+        n = len(olds)
+        targets = block(*[_sum([jnp.exp(x - shifts[i % n]) for x in terms]) for i, terms in enumerate(rhs_terms)])
         out = []
-        for o, t, omega in zip(olds, targets, omegas):
+        for o, t, omega, m in zip(olds, targets, omegas, shifts):
             relaxed = omega * t - (omega - 1.0) * jnp.exp(o - m)
             keep = relaxed >= 0.5 * t
             out.append(m + jnp.log(jnp.where(keep, relaxed, t)))
         return tuple(out)
+
+    def unused(self, x, used):
+        return jnp.where(used, x, -jnp.inf)
 
     def change(self, old, new):
         # -inf is clamped to -1e300: both -inf gives 0 (no NaN from -inf - -inf), an arrival
@@ -267,18 +282,20 @@ class ExtendedFormulation(_LogPotential, Formulation):
         u = jnp.log(jnp.where(m > 0, m, 1.0)) + e * math.log(2.0)
         return jnp.where(m > 0, u, jnp.where(jnp.isnan(m), jnp.nan, -jnp.inf))
 
-    def update(self, olds, rhs_terms, block, omegas):
-        values = [x for terms in rhs_terms for x in terms] + list(olds)
-        e_max = values[0][1]
-        for x in values[1:]:
-            e_max = jnp.maximum(e_max, x[1])
-        scaled = lambda x: x[0] * _pow2(x[1] - e_max)  # noqa: E731
-        targets = block(*[_sum([scaled(x) for x in terms]) for terms in rhs_terms])
+    def update(self, olds, rhs_terms, block, omegas, alone=None):
+        e_max = _scales(olds, rhs_terms, alone, lambda x: x[1])  # per cell (``Formulation.update``)
+        n = len(olds)
+        scaled = lambda x, e: x[0] * _pow2(x[1] - e)  # noqa: E731
+        targets = block(*[_sum([scaled(x, e_max[i % n]) for x in terms]) for i, terms in enumerate(rhs_terms)])
         out = []
-        for o, t, w in zip(olds, targets, omegas):
-            o = scaled(o)
-            out.append(_normalise(o + w * (t - o), e_max))
+        for o, t, w, e in zip(olds, targets, omegas, e_max):
+            o = scaled(o, e)
+            out.append(_normalise(o + w * (t - o), e))
         return tuple(out)
+
+    def unused(self, x, used):
+        nothing = jnp.array([0.0, ZERO_EXPONENT]).reshape((2,) + (1,) * (x.ndim - 1))
+        return jnp.where(used, x, nothing)
 
     def settle(self, state):
         """(m, E) with psi = m * 2 ** E unchanged and |m| in [1, 2) where m is nonzero: the
@@ -298,6 +315,25 @@ class ExtendedFormulation(_LogPotential, Formulation):
     def arrived(self, old, new):
         return (old[0] == 0) != (new[0] == 0)
 
+
+
+def _scales(olds, rhs_terms, alone, key):
+    """Per cell of a group, the scale of its update: the largest ``key`` (a value's log or
+    exponent) of everything the group's update reads; where ``alone`` holds, of the cell's own
+    lists (list i is cell i mod n's) and old value only."""
+    n = len(olds)
+
+    def largest(values):
+        top = key(values[0])
+        for x in values[1:]:
+            top = jnp.maximum(top, key(x))
+        return top
+
+    if alone is None:
+        return [largest([x for terms in rhs_terms for x in terms] + list(olds))] * n
+    own = [largest([olds[k]] + [x for terms in rhs_terms[k::n] for x in terms]) for k in range(n)]
+    group = functools.reduce(jnp.maximum, own)
+    return [jnp.where(alone, x, group) for x in own]
 
 
 def _sum(terms):

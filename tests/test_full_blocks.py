@@ -221,6 +221,56 @@ def test_a_batch_equals_its_maps_solved_alone(maps, solved, method):
         np.testing.assert_array_equal(np.asarray(one.potential), np.asarray(batch.potential[i]))
 
 
+# ---------------------------------------------------------------- groups across a wall
+
+
+def far_side_of_a_wall(kind, h=34, w=62):
+    """A 24 x 24 room cut in two by a thin wall, the goal in the top part, the other part
+    reached only through a one-cell serpentine corridor of about 530 cells: the field on the
+    far side of the wall lies about e^-830 below the near side's. ``kind`` "row": the wall is
+    row 12, so the 2 x 2 groups of rows 12-13 hold wall cells whose outside neighbours lie on
+    the near side and free cells on the far side. "diagonal": the wall is the anti-diagonal
+    r + c = 25, so the groups on it hold one near and one far free cell on a diagonal."""
+    occ = np.ones((h, w), bool)
+    occ[1:25, 1:25] = False
+    if kind == "row":
+        occ[12, 1:25] = True
+    else:
+        for r in range(1, 25):
+            occ[r, 25 - r] = True
+    lanes = list(range(27, w - 2, 2))
+    for i, c in enumerate(lanes):
+        occ[1:h - 2, c] = False
+        if i + 1 < len(lanes):
+            occ[h - 3 if i % 2 == 0 else 1, c:c + 3] = False
+    occ[0, 1:lanes[0] + 1] = False            # the near part to the corridor, along the top edge
+    occ[h - 2, lanes[-1]] = False             # the corridor's end to the bottom edge
+    occ[h - 1, 12:lanes[-1] + 1] = False
+    occ[25:h - 1, 12] = False                 # and up into the far part
+    return occ
+
+
+@pytest.mark.parametrize("method, form", [("4-blsor-full", "extended"), ("4-blsor-full", "log"),
+                                          ("2-blsor-full", "extended")])
+def test_a_wall_between_fields_beyond_float64s_range(method, form):
+    """A group's update brings everything it reads to one scale. The values beside a thin
+    wall can differ by more than float64's range (2^1022, about e^708) when the far side is
+    reached by a long way round; a fixed cell's outside neighbours, or a second free cell
+    across a diagonal wall, must not set the scale of the group's other cells (which would
+    flush to 0, and the far part's field with them). The field must be the direct method's."""
+    occ = np.stack([far_side_of_a_wall("row"), far_side_of_a_wall("diagonal")])
+    goals = np.array([(2, 2), (2, 2)])
+    exact = hpf.solve(occ, goals, method="direct", formulation=form)
+    u = np.asarray(exact.log_distance())
+    near, far = u[0, 11, 1:25], u[0, 13, 1:25]
+    assert np.all(near - far > 760)  # the premise: beyond one float64 scale
+    assert u[1, 12, 12] - u[1, 13, 13] > 760
+    sol = hpf.solve(occ, goals, method=method, formulation=form)
+    assert np.all(sol.ok) and np.all(np.asarray(sol.stuck_cells) == 0)
+    reach = np.asarray(exact.reachable)
+    np.testing.assert_allclose(np.asarray(sol.log_distance())[reach], u[reach], rtol=0, atol=1e-9)
+
+
 # ---------------------------------------------------------------- ordering and omega="auto"
 
 

@@ -197,7 +197,7 @@ def run(state: Carry, problem: Problem, omega, tol, patience, limit, *, method: 
     """Sweep until a stop condition holds or ``limit`` sweeps are done in all (``loop``;
     ``tail=False``: to the last whole stretch of ``check_every`` sweeps before ``limit``)."""
     meth = get_method(method)
-    masks = methods.make_masks(lattice.split(problem.free), meth)
+    masks = methods.make_masks(lattice.split(problem.free), meth, lattice.split(problem.goal_mask))
     omega = jnp.asarray(omega, jnp.float64)
     unit = stencil.unit_of(omega)
     if damp_walls:

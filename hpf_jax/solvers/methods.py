@@ -31,10 +31,11 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import itertools
 
 import jax.numpy as jnp
 
-from ..formulations import held_factor
+from ..formulations import ZERO_EXPONENT, held_factor
 from . import blocks, stencil
 from .lattice import CELLS, T, at, replace
 from .table import Method
@@ -79,18 +80,48 @@ class Masks:
     group: dict      # top-left corner (a, b) -> bool array: the group there is all free
     #: full-block methods: top-left corner -> the group's weights (``Method.pattern``)
     patterns: dict = dataclasses.field(default_factory=dict)
+    #: full-block methods: top-left corner -> per cell of the group (block order), whether
+    #: its group's update reads its value: a free cell, or a fixed one beside a free cell
+    used: dict = dataclasses.field(default_factory=dict)
+    #: full-block methods: top-left corner -> where the group's free cells are two cells on a
+    #: diagonal with walls in the other two (each solved on its own: ``Formulation.update``)
+    alone: dict = dataclasses.field(default_factory=dict)
 
 
-def make_masks(free, method: Method):
-    """Build the update masks of ``method`` (a ``table.Method``) from the free sub-lattices."""
+def _adjacent(p, q):
+    return abs(p[0] - q[0]) + abs(p[1] - q[1]) == 1
+
+
+def make_masks(free, method: Method, goal=None):
+    """Build the update masks of ``method`` (a ``table.Method``) from the free sub-lattices and,
+    for a full-block method, the goal's (None: no cell is the goal)."""
     if not method.blocks:
         return Masks(free=free, point=free, group={})
     if method.full:
-        patterns = {}
+        # Which values a group's update reads, and which groups' two free cells have nothing
+        # between them but walls: the forms that bring a group's values to one scale must
+        # leave the others out of it. A group's fixed cells may border another region, whose
+        # values can lie more than float64's range below the group's own (a thin wall between
+        # a room near the goal and one reached by a long detour): scaled with them, the free
+        # cells' values would flush to 0 and the field would lose them for good.
+        if goal is None:
+            goal = tuple(jnp.zeros_like(f) for f in free)
+        patterns, used, alone = {}, {}, {}
         for corner in group_corners(method.group):
-            patterns[corner] = method.pattern(*(free[ca * T + cb] for ca, cb in group_cells(corner, method.group)))
+            cells = group_cells(corner, method.group)
+            fr = [free[ca * T + cb] for ca, cb in cells]
+            patterns[corner] = method.pattern(*fr)
+            used[corner] = tuple(
+                functools.reduce(jnp.logical_or, [fr[j] for j, q in enumerate(cells) if j == i or _adjacent(p, q)])
+                for i, p in enumerate(cells))
+            split = jnp.zeros_like(fr[0])
+            for i, j in itertools.combinations(range(len(cells)), 2):
+                if not _adjacent(cells[i], cells[j]):
+                    walls = [~fr[k] & ~goal[ca * T + cb] for k, (ca, cb) in enumerate(cells) if k not in (i, j)]
+                    split = split | functools.reduce(jnp.logical_and, [fr[i], fr[j]] + walls)
+            alone[corner] = split
         none = tuple(jnp.zeros_like(f) for f in free)
-        return Masks(free=free, point=none, group={}, patterns=patterns)
+        return Masks(free=free, point=none, group={}, patterns=patterns, used=used, alone=alone)
     group = {}
     grouped = [jnp.zeros_like(free[0]) for _ in CELLS]
     for corner in group_corners(method.group):
@@ -145,9 +176,15 @@ def _group_pass(phi, masks, method: Method, colour, form, omega, scale=None, uni
         block = stencil.sharing(block, unit)
         if method.full:
             # The cells' own values follow their outside sums (the block reads the fixed ones
-            # as rhs terms), and only the free cells take the result.
-            new = form.update(olds, outside + [[o] for o in olds], block, omegas)
+            # as rhs terms), and only the free cells take the result. What the block never
+            # reads (a fixed cell's outside neighbours and result, a free cell's own-value
+            # list, a fixed cell beside no free one) stays out of the update's scale.
             keep = [masks.free[ca * T + cb] for ca, cb in cells]
+            used = masks.used[corner]
+            outside = [[form.unused(x, f) for x in xs] for xs, f in zip(outside, keep)]
+            own = [[form.unused(o, u & ~f)] for o, u, f in zip(olds, used, keep)]
+            new = form.update(tuple(form.unused(o, f) for o, f in zip(olds, keep)), outside + own, block, omegas,
+                              alone=masks.alone[corner])
         else:
             new = form.update(olds, outside, block, omegas)
             keep = [masks.group[corner]] * len(cells)
@@ -191,10 +228,10 @@ def scales(exponents, masks, method: Method):
         group = {}
         for corner in group_corners(method.group):
             cells = group_cells(corner, method.group)
-            own = [exponents[ca * T + cb] for ca, cb in cells]
-            # the cells of a group that its pass updates share one exponent (``align``)
-            ref = own[0]
-            near = [[held_factor(at(exponents, ca, cb, dr, dc), ref) for dr, dc in outside_neighbours((ca, cb), cells)]
+            # each free cell's scale is its exponent, which the cells of a group its pass
+            # updates share (``align``; the two cells of an ``alone`` group keep their own)
+            near = [[held_factor(at(exponents, ca, cb, dr, dc), exponents[ca * T + cb])
+                     for dr, dc in outside_neighbours((ca, cb), cells)]
                     for ca, cb in cells]
             group[corner] = near
     point = None
@@ -222,14 +259,17 @@ def align(mantissas, exponents, method: Method, masks: Masks):
     m, e = list(mantissas), list(exponents)
     for corner in group_corners(method.group):
         idx = [ca * T + cb for ca, cb in group_cells(corner, method.group)]
-        ref = functools.reduce(jnp.maximum, [exponents[i] for i in idx])
-        for i in idx:
+        if method.full:
+            # the values the group's update reads (``Masks.used``): an unread fixed cell (the
+            # goal diagonal to a lone free cell) may be far above them; walls hold 0 at any scale
+            ok = [u & ~masks.alone[corner] for u in masks.used[corner]]
+            ref = functools.reduce(jnp.maximum, [jnp.where(u, exponents[i], ZERO_EXPONENT) for u, i in zip(ok, idx)])
+        else:
+            ok = [masks.group[corner]] * len(idx)
+            ref = functools.reduce(jnp.maximum, [exponents[i] for i in idx])
+        for u, i in zip(ok, idx):
             scaled = mantissas[i] * held_factor(exponents[i], ref)
-            if method.full:
-                m[i], e[i] = scaled, ref
-            else:
-                ok = masks.group[corner]
-                m[i], e[i] = jnp.where(ok, scaled, mantissas[i]), jnp.where(ok, ref, exponents[i])
+            m[i], e[i] = jnp.where(u, scaled, mantissas[i]), jnp.where(u, ref, exponents[i])
     return tuple(m), tuple(e)
 
 
