@@ -11,9 +11,11 @@ median of ``--repeats`` warm runs (compiled apart), all variants of a map side b
 process: "flipped" (``methods.sweep`` with the flipped form), "extended" (with the extended
 form), "held" (the loop's stretches: renormalise, recompute the factors, then
 ``check_every * HELD_STRETCHES`` sweeps with them held, as ``core.loop`` runs them, without the
-stopping test). Maps: n x n open rooms with one long wall (goal near a corner) and the
-project's room1. The field is the starting one with every free cell set to 0.5 (all cells
-"reached"), so every variant does the same arithmetic.
+stopping test). Every variant runs its sweep as the solver does (``core.run``): omega a run-time
+value and the block formulas' shared terms computed once (``stencil.computed_once``).
+Maps: n x n open rooms with one long wall (goal near a corner) and the project's room1. The
+field is the starting one with every free cell set to 0.5 (all cells "reached"), so every
+variant does the same arithmetic.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ import numpy as np  # noqa: E402
 
 from hpf_jax import formulations  # noqa: E402
 from hpf_jax.io import project_map  # noqa: E402
-from hpf_jax.solvers import core, lattice, methods, settings  # noqa: E402
+from hpf_jax.solvers import core, lattice, methods, settings, stencil  # noqa: E402
 from hpf_jax.solvers.table import get_method  # noqa: E402
 
 from . import common  # noqa: E402
@@ -50,32 +52,42 @@ def measure(grid, goal, method, sweeps, repeats, omega=1.85):
     prob = core.make_problem(jnp.asarray(grid), jnp.asarray(goal))
     meth = get_method(method)
     masks = methods.make_masks(lattice.split(prob.free), meth)
-    w = methods.wall_damped_omega(masks.free, jnp.float64(omega))
     ext, flip = formulations.EXTENDED, formulations.FLIPPED
     values = jnp.where(prob.occupied, 0.0, jnp.where(prob.goal_mask, 1.0, 0.5))
     linear = lattice.split(values)
     state = lattice.split(ext.encode(values))
     every = settings.DEFAULT_CHECK_EVERY * core.HELD_STRETCHES
 
-    settled = core.held_sweeps(lambda e: methods.scales(e, masks, meth),
-                               lambda x, fs, probe: methods.sweep(x, masks, meth, flip, w, fs, probe=probe),
-                               lambda m, e: methods.align(m, e, meth, masks))
-
-    def held_block(phi):  # as ``core.loop`` runs a renormalisation's stretches, tests aside
+    def held_block(phi, w, unit):  # as ``core.loop`` runs a renormalisation's stretches, tests aside
+        settled = core.held_sweeps(lambda e: methods.scales(e, masks, meth),
+                                   lambda x, fs, probe: methods.sweep(x, masks, meth, flip, w, fs, unit, probe),
+                                   lambda m, e: methods.align(m, e, meth, masks))
         m, e = zip(*(ext.settle(p) for p in phi))
         m, e, held = settled(m, e)
         m, _ = held(m, every)
         return tuple(jnp.stack([x, y]) for x, y in zip(m, e))
 
+    def bare(form):
+        def run(x, om):
+            w, unit = methods.wall_damped_omega(masks.free, om), stencil.unit_of(om)
+            return jax.lax.fori_loop(0, sweeps, lambda i, p: methods.sweep(p, masks, meth, form, w, unit=unit), x)
+        return jax.jit(run)
+
+    @jax.jit
+    def held(x, om):
+        w, unit = methods.wall_damped_omega(masks.free, om), stencil.unit_of(om)
+        return jax.lax.fori_loop(0, max(1, sweeps // every), lambda i, p: held_block(p, w, unit), x)
+
     runs = {
-        "flipped": (jax.jit(lambda x: jax.lax.fori_loop(0, sweeps, lambda i, p: methods.sweep(p, masks, meth, flip, w), x)), linear),
-        "extended": (jax.jit(lambda x: jax.lax.fori_loop(0, sweeps, lambda i, p: methods.sweep(p, masks, meth, ext, w), x)), state),
-        "held": (jax.jit(lambda x: jax.lax.fori_loop(0, max(1, sweeps // every), lambda i, p: held_block(p), x)), state),
+        "flipped": (bare(flip), linear),
+        "extended": (bare(ext), state),
+        "held": (held, state),
     }
+    om = jnp.float64(omega)  # an argument, as in a solve: a constant omega would fold the unit away
     out = {}
     for name, (fn, x) in runs.items():
         n = sweeps if name != "held" else max(1, sweeps // every) * every
-        t = common.time_call(lambda: fn(x), repeats=repeats)
+        t = common.time_call(lambda: fn(x, om), repeats=repeats)
         out[name] = dict(ms_per_sweep=1e3 * t["median_s"] / n, compile_s=t["compile_s"], sweeps=n)
     return out
 
