@@ -250,24 +250,30 @@ def far_side_of_a_wall(kind, h=34, w=62):
     return occ
 
 
+@pytest.fixture(scope="module")
+def far_sides():
+    """The two maps of ``far_side_of_a_wall`` and the direct method's log psi on them."""
+    occ = np.stack([far_side_of_a_wall("row"), far_side_of_a_wall("diagonal")])
+    goals = np.array([(2, 2), (2, 2)])
+    exact = hpf.solve(occ, goals, method="direct", formulation="extended")
+    u = np.asarray(exact.log_distance())
+    near, far = u[0, 11, 1:25], u[0, 13, 1:25]
+    assert np.all(near - far > 760)  # the premise: beyond one float64 scale
+    assert u[1, 12, 12] - u[1, 13, 13] > 760
+    return occ, goals, u, np.asarray(exact.reachable)
+
+
 @pytest.mark.parametrize("method, form", [("4-blsor-full", "extended"), ("4-blsor-full", "log"),
                                           ("2-blsor-full", "extended")])
-def test_a_wall_between_fields_beyond_float64s_range(method, form):
+def test_a_wall_between_fields_beyond_float64s_range(far_sides, method, form):
     """A group's update brings everything it reads to one scale. The values beside a thin
     wall can differ by more than float64's range (2^1022, about e^708) when the far side is
     reached by a long way round; a fixed cell's outside neighbours, or a second free cell
     across a diagonal wall, must not set the scale of the group's other cells (which would
     flush to 0, and the far part's field with them). The field must be the direct method's."""
-    occ = np.stack([far_side_of_a_wall("row"), far_side_of_a_wall("diagonal")])
-    goals = np.array([(2, 2), (2, 2)])
-    exact = hpf.solve(occ, goals, method="direct", formulation=form)
-    u = np.asarray(exact.log_distance())
-    near, far = u[0, 11, 1:25], u[0, 13, 1:25]
-    assert np.all(near - far > 760)  # the premise: beyond one float64 scale
-    assert u[1, 12, 12] - u[1, 13, 13] > 760
+    occ, goals, u, reach = far_sides
     sol = hpf.solve(occ, goals, method=method, formulation=form)
     assert np.all(sol.ok) and np.all(np.asarray(sol.stuck_cells) == 0)
-    reach = np.asarray(exact.reachable)
     np.testing.assert_allclose(np.asarray(sol.log_distance())[reach], u[reach], rtol=0, atol=1e-9)
 
 
