@@ -243,11 +243,14 @@ def scales(exponents, masks, method: Method):
 
 def align(mantissas, exponents, method: Method, masks: Masks):
     """A held state (``core.held_sweeps``) rescaled so that the cells of each group a group
-    pass updates (every group of a full-block method, the all-free ones of the paper's)
-    share one exponent, the group's largest: m' = m 2 ** (e - E), E the group's. The same
-    values, exactly (cells within a group differ by far less than 2 ** 1022, whose factor
-    would flush to 0; walls and unreached cells hold 0 at any scale). The other cells (the
-    point passes') keep their own; the point factors work with any exponents.
+    pass updates (the all-free groups of the paper's methods; in a full-block method, the
+    cells each group's update reads, ``Masks.used``) share one exponent, their largest:
+    m' = m 2 ** (e - E). The same values, exactly: those cells are free cells joined within
+    the group (cell to cell, or both beside the goal) and the fixed ones beside them (walls
+    hold 0 at any scale, the goal is the largest value there is), so they differ by far less
+    than 2 ** 1022, whose factor would flush to 0. The other cells keep their own: the point passes' (the point factors work with
+    any exponents), a fixed cell no update reads, and the two cells of an ``alone`` group
+    (free cells on a diagonal across walls, whose values may differ by more than that).
 
     Why: a group pass reads all its cells at the group's scale and writes them back at their
     own, so with per-cell exponents every held update multiplies its olds by one factor array
