@@ -192,7 +192,7 @@ def pass_costs(grid, goal, omega, repeats, n_sweeps):
         return jax.jit(run)
 
     def masks_of(meth, occ, goal_mask):
-        return methods.make_masks(lattice.split(~(occ | goal_mask)), meth)
+        return methods.make_masks(lattice.split(~(occ | goal_mask)), meth, lattice.split(goal_mask))
 
     def sweep_of(name):
         meth = table.get_method(name)

@@ -51,7 +51,7 @@ def maps_for(sizes, quick):
 def measure(grid, goal, method, sweeps, repeats, omega=1.85):
     prob = core.make_problem(jnp.asarray(grid), jnp.asarray(goal))
     meth = get_method(method)
-    masks = methods.make_masks(lattice.split(prob.free), meth)
+    masks = methods.make_masks(lattice.split(prob.free), meth, lattice.split(prob.goal_mask))
     ext, flip = formulations.EXTENDED, formulations.FLIPPED
     values = jnp.where(prob.occupied, 0.0, jnp.where(prob.goal_mask, 1.0, 0.5))
     linear = lattice.split(values)
