@@ -32,9 +32,9 @@ def test_computed_once_is_exact_and_not_folded():
 
 
 @functools.partial(jax.jit, static_argnames=("method", "form", "unit", "held"))
-def _run_2d(phi, free, omega, *, method, form, unit, held):
+def _run_2d(phi, free, goal_mask, omega, *, method, form, unit, held):
     meth = table.get_method(method)
-    masks = methods.make_masks(lattice.split(free), meth)
+    masks = methods.make_masks(lattice.split(free), meth, lattice.split(goal_mask))
     om = methods.wall_damped_omega(masks.free, omega)
     u = stencil.unit_of(omega) if unit else None
     if held:  # the extended form's sweeps with held exponents, as ``core.loop`` runs them
@@ -49,7 +49,7 @@ def _run_2d(phi, free, omega, *, method, form, unit, held):
 def _sweeps_2d(grid, goal, start, method, form, unit, held=False):
     prob = core.make_problem(jnp.asarray(grid), jnp.asarray(goal))
     phi = lattice.split(ref.start_state(prob.occupied, prob.goal_mask, start, form))
-    return _run_2d(phi, prob.free, jnp.float64(1.8), method=method, form=form, unit=unit, held=held)
+    return _run_2d(phi, prob.free, prob.goal_mask, jnp.float64(1.8), method=method, form=form, unit=unit, held=held)
 
 
 # The pair formulas compute nothing once (measured no faster), so they are checked in one form.

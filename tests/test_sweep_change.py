@@ -23,13 +23,13 @@ def _largest(form, before, after):
 
 
 @functools.partial(jax.jit, static_argnames=("method", "form", "dim"))
-def _three_ways(phi, free, probe, *, method, form, dim):
+def _three_ways(phi, free, goal, probe, *, method, form, dim):
     """(unmeasured sweep, measured with a traced probe, measured with probe=True)."""
     omega = jnp.float64(1.8)
     unit = stencil.unit_of(omega)
     if dim == 2:
         meth = table.get_method(method)
-        masks = methods.make_masks(free, meth)
+        masks = methods.make_masks(free, meth, goal)
         om = methods.wall_damped_omega(masks.free, omega)
         sweep = functools.partial(methods.sweep, masks=masks, method=meth, form=form, omega=om, unit=unit)
     else:
@@ -54,14 +54,14 @@ def test_measured_sweep_is_the_sweep_and_its_change(dim, method, form_name):
             grid, goal, start = ref.random_field(seed, (13, 18))
             prob = core.make_problem(jnp.asarray(grid), jnp.asarray(goal))
             phi = lattice.split(ref.start_state(prob.occupied, prob.goal_mask, start, form))
-            free = lattice.split(prob.free)
+            free, goal_subs = lattice.split(prob.free), lattice.split(prob.goal_mask)
         else:
             grid, goal, start = ref.random_field(seed, (5, 6, 7))
             occupied, goal_mask = _sweeps.problem(jnp.asarray(grid), jnp.asarray(goal))
             phi = _sweeps.split(ref.start_state(occupied, goal_mask, start, form))
-            free = _sweeps.split(~(occupied | goal_mask))
+            free, goal_subs = _sweeps.split(~(occupied | goal_mask)), None
         for probe in (True, False):
-            bare, (traced, change), (fixed, always) = _three_ways(phi, free, jnp.array(probe), method=method,
+            bare, (traced, change), (fixed, always) = _three_ways(phi, free, goal_subs, jnp.array(probe), method=method,
                                                                   form=form, dim=dim)
             for x in (traced, fixed):
                 assert all(bool(jnp.array_equal(a, b)) for a, b in zip(bare, x)), (method, seed)

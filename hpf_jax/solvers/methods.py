@@ -94,7 +94,7 @@ def _adjacent(p, q):
 
 def make_masks(free, method: Method, goal=None):
     """Build the update masks of ``method`` (a ``table.Method``) from the free sub-lattices and,
-    for a full-block method, the goal's (None: no cell is the goal)."""
+    for a full-block method (which needs it), the goal's."""
     if not method.blocks:
         return Masks(free=free, point=free, group={})
     if method.full:
@@ -105,7 +105,8 @@ def make_masks(free, method: Method, goal=None):
         # a room near the goal and one reached by a long detour): scaled with them, the free
         # cells' values would flush to 0 and the field would lose them for good.
         if goal is None:
-            goal = tuple(jnp.zeros_like(f) for f in free)
+            # a fixed cell is a wall or the goal, and the two read differently (``alone``)
+            raise ValueError(f"method {method.name!r} needs the goal's sub-lattices to build its masks")
         patterns, used, alone = {}, {}, {}
         for corner in group_corners(method.group):
             cells = group_cells(corner, method.group)
