@@ -231,6 +231,17 @@ def held_factor(e_from, e_to):
     return _pow2(jnp.where(d > 1023.0, -2048.0, d))
 
 
+def share_exponent(mantissas, exponents, idx, ok):
+    """A held state (lists of mantissa and exponent arrays) with cells ``idx`` at one exponent,
+    the largest of those where ``ok`` (one bool array per cell) holds, and unchanged elsewhere:
+    m' = m 2 ** (e - E), exact where the cells' values lie within float64's range of each
+    other (``solvers/methods.align``). Changes the lists in place."""
+    ref = functools.reduce(jnp.maximum, [jnp.where(u, exponents[i], ZERO_EXPONENT) for u, i in zip(ok, idx)])
+    for u, i in zip(ok, idx):
+        scaled = mantissas[i] * held_factor(exponents[i], ref)
+        mantissas[i], exponents[i] = jnp.where(u, scaled, mantissas[i]), jnp.where(u, ref, exponents[i])
+
+
 def _normalise(r, e):
     """(m, E) with m * 2 ** E = r * 2 ** e exactly and |m| in [1, 2); (0, ZERO_EXPONENT) for
     0 and subnormal r (see ``update``), r itself for inf and NaN, so they are still seen."""

@@ -35,7 +35,7 @@ import itertools
 
 import jax.numpy as jnp
 
-from ..formulations import ZERO_EXPONENT, held_factor
+from ..formulations import held_factor, share_exponent
 from . import blocks, stencil
 from .lattice import CELLS, T, at, replace
 from .table import Method
@@ -249,9 +249,10 @@ def align(mantissas, exponents, method: Method, masks: Masks):
     m' = m 2 ** (e - E). The same values, exactly: those cells are free cells joined within
     the group (cell to cell, or both beside the goal) and the fixed ones beside them (walls
     hold 0 at any scale, the goal is the largest value there is), so they differ by far less
-    than 2 ** 1022, whose factor would flush to 0. The other cells keep their own: the point passes' (the point factors work with
-    any exponents), a fixed cell no update reads, and the two cells of an ``alone`` group
-    (free cells on a diagonal across walls, whose values may differ by more than that).
+    than 2 ** 1022, whose factor would flush to 0. The other cells keep their own: the point
+    passes' (the point factors work with any exponents), a fixed cell no update reads, and
+    the two cells of an ``alone`` group (free cells on a diagonal across walls, whose values
+    may differ by more than that).
 
     Why: a group pass reads all its cells at the group's scale and writes them back at their
     own, so with per-cell exponents every held update multiplies its olds by one factor array
@@ -267,13 +268,9 @@ def align(mantissas, exponents, method: Method, masks: Masks):
             # the values the group's update reads (``Masks.used``): an unread fixed cell (the
             # goal diagonal to a lone free cell) may be far above them; walls hold 0 at any scale
             ok = [u & ~masks.alone[corner] for u in masks.used[corner]]
-            ref = functools.reduce(jnp.maximum, [jnp.where(u, exponents[i], ZERO_EXPONENT) for u, i in zip(ok, idx)])
         else:
             ok = [masks.group[corner]] * len(idx)
-            ref = functools.reduce(jnp.maximum, [exponents[i] for i in idx])
-        for u, i in zip(ok, idx):
-            scaled = mantissas[i] * held_factor(exponents[i], ref)
-            m[i], e[i] = jnp.where(u, scaled, mantissas[i]), jnp.where(u, ref, exponents[i])
+        share_exponent(m, e, idx, ok)
     return tuple(m), tuple(e)
 
 

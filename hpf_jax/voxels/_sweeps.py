@@ -39,7 +39,7 @@ from typing import Callable
 import jax
 import jax.numpy as jnp
 
-from ..formulations import FLIPPED, Formulation, held_factor
+from ..formulations import FLIPPED, Formulation, held_factor, share_exponent
 from ..solvers import core, stencil
 from . import _blocks
 
@@ -246,11 +246,7 @@ def align(mantissas, exponents, method: Method3D, masks: Masks):
     m, e = list(mantissas), list(exponents)
     for base in group_bases(method.group):
         idx = [index(c) for c in group_cells(base, method.group)]
-        ref = functools.reduce(jnp.maximum, [exponents[i] for i in idx])
-        ok = masks.group[base][0] | masks.group[base][1]
-        for i in idx:
-            m[i] = jnp.where(ok, mantissas[i] * held_factor(exponents[i], ref), mantissas[i])
-            e[i] = jnp.where(ok, ref, exponents[i])
+        share_exponent(m, e, idx, [masks.group[base][0] | masks.group[base][1]] * len(idx))
     return tuple(m), tuple(e)
 
 
