@@ -160,8 +160,8 @@ def solve(
     else:
         state = _batch.run_pool(fns, problem, omega_used, tol_, pat_, settings.max_iters, settings.check_every,
                                 width, report)
-    out = fns["finish"](state, problem, tol_, pat_)
-    out.update(goal=goals, omega=omega_used, omega_iterations=omega_iters)
+    out = fns["finish"](state, problem, omega_used, tol_, pat_)
+    out.update(goal=goals, omega_iterations=omega_iters)
     if plan is not None:
         out = plan.unpad(out)
     if not batched:
@@ -221,9 +221,9 @@ def solve_problem(occupancy, goal, settings: SolverSettings | None = None) -> So
     state = core.run(state, problem, w, tol, patience, jnp.int32(settings.max_iters),
                      method=settings.method, form=form, damp_walls=settings.damp_walls,
                      check_every=settings.check_every)
-    out = core.finish(state, problem, tol, patience, form=form)
+    out = core.finish(state, problem, w, tol, patience, form=form)
     return Solution(method=settings.method, formulation=form.name, tol=settings.tol,
-                    max_iters=settings.max_iters, patience=settings.patience, goal=goal, omega=w,
+                    max_iters=settings.max_iters, patience=settings.patience, goal=goal,
                     omega_iterations=its, **out)
 
 
@@ -310,7 +310,7 @@ def _omega(settings, occ, goals, batched):
 
 #: Per compiled piece, which arguments are per map (1) and which are shared (0): the vmap axes
 #: here, and which arguments a batch over devices splits (``sharding.BatchPlan.wrap_solver``).
-BATCHED_ARGS = dict(problem=(1, 1, 1), init=(1,), run=(1, 1, 1, 0, 0, 1), tail=(1, 1, 1, 0, 0, 1), finish=(1, 1, 0, 0),
+BATCHED_ARGS = dict(problem=(1, 1, 1), init=(1,), run=(1, 1, 1, 0, 0, 1), tail=(1, 1, 1, 0, 0, 1), finish=(1, 1, 1, 0, 0),
                     done=(1, 0, 0, 0))
 
 

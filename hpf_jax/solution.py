@@ -30,8 +30,9 @@ class Solution:
     - ``best_change`` / ``best_iteration``: the smallest change and the sweep that first
       reached it (Table I reports the latter as well).
     - ``status``: an ``hpf_jax.Status`` code (``hpf.Status(sol.status)`` on a single map;
-      ``sol.statuses`` lists every map's). ``omega``: the relaxation factor used (NaN for
-      the direct method).
+      ``sol.statuses`` lists every map's). ``omega``: the relaxation factor of the last sweeps
+      (below the one given where a stalled solve brought it nearer 1; NaN for the direct
+      method).
     - ``stuck_cells``: reachable free cells (goal excluded) with no strictly better
       4-neighbour; 0 means gradient descent reaches the goal from every reachable start.
     - ``history``: the change of each of the first ``len(history)`` sweeps (NaN after the end).

@@ -88,16 +88,31 @@ def test_status_messages_say_what_to_do():
 
 
 @pytest.mark.parametrize("formulation", ["flipped", "extended"])
-def test_undamped_corridor_stagnates_and_throws(formulation):
+def test_undamped_corridor_stalls_and_backs_omega_off(formulation):
     # Without wall damping, SOR at 1.85 carries rounding noise down one-cell corridors faster
     # than the field decays (``methods.wall_damped_omega``): the relative change stays near 2.
-    # That is a real stagnation, far above the rounding level, and must be reported as one.
+    # The solve stalls, and goes on with omega brought nearer 1 until it converges
+    # (``core.backed_off``): twice here, 1.85 -> 1.595 -> 1.4165.
     maze = mapgen.perfect_maze(32, 32, corridor=1, wall=1, seed=4)
     goal = tuple(int(v) for v in np.argwhere(~maze)[0])
-    sol = hpf.solve(maze, goal, method="sor", omega=1.85, formulation=formulation, damp_walls=False, throw=False)
+    sol = hpf.solve(maze, goal, method="sor", omega=1.85, formulation=formulation, damp_walls=False)
+    assert sol.statuses == [hpf.Status.CONVERGED]
+    assert float(sol.omega) == pytest.approx(1.0 + 0.7 ** 2 * 0.85, abs=1e-12)
+    assert int(sol.stuck_cells) == 0
+
+
+def test_undamped_corridor_in_log_form_stagnates_and_throws():
+    # Undamped on that maze, the log form stalls at every omega the back-off tries (1.85
+    # down to 1.29, measured): a real stagnation, far above the rounding level, reported as
+    # one after the last back-off.
+    maze = mapgen.perfect_maze(32, 32, corridor=1, wall=1, seed=4)
+    goal = tuple(int(v) for v in np.argwhere(~maze)[0])
+    kw = dict(method="sor", omega=1.85, formulation="log", damp_walls=False)
+    sol = hpf.solve(maze, goal, throw=False, **kw)
     assert int(sol.status) == hpf.Status.STAGNATED
+    assert float(sol.omega) == pytest.approx(1.0 + 0.7 ** 3 * 0.85, abs=1e-12)
     assert float(sol.best_change) > 1e-3
     with pytest.raises(hpf.SolveError, match="STAGNATED"):
-        hpf.solve(maze, goal, method="sor", omega=1.85, formulation=formulation, damp_walls=False)
-    damped = hpf.solve(maze, goal, method="sor", omega=1.85, formulation=formulation)
+        hpf.solve(maze, goal, **kw)
+    damped = hpf.solve(maze, goal, method="sor", omega=1.85, formulation="log")
     assert hpf.Status(int(damped.status)).ok

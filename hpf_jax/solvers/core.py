@@ -68,7 +68,9 @@ HELD_RANGE = 2.0 ** 512
 #: building (the relative change stuck for half the run, 22,723 voxels stuck) and block SOR
 #: of pairs on a 64^3 one, and both reached the rounding floor at omega 1.5-1.6
 #: (``benchmarks/RESULTS.md``); a smaller omega keeps rounding from outgrowing the tiny far
-#: values. The sweeps done are kept: the field is already near the solution.
+#: values. In 2D the block methods stagnated at omega 1.85 on the Moving AI maze512-16-0
+#: in the complete forms, with the relative change near 2 (values changing sign), and reached
+#: the floor at 1.7. The sweeps done are kept: the field is already near the solution.
 OMEGA_BACKOFF = 0.7
 BACKOFFS = 3
 
@@ -146,6 +148,10 @@ class Carry(NamedTuple):
     #: (or an arrival) ...
     record: jax.Array
     record_k: jax.Array   # ... and its sweep; the stall is counted from here
+    #: times omega was brought nearer 1 after a stall (``backed_off``): the sweeps run at
+    #: ``omega_after(omega, backoffs)``. In the carry, so that a loop run in chunks goes on
+    #: at the omega it had.
+    backoffs: jax.Array
 
 
 def start(phi, history: int) -> Carry:
@@ -153,7 +159,7 @@ def start(phi, history: int) -> Carry:
     inf = jnp.array(jnp.inf, jnp.float64)
     zero = jnp.int32(0)
     return Carry(phi, zero, inf, inf, zero, jnp.full((history,), jnp.nan, jnp.float64), jnp.array(True),
-                 inf, zero)
+                 inf, zero, zero)
 
 
 def advance(c: Carry, new, k, change, moving) -> Carry:
@@ -167,7 +173,7 @@ def advance(c: Carry, new, k, change, moving) -> Carry:
     if hist.shape[0]:
         hist = hist.at[k - 1].set(change, mode="drop")
     return Carry(new, k, change, jnp.where(low, change, c.best), jnp.where(low, k, c.best_k), hist, moving,
-                 jnp.where(rec, change, record), jnp.where(rec, k, record_k))
+                 jnp.where(rec, change, record), jnp.where(rec, k, record_k), c.backoffs)
 
 
 #: ``stop_reason`` of a loop that has not stopped yet.
@@ -195,59 +201,72 @@ def stop_reason(c: Carry, tol, patience, max_iters, form: Formulation):
 def run(state: Carry, problem: Problem, omega, tol, patience, limit, *, method: str, form: Formulation,
         damp_walls: bool, check_every: int = 1, tail: bool = True) -> Carry:
     """Sweep until a stop condition holds or ``limit`` sweeps are done in all (``loop``;
-    ``tail=False``: to the last whole stretch of ``check_every`` sweeps before ``limit``)."""
+    ``tail=False``: to the last whole stretch of ``check_every`` sweeps before ``limit``), with
+    omega brought nearer 1 where the solve stalls (``backed_off``). ``omega``: the omega the
+    solve started with; the carry's ``backoffs`` says how far it has been brought down."""
     meth = get_method(method)
     masks = methods.make_masks(lattice.split(problem.free), meth, lattice.split(problem.goal_mask))
-    omega = jnp.asarray(omega, jnp.float64)
-    unit = stencil.unit_of(omega)
-    if damp_walls:
-        omega = methods.wall_damped_omega(masks.free, omega)
-    else:
-        omega = (omega,) * len(lattice.CELLS)
-    settled = None
-    if hasattr(form, "settle"):
-        settled = held_sweeps(lambda e: methods.scales(e, masks, meth),
-                              lambda x, fs, probe: methods.sweep(x, masks, meth, FLIPPED, omega, fs, unit, probe),
-                              lambda m, e: methods.align(m, e, meth, masks))
 
-    return loop(state, lambda phi, probe: methods.sweep(phi, masks, meth, form, omega, unit=unit, probe=probe),
-                tol, patience, limit,
-                form=form, check_every=check_every, settled=settled, tail=tail)
+    def run_at(c, om, give_up):
+        unit = stencil.unit_of(om)
+        cells = methods.wall_damped_omega(masks.free, om) if damp_walls else (om,) * len(lattice.CELLS)
+        settled = None
+        if hasattr(form, "settle"):
+            settled = held_sweeps(lambda e: methods.scales(e, masks, meth),
+                                  lambda x, fs, probe: methods.sweep(x, masks, meth, FLIPPED, cells, fs, unit, probe),
+                                  lambda m, e: methods.align(m, e, meth, masks))
+        return loop(c, lambda phi, probe: methods.sweep(phi, masks, meth, form, cells, unit=unit, probe=probe),
+                    tol, patience, limit, form=form, check_every=check_every, settled=settled, give_up=give_up,
+                    tail=tail)
+
+    return backed_off(state, run_at, omega, tol, patience, limit, form=form)
 
 
-def backed_off(state: Carry, run_at, omega, tol, patience, limit, *, form: Formulation):
+def omega_after(omega, backoffs):
+    """``omega`` brought nearer 1 ``backoffs`` times (``OMEGA_BACKOFF``): the omega of a solve's
+    sweeps after that many back-offs (``backed_off``)."""
+    return jax.lax.fori_loop(0, backoffs, lambda i, om: 1.0 + OMEGA_BACKOFF * (om - 1.0),
+                             jnp.asarray(omega, jnp.float64))
+
+
+def backed_off(state: Carry, run_at, omega, tol, patience, limit, *, form: Formulation) -> Carry:
     """``run_at(state, omega, give_up)`` (a loop to its stop, such as ``loop``), run again with
     a smaller omega while it stalls (``OMEGA_BACKOFF``, from an omega above 1 only, at most
     ``BACKOFFS`` times). While a back-off is left, a run gives up as soon as it is ``stalling`` (no new
     smallest change for ``STAGNATION_PATIENCE`` x ``patience`` sweeps above the rounding
     level), without waiting for stagnation's half of the run; the last run stops by the
     stopping rule alone. The rule's records restart with each omega; the sweep count and
-    ``limit`` go on. Returns (the carry at the last stop, the omega of the last run).
-    ``omega`` is a traced scalar: the loop is compiled once."""
+    ``limit`` go on.
 
-    def left(om, n):
-        return (n <= BACKOFFS) & (om > 1.0)
+    ``omega`` is the solve's first omega, a traced scalar (the loop is compiled once); the
+    carry counts the back-offs done (``Carry.backoffs``), so a solve run in chunks (calls
+    with a growing ``limit``, ``hpf_jax._batch``) goes on where the last chunk left it and
+    does the same sweeps as one call: the first run of a call goes on at the carry's omega,
+    and a stall at a chunk's end backs off in the call that found it."""
+
+    left = lambda c: (c.backoffs < BACKOFFS) & (omega > 1.0)  # noqa: E731  a back-off is left
 
     def again(s):
-        c, om, n = s
+        c, first = s
         reason = stop_reason(c, tol, patience, limit, form)
         # stopped STAGNATED, or given up (still running by the rule) at a stall
         stuck = (reason == Status.STAGNATED) | ((reason == RUNNING) & stalling(c, patience, form))
-        return (n == 0) | (stuck & left(om, n))
+        return first | (stuck & left(c))
 
     def body(s):
-        c, om, n = s
-        later = n > 0
-        om = jnp.where(later, 1.0 + OMEGA_BACKOFF * (om - 1.0), om)  # > 1: ``left`` asked om > 1
+        c, first = s
+        later = ~first
         inf = jnp.array(jnp.inf, jnp.float64)
         c = c._replace(best=jnp.where(later, inf, c.best), best_k=jnp.where(later, c.k, c.best_k),
-                       record=jnp.where(later, inf, c.record), record_k=jnp.where(later, c.k, c.record_k))
-        more = left(om, n + 1)  # a back-off left after this run: give up at the first stall
-        return run_at(c, om, lambda cc: more & stalling(cc, patience, form)), om, n + 1
+                       record=jnp.where(later, inf, c.record), record_k=jnp.where(later, c.k, c.record_k),
+                       backoffs=c.backoffs + later.astype(jnp.int32))
+        more = left(c)  # a back-off left after this run: give up at the first stall
+        return run_at(c, omega_after(omega, c.backoffs), lambda cc: more & stalling(cc, patience, form)), \
+            jnp.array(False)
 
     omega = jnp.asarray(omega, jnp.float64)
-    c, om, _ = jax.lax.while_loop(again, body, (state, omega, jnp.int32(0)))
-    return c, om
+    c, _ = jax.lax.while_loop(again, body, (state, jnp.array(True)))
+    return c
 
 
 def arrivals(form: Formulation, since, after):
@@ -499,8 +518,9 @@ def stuck_mask(potential, passable, reach, goal_mask, form: Formulation):
     return reach & ~goal_mask & ~any_better
 
 
-def finish(state, problem: Problem, tol, patience, form: Formulation):
-    """Crop the field, decide the status, count stuck cells."""
+def finish(state, problem: Problem, omega, tol, patience, form: Formulation):
+    """Crop the field, decide the status, count stuck cells; ``omega`` the solve's first, and
+    the result's the omega of its last sweeps (``backed_off``)."""
     h, w = problem.occupancy.shape
     full = form.decode(lattice.merge(state.phi))
     reach = problem.reachable
@@ -516,4 +536,5 @@ def finish(state, problem: Problem, tol, patience, form: Formulation):
         status=status_of(state, tol, patience, form),
         stuck_cells=jnp.sum(stuck).astype(jnp.int32),
         history=state.history,
+        omega=omega_after(omega, state.backoffs),
     )

@@ -316,9 +316,10 @@ def run(occupancy, goal, omega, tol, patience, max_iters, *, method: str, form: 
     occupied, goal_mask, run_at = _prepared(occupancy, goal, method, form, damp_walls)
     values = jnp.where(occupied, form.wall, jnp.where(goal_mask, form.goal, form.init)).astype(jnp.float64)
     start = core.start(split(form.encode(values)), history)
-    return core.backed_off(start, lambda c, om, give_up: run_at(c, om, give_up, tol, patience, max_iters,
-                                                                check_every, tail),
-                           omega, tol, patience, max_iters, form=form)
+    c = core.backed_off(start, lambda c, om, give_up: run_at(c, om, give_up, tol, patience, max_iters,
+                                                             check_every, tail),
+                        omega, tol, patience, max_iters, form=form)
+    return c, core.omega_after(omega, c.backoffs)
 
 
 def run_tail(state, occupancy, goal, omega, tol, patience, max_iters, *, method: str, form: Formulation,
