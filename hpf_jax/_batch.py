@@ -76,7 +76,7 @@ def run_to(fns, state, problem, omega, tol, patience, limit, max_iters: int):
     running short of its limit. Returns (the state, per map whether it is finished: stopped
     by the rule or at ``max_iters``)."""
     def stopped(s):  # by the rule, not by a sweep limit
-        return np.asarray(fns["done"](s, tol, patience, jnp.int32(np.iinfo(np.int32).max)))
+        return np.asarray(fns["done"](s, omega, tol, patience, jnp.int32(np.iinfo(np.int32).max)))
 
     state = fns["run"](state, problem, omega, tol, patience, limit)
     done = stopped(state)

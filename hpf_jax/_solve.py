@@ -72,7 +72,8 @@ def solve(
         ``check_every - 1`` sweeps after a test every sweep would have stopped it.
       damp_walls: relax cells next to a wall or the goal with omega = 1 (see
         ``methods.wall_damped_omega``). None: on for "flipped", "log" and "extended", whose relative
-        stopping rule needs it; off for "paper", which then is exactly the paper's method.
+        stopping rule needs it; off for "paper", which then is the paper's method (unless it
+        stalls: a sweep solve that stalls goes on with omega brought nearer 1, ``core.backed_off``).
       progress: None, True (print sweeps and change to stderr about twice a second), or a
         callable ``progress(iterations, change)``. Running in chunks does not change the result.
       settings: a ``SolverSettings`` (e.g. ``SolverSettings.paper()`` for the paper's setting);
@@ -311,7 +312,7 @@ def _omega(settings, occ, goals, batched):
 #: Per compiled piece, which arguments are per map (1) and which are shared (0): the vmap axes
 #: here, and which arguments a batch over devices splits (``sharding.BatchPlan.wrap_solver``).
 BATCHED_ARGS = dict(problem=(1, 1, 1), init=(1,), run=(1, 1, 1, 0, 0, 1), tail=(1, 1, 1, 0, 0, 1), finish=(1, 1, 1, 0, 0),
-                    done=(1, 0, 0, 0))
+                    done=(1, 1, 0, 0, 0))
 
 
 @functools.lru_cache(maxsize=None)
@@ -334,7 +335,8 @@ def _pieces(method, form, history, damp_walls, check_every):
                               tail=check_every == 1),
         tail=functools.partial(core.run, method=method, form=form, damp_walls=damp_walls, check_every=1),
         finish=functools.partial(core.finish, form=form),
-        done=functools.partial(core.done, form=form),
+        done=lambda state, omega, tol, patience, max_iters: core.done(state, tol, patience, max_iters, form=form,
+                                                                      omega=omega),
     )
 
 

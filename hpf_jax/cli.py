@@ -1011,7 +1011,11 @@ def cmd_demo(args):
     def fmt(cells):
         return "  ".join(c.rjust(w) if j in right else c.ljust(w) for j, (c, w) in enumerate(zip(cells, widths)))
 
-    omega = "" if not _iterative(sol.method) else f"omega {float(np.asarray(sol.omega)[0]):.4g}, "
+    omega = ""
+    if _iterative(sol.method):
+        # one omega per solve: a stalled solve ends at a smaller one (``core.backed_off``)
+        lo, hi = float(np.min(np.asarray(sol.omega))), float(np.max(np.asarray(sol.omega)))
+        omega = f"omega {hi:.4g}, " if lo == hi else f"omega {lo:.4g}-{hi:.4g}, "
     print(f"{args.map} ({m.shape[0]}x{m.shape[1]}), {args.method}, {args.formulation} formulation, "
           f"{omega}{len(goals)} solves in {seconds:.1f} s")
     print(fmt(header))

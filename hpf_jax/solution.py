@@ -28,7 +28,8 @@ class Solution:
       sweep's max-norm change (the direct method: its last correction max |log phi|, 0 for
       its single solve of the linear forms).
     - ``best_change`` / ``best_iteration``: the smallest change and the sweep that first
-      reached it (Table I reports the latter as well).
+      reached it (Table I reports the latter as well); since the last back-off of omega,
+      where a stalled solve brought it nearer 1.
     - ``status``: an ``hpf_jax.Status`` code (``hpf.Status(sol.status)`` on a single map;
       ``sol.statuses`` lists every map's). ``omega``: the relaxation factor of the last sweeps
       (below the one given where a stalled solve brought it nearer 1; NaN for the direct

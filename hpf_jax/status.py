@@ -34,10 +34,10 @@ _MESSAGES = {
     ),
     Status.STAGNATED: (
         "Stagnated: the change stopped decreasing for half the run while still far above "
-        "rounding level, so the iteration is not converging, even with omega brought nearer 1 "
-        "(a stalled sweep solve does that itself up to three times; `omega` is the last one). "
-        "Try a smaller omega, or 'direct' (2D, on the CPU), or a larger `patience` if the "
-        "convergence is merely slow and uneven."
+        "rounding level, so the iteration is not converging (a sweep solve started at an omega "
+        "above 1 has already brought omega nearer 1 up to three times; `omega` is the last). "
+        "Try a smaller omega, method 'direct', or a larger `patience` if the convergence is "
+        "merely slow and uneven."
     ),
     Status.MAX_ITERS: (
         "The maximum number of sweeps was reached before convergence. Increase `max_iters`, "

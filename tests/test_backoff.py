@@ -71,8 +71,8 @@ def test_a_solve_that_does_not_stall_keeps_its_omega():
 
 @pytest.mark.parametrize("width", [1, 2])
 def test_in_a_batch_and_in_chunks_each_map_backs_off_as_alone(width, monkeypatch):
-    # a stalling map and a calm one (a wider room, the goal in its middle), side by side in
-    # slots and cut into chunks of 16 sweeps: each stall found at a chunk's end or within one
+    # two stalling maps and a calm one (a three-cell corridor, the goal in its middle), side by
+    # side in slots and cut into chunks of 16 sweeps
     grids = np.ones((3, 5, 60), bool)
     grids[0, 2, :] = False            # the corridor
     grids[1, 1:4, :] = False          # a three-cell corridor
@@ -80,7 +80,7 @@ def test_in_a_batch_and_in_chunks_each_map_backs_off_as_alone(width, monkeypatch
     goals = np.array([[2, 0], [2, 30], [2, 59]])
     kw = dict(STALLING, method="4-blsor-full")
     alone = [hpf.solve(grids[i], tuple(goals[i]), **kw) for i in range(3)]
-    assert float(alone[0].omega) < 1.85 and float(alone[2].omega) < 1.85
+    assert float(alone[0].omega) < 1.85 and float(alone[2].omega) < 1.85 and float(alone[1].omega) == 1.85
     monkeypatch.setattr(_batch, "default_width", lambda n: width)
     monkeypatch.setattr(_batch, "next_chunk", lambda chunk, seconds, every: 2 * every)
     chunks = []
@@ -97,3 +97,24 @@ def test_the_pure_solve_backs_off_as_the_solver_does():
     assert float(pure.omega) == float(sol.omega) < 1.85
     assert int(pure.iterations) == int(sol.iterations)
     np.testing.assert_allclose(np.asarray(pure.potential), np.asarray(sol.potential), rtol=1e-12)
+
+
+@pytest.mark.parametrize("max_iters", [496, 497, 801, 803])
+def test_a_solve_cut_off_at_or_after_a_back_off_is_the_same_in_chunks(max_iters, monkeypatch):
+    # The corridor's SOR solve stagnates at sweep 496 and backs off there (a test every 8
+    # sweeps), and again later. A limit of 497 or 803 leaves the last sweeps to the loop's
+    # tail piece (``core.loop``), after a back-off; in chunks each stall lands at a chunk's
+    # end or within one.
+    kw = dict(STALLING, method="sor", max_iters=max_iters)
+    one = hpf.solve(CORRIDOR, (0, 0), **kw)
+    monkeypatch.setattr(_batch, "next_chunk", lambda chunk, seconds, every: 2 * every)
+    chunked = hpf.solve(CORRIDOR, (0, 0), progress=lambda k, c: None, **kw)
+    same(chunked, one)
+    assert int(one.iterations) == max_iters
+    if max_iters == 496:
+        # stagnated at the sweep limit: reported as such, at the omega it ran with (no back-off
+        # is left to try within the limit)
+        assert one.statuses == [hpf.Status.STAGNATED] and float(one.omega) == 1.85
+        assert np.isfinite(float(one.best_change))
+    else:
+        assert one.statuses == [hpf.Status.MAX_ITERS] and float(one.omega) < 1.85

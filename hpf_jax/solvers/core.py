@@ -242,15 +242,17 @@ def backed_off(state: Carry, run_at, omega, tol, patience, limit, *, form: Formu
     carry counts the back-offs done (``Carry.backoffs``), so a solve run in chunks (calls
     with a growing ``limit``, ``hpf_jax._batch``) goes on where the last chunk left it and
     does the same sweeps as one call: the first run of a call goes on at the carry's omega,
-    and a stall at a chunk's end backs off in the call that found it."""
+    and a stall found at a chunk's end (``limit``) backs off at the start of the next call,
+    before its first sweep (``done`` calls such a solve unfinished). At the solve's own
+    sweep limit nothing is left to back off for: a solve that stagnates there is STAGNATED."""
 
-    left = lambda c: (c.backoffs < BACKOFFS) & (omega > 1.0)  # noqa: E731  a back-off is left
+    left = lambda c: backoff_left(c, omega)  # noqa: E731
 
     def again(s):
         c, first = s
         reason = stop_reason(c, tol, patience, limit, form)
-        # stopped STAGNATED, or given up (still running by the rule) at a stall
-        stuck = (reason == Status.STAGNATED) | ((reason == RUNNING) & stalling(c, patience, form))
+        # stopped STAGNATED short of the limit, or given up (still running by the rule) at a stall
+        stuck = ((reason == Status.STAGNATED) & (c.k < limit)) | ((reason == RUNNING) & stalling(c, patience, form))
         return first | (stuck & left(c))
 
     def body(s):
@@ -267,6 +269,12 @@ def backed_off(state: Carry, run_at, omega, tol, patience, limit, *, form: Formu
     omega = jnp.asarray(omega, jnp.float64)
     c, _ = jax.lax.while_loop(again, body, (state, jnp.array(True)))
     return c
+
+
+def backoff_left(c: Carry, omega):
+    """Whether a solve started at ``omega`` may still back off (``backed_off``): fewer than
+    ``BACKOFFS`` done, from an omega above 1."""
+    return (c.backoffs < BACKOFFS) & (jnp.asarray(omega) > 1.0)
 
 
 def arrivals(form: Formulation, since, after):
@@ -429,9 +437,16 @@ def held_sweeps(scales, sweep, align=None):
     return settled
 
 
-def done(state: Carry, tol, patience, max_iters, *, form: Formulation):
-    """Whether ``run`` would stop for a reason other than its chunk limit."""
-    return stop_reason(state, tol, patience, max_iters, form) != RUNNING
+def done(state: Carry, tol, patience, max_iters, *, form: Formulation, omega=None):
+    """Whether ``run`` would stop for a reason other than its chunk limit. ``omega`` (the
+    solve's first): a solve STAGNATED at a chunk's end with a back-off left is not done, it
+    backs off in the next call (``backed_off``); None: no back-off is left to wait for (a
+    loop run to its sweep limit in one call has backed off already)."""
+    reason = stop_reason(state, tol, patience, max_iters, form)
+    going = reason == RUNNING
+    if omega is not None:
+        going = going | ((reason == Status.STAGNATED) & backoff_left(state, omega))
+    return ~going
 
 
 def stalled(c: Carry, patience, form: Formulation):

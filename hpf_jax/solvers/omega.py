@@ -48,7 +48,8 @@ Safety rule (what the estimate is of, and the margin):
    amplified relative to each cell's tiny value more the closer omega is to 2 (see
    ``core.RELATIVE_FLOOR_LEVEL``), and the sweeps are bounded below by the front of values
    crossing the map, not by rho. Measured on the project's rooms, above the cap the relative
-   change stalls far above rounding (STAGNATED) while the sweeps saved below it are few. It is
+   change stalled far above rounding (STAGNATED, before a stalled solve backed omega off)
+   while the sweeps saved below it are few. It is
    a guard for maps like these, not a bound proven for all.
 4. In the relative formulations the automatic omega is also at least ``RELATIVE_OMEGA_MIN``
    (the default 1.85). omega_opt is the asymptotic optimum of the undamped linear iteration;
