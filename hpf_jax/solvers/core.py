@@ -12,6 +12,8 @@ rounding level (below ``floor_level``): ROUNDING_FLOOR; above it, STAGNATED once
 second half of the run brought no new smallest change (see ``stalled``). For omega > 1 the
 max-norm change in float64 never falls below about 1.4e-15; it cycles at a few ulps for ever, so (1) alone
 would never end. (3) ``max_iters`` sweeps: MAX_ITERS. (4) A NaN change: NONFINITE.
+A solve that stalls above rounding level goes on with omega brought nearer 1 before it is
+called STAGNATED (``backed_off``).
 """
 
 from __future__ import annotations
