@@ -85,6 +85,9 @@ def test_status_messages_say_what_to_do():
     for s in hpf.Status:
         assert len(s.message) > 30
     assert "max_iters" in hpf.Status.MAX_ITERS.message
+    # a stagnated solve has backed omega off already: the message says so, and what is left
+    stagnated = hpf.Status.STAGNATED.message
+    assert "brought omega nearer 1" in stagnated and "'direct'" in stagnated and "patience" in stagnated
 
 
 @pytest.mark.parametrize("formulation", ["flipped", "extended"])
