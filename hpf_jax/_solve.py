@@ -335,8 +335,7 @@ def _pieces(method, form, history, damp_walls, check_every):
                               tail=check_every == 1),
         tail=functools.partial(core.run, method=method, form=form, damp_walls=damp_walls, check_every=1),
         finish=functools.partial(core.finish, form=form),
-        done=lambda state, omega, tol, patience, max_iters: core.done(state, tol, patience, max_iters, form=form,
-                                                                      omega=omega),
+        done=functools.partial(core.done, form=form),
     )
 
 

@@ -439,16 +439,12 @@ def held_sweeps(scales, sweep, align=None):
     return settled
 
 
-def done(state: Carry, tol, patience, max_iters, *, form: Formulation, omega=None):
-    """Whether ``run`` would stop for a reason other than its chunk limit. ``omega`` (the
-    solve's first): a solve STAGNATED at a chunk's end with a back-off left is not done, it
-    backs off in the next call (``backed_off``); None: no back-off is left to wait for (a
-    loop run to its sweep limit in one call has backed off already)."""
+def done(state: Carry, omega, tol, patience, max_iters, *, form: Formulation):
+    """Whether ``run`` would stop for a reason other than its chunk limit. ``omega``: the
+    solve's first; a solve STAGNATED at a chunk's end with a back-off left is not done, it
+    backs off in the next call (``backed_off``)."""
     reason = stop_reason(state, tol, patience, max_iters, form)
-    going = reason == RUNNING
-    if omega is not None:
-        going = going | ((reason == Status.STAGNATED) & backoff_left(state, omega))
-    return ~going
+    return (reason != RUNNING) & ~((reason == Status.STAGNATED) & backoff_left(state, omega))
 
 
 def stalled(c: Carry, patience, form: Formulation):

@@ -145,7 +145,7 @@ def _sweep(occ, goals, form, method, omega, spent, tol, patience, max_iters, dam
         take = np.concatenate([np.arange(i, i + n), np.full(width - n, i)])
         grids, gs, rs = occ_j[take], goals_j[take], jnp.asarray(reach[take])
         state, used = fns["run"](grids, gs, omega[take], *scalars)
-        stopped = np.asarray(fns["done"](state, *scalars[:2]))
+        stopped = np.asarray(fns["done"](state, omega[take], *scalars[:2]))
         if check_every > 1 and np.any(~stopped & (np.asarray(state.k) < max_iters)):
             # the sweeps left before max_iters, fewer than check_every (``core.loop``'s tail)
             state = fns["tail"](state, grids, gs, used, *scalars)
@@ -184,8 +184,9 @@ def _compiled_sweeps(method, form_name, damp, check_every, one: bool = False):
         run=(run, (0, 0, 0, None, None, None)),
         tail=(functools.partial(_sweeps.run_tail, **kw), (0, 0, 0, 0, None, None, None)),
         # stopped by the rule (not by a sweep limit)
-        done=(lambda state, tol, patience: core.done(state, tol, patience, np.iinfo(np.int32).max, form=form),
-              (0, None, None)),
+        done=(lambda state, omega, tol, patience: core.done(state, omega, tol, patience, np.iinfo(np.int32).max,
+                                                            form=form),
+              (0, 0, None, None)),
         finish=(functools.partial(_finish, form=form), (0, 0, 0, 0, None, None)),
     )
     if one:
