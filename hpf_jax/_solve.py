@@ -244,23 +244,10 @@ def _solve_direct(settings, form, occ, goals, batched) -> Solution:
     the CPU device."""
     from .solvers import direct
 
-    cpu = jax.devices("cpu")[0]
-    occ_np = np.asarray(occ)
-    # one sparsity pattern for the batch: the cells free in any of its maps
-    system = direct.system_for(~np.all(occ_np, axis=0) if batched else ~occ_np)
     rounds = min(settings.max_iters, direct.MAX_ROUNDS)
-
-    def one_map(i):
-        o, g = (occ[i], goals[i]) if batched else (occ, goals)
-        return direct_map(form.name, rounds, o, g, system, cpu)
-
-    # One map at a time through the same compiled function: under vmap every map of a batch
-    # runs as many rounds as the slowest (measured on room1's six goals: 30 factorizations in
-    # place of 19, 1.5x the time), klujax factorizes the maps of a vmapped call one after
-    # another anyway, and a round's rescues are lax.conds, which vmap would run every branch of.
-    with jax.default_device(cpu):
-        system = jax.device_put(system, cpu)
-        parts = [one_map(i) for i in range(occ_np.shape[0] if batched else 1)]
+    occ_np = np.asarray(occ)
+    maps = occ_np if batched else occ_np[None]
+    parts = direct_maps(form.name, rounds, maps, goals if batched else goals[None])
     # a single map's arrays are its Solution's as they come (no batch axis added and taken
     # off again: on a small map those copies cost as much as the factorization)
     out = {k: jnp.stack([p[k] for p in parts]) for k in parts[0]} if batched else parts[0]
@@ -269,6 +256,33 @@ def _solve_direct(settings, form, occ, goals, batched) -> Solution:
                omega_iterations=jnp.zeros(lead, jnp.int32), history=jnp.full(lead + (settings.history,), jnp.nan))
     return Solution(method=settings.method, formulation=form.name, tol=settings.tol, max_iters=rounds,
                     patience=settings.patience, **out)
+
+
+def direct_maps(form_name, rounds, maps, goals) -> list:
+    """Each map (or voxel grid) of the host bool batch ``maps`` (B, ...) with its goal by the
+    direct method, on the CPU device: a list of the per-map fields of their Solutions.
+
+    Solved on the maps padded with walls to their bucket shape (``direct.bucket_shape``:
+    one compiled solve for the maps of nearby shapes) and cropped back; one sparsity pattern
+    for the batch, the cells free in any of its maps."""
+    from .solvers import direct
+
+    cpu = jax.devices("cpu")[0]
+    shape = maps.shape[1:]
+    grids = direct.on_bucket(maps, len(shape))
+    crop = tuple(slice(0, n) for n in shape)
+    # One map at a time through the same compiled function: under vmap every map of a batch
+    # runs as many rounds as the slowest (measured on room1's six goals: 30 factorizations in
+    # place of 19, 1.5x the time), klujax factorizes the maps of a vmapped call one after
+    # another anyway, and a round's rescues are lax.conds, which vmap would run every branch of.
+    with jax.default_device(cpu):
+        system = jax.device_put(direct.system_for(~np.all(grids, axis=0)), cpu)
+        parts = []
+        for grid, goal, own in zip(grids, goals, maps):
+            out = direct_map(form_name, rounds, grid, goal, system, cpu)
+            parts.append(dict(out, potential=out["potential"][crop], reachable=out["reachable"][crop],
+                              occupied=jnp.asarray(own)))
+    return parts
 
 
 def direct_map(form_name, rounds, occ, goal, system, cpu):

@@ -212,6 +212,57 @@ def log_residual(u, occupied, goal):
     return float(np.max(np.abs(r[cells])))
 
 
+def test_bucket_shapes():
+    """Each axis at least ``BUCKET_MIN``, then the next of eight sizes per octave: never
+    smaller than the map, never more than 12.5 % larger, and the sizes of a bucket share it."""
+    assert direct.bucket_shape((1, 13, 32)) == (32, 32, 32)
+    assert direct.bucket_shape((33, 100, 270, 330, 512, 513)) == (36, 104, 288, 352, 512, 576)
+    for n in range(1, 5000):
+        (b,) = direct.bucket_shape((n,))
+        assert b >= n and (n <= direct.BUCKET_MIN or b <= 1.125 * n)
+        assert direct.bucket_shape((b,)) == (b,)
+    padded = direct.on_bucket(np.zeros((2, 13, 40), bool), 2)
+    assert padded.shape == (2, 32, 40) and not padded[:, :13].any() and padded[:, 13:].all()
+
+
+@pytest.mark.parametrize("formulation", ["paper", "extended"])
+def test_the_bucket_changes_no_value(formulation):
+    """A map solved on its bucket's grid (``hpf.solve``) equals the solve of the map's own
+    grid (``direct.solve_one`` on it), bit for bit: random maps with free cells on their
+    edges, and one whose field is far below float64's range (several rounds)."""
+    import hpf_jax._solve as solve_module
+
+    rng = np.random.default_rng(21)
+    maps = [ref.random_map(rng, 13, 17, free_edges=True) for _ in range(4)]
+    maze = mapgen.perfect_maze(61, 67, corridor=1, wall=1, seed=1)
+    maps.append((maze, tuple(int(v) for v in np.argwhere(~maze)[0])))
+    for grid, goal in maps:
+        own = solve_module._compiled_direct(formulation, direct.MAX_ROUNDS, "klu")(
+            jax.numpy.asarray(grid), jax.numpy.asarray(goal), direct.system_for(~grid))
+        sol = hpf.solve(grid, goal, method="direct", formulation=formulation, throw=False)
+        np.testing.assert_array_equal(np.asarray(sol.potential), np.asarray(own["potential"]))
+        np.testing.assert_array_equal(np.asarray(sol.reachable), np.asarray(own["reachable"]))
+        assert int(sol.iterations) == int(own["iterations"]) and int(sol.status) == int(own["status"])
+    assert int(sol.iterations) > 1 or formulation == "paper"  # the maze: rounds beyond the first
+
+
+def test_maps_of_one_bucket_compile_once():
+    """Maps of other shapes in one bucket run the program compiled for the first."""
+    grids = [mapgen.structured_room(h, w, seed=1) for h, w in ((40, 48), (37, 45), (39, 46))]
+    assert {direct.bucket_shape(g.shape) for g in grids} == {(40, 48)}
+    compiled = _solve._compiled_direct("extended", direct.MAX_ROUNDS, "klu")
+    size = None
+    for grid in grids:
+        goal = tuple(int(v) for v in np.argwhere(~grid)[0])
+        sol = hpf.solve(grid, goal, method="direct", formulation="extended")
+        assert sol.potential.shape == grid.shape and sol.occupied.shape == grid.shape
+        size = compiled._cache_size() if size is None else size
+        assert compiled._cache_size() == size
+        exact = ref.direct(grid, goal, wall=0.0, goal_value=1.0)
+        reach = np.asarray(sol.reachable)
+        assert log_units(np.log(exact[reach]), np.asarray(sol.potential)[reach]) < 1e-12
+
+
 def test_klu_pivoting_off_the_diagonal_is_caught_and_solved_again(monkeypatch):
     """A 512x512 building of open rooms joined by doors, goal in a corner: KLU's threshold
     pivoting takes an off-diagonal pivot in an early round (the rescaled matrix is still far

@@ -119,3 +119,29 @@ def test_undamped_corridor_in_log_form_stagnates_and_throws():
         hpf.solve(maze, goal, **kw)
     damped = hpf.solve(maze, goal, method="sor", omega=1.85, formulation="log")
     assert hpf.Status(int(damped.status)).ok
+
+
+def test_wall_damping_keeps_omega_only_where_the_window_is_free():
+    """``methods.wall_damped_omega``: omega at the free cells whose 5 x 5 window holds no wall
+    and no goal (the padded frame counts as wall), 1 everywhere else; checked against a
+    plain loop over the window on random maps with free edges."""
+    import jax.numpy as jnp
+    import reference as ref
+    from hpf_jax.solvers import lattice, methods
+
+    rng = np.random.default_rng(4)
+    for density in (0.0, 0.02, 0.05):
+        occ, goal = ref.random_map(rng, 13, 17, density=density, free_edges=True)
+        problem = core.make_problem(jnp.asarray(occ), jnp.asarray(goal))
+        free = np.asarray(problem.free)
+        got = np.asarray(lattice.merge(methods.wall_damped_omega(lattice.split(problem.free), 1.7)))
+        d = methods.DAMP_DISTANCE
+        h, w = free.shape
+        want = np.ones_like(got)
+        for r in range(h):
+            for c in range(w):
+                window = free[np.arange(r - d, r + d + 1)[:, None] % h, np.arange(c - d, c + d + 1) % w]
+                if window.all():
+                    want[r, c] = 1.7
+        assert (want == 1.7).any() and (want == 1.0).any()
+        np.testing.assert_array_equal(got, want)

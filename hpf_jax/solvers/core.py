@@ -208,10 +208,11 @@ def run(state: Carry, problem: Problem, omega, tol, patience, limit, *, method: 
     solve started with; the carry's ``backoffs`` says how far it has been brought down."""
     meth = get_method(method)
     masks = methods.make_masks(lattice.split(problem.free), meth, lattice.split(problem.goal_mask))
+    open_ = methods.open_cells(masks.free) if damp_walls else None
 
     def run_at(c, om, give_up):
         unit = stencil.unit_of(om)
-        cells = methods.wall_damped_omega(masks.free, om) if damp_walls else (om,) * len(lattice.CELLS)
+        cells = methods.damped_omega(open_, om) if damp_walls else (om,) * len(lattice.CELLS)
         settled = None
         if hasattr(form, "settle"):
             settled = held_sweeps(lambda e: methods.scales(e, masks, meth),

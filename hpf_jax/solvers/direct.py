@@ -63,6 +63,11 @@ field. Each round factorizes the rescaled matrix, solves, and corrects ``u <- u 
    fill-reducing ordering) depends on the pattern only, so it is computed once per pattern on
    the host (``system_for``) and reused by every round and every map and goal of the batch;
    the numeric factorization depends on ``u`` and so on the goal, one per round and map.
+5. The solve runs on the map padded with walls, at the high end of each axis, to a bucket
+   shape (``bucket_shape``): the compiled solve depends on the grid's shape, and its compile
+   (seconds) dwarfs a small map's solve (milliseconds), so maps of nearby shapes share one.
+   The padding adds wall cells only: the same unknowns in the same order (row-major order is
+   kept), the same matrix beside more dummies (``_dummies``), the same values bit for bit.
 
 klujax runs on the CPU only: the solve is placed on the CPU device whatever the default
 backend is. Importing klujax sets JAX's default platform to the CPU; that setting is restored.
@@ -105,6 +110,30 @@ FIRST_DEPTH = 4000.0
 #: units (PHI_MIN to PHI_MAX), so a guess this deep needs its slope right to about 10 %.
 MAX_DEPTH = 64000.0
 _LOG_MIN, _LOG_MAX = math.log(PHI_MIN), math.log(PHI_MAX)
+#: ``bucket_shape``: every axis is padded to at least this, and above it to the next of
+#: eight sizes per octave (m 2^k, 8 <= m <= 16): at most 12.5 % more cells per axis, in walls.
+BUCKET_MIN = 32
+
+
+def bucket_shape(shape) -> tuple:
+    """The grid a map of ``shape`` is solved on (note 5): each axis at least ``BUCKET_MIN``,
+    rounded up to m 2^k with 8 <= m <= 16 (33 -> 36, 100 -> 104, 270 -> 288, 513 -> 576)."""
+    def up(n):
+        if n <= BUCKET_MIN:
+            return BUCKET_MIN
+        step = 1 << (n.bit_length() - 4)
+        return -(-n // step) * step
+
+    return tuple(up(int(n)) for n in shape)
+
+
+def on_bucket(occupancy, ndim: int) -> np.ndarray:
+    """The host bool array ``occupancy`` (its last ``ndim`` axes a map or voxel grid, any
+    leading axes a batch) padded with occupied cells to ``bucket_shape`` (note 5)."""
+    occupancy = np.asarray(occupancy, bool)
+    shape = occupancy.shape[-ndim:]
+    pad = [(0, 0)] * (occupancy.ndim - ndim) + [(0, b - n) for n, b in zip(shape, bucket_shape(shape))]
+    return np.pad(occupancy, pad, constant_values=True)
 
 
 # ---------------------------------------------------------------- the sparse backend

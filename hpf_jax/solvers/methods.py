@@ -36,7 +36,7 @@ import itertools
 import jax.numpy as jnp
 
 from ..formulations import held_factor, share_exponent
-from . import blocks, stencil
+from . import blocks, lattice, stencil
 from .lattice import CELLS, T, at, replace
 from .table import Method
 
@@ -293,13 +293,24 @@ def wall_damped_omega(free, omega):
     monotone and keeps every cell's relative accuracy, and narrow corridors' own optimal
     omega is close to 1 (their Jacobi radius is about 0.5-0.7), so little speed is lost.
     """
+    return damped_omega(open_cells(free), omega)
+
+
+def open_cells(free):
+    """Per sub-lattice, the cells whose 5 x 5 window (``DAMP_DISTANCE``) is all free: where
+    ``wall_damped_omega`` keeps omega. ``free``: the 16 sub-lattices of the free mask. The
+    window is eroded on the whole grid, rows then columns (8 shifts; the shifts wrap around
+    as the sub-lattices' do, onto the padded frame of walls), then split."""
+    full = lattice.merge(free)
     d = DAMP_DISTANCE
-    out = []
-    for a, b in CELLS:
-        inner = free[a * T + b]
-        for dr in range(-d, d + 1):
-            for dc in range(-d, d + 1):
-                if dr or dc:
-                    inner = inner & at(free, a, b, dr, dc)
-        out.append(jnp.where(inner, omega, 1.0))
-    return tuple(out)
+    for axis in (0, 1):
+        rows = full
+        for k in range(1, d + 1):
+            rows = rows & jnp.roll(full, k, axis=axis) & jnp.roll(full, -k, axis=axis)
+        full = rows
+    return lattice.split(full)
+
+
+def damped_omega(open_, omega):
+    """``wall_damped_omega`` from its ``open_cells``: omega there, 1 elsewhere."""
+    return tuple(jnp.where(inner, omega, 1.0) for inner in open_)

@@ -195,14 +195,11 @@ def _compiled_sweeps(method, form_name, damp, check_every, one: bool = False):
 
 
 def _direct(occ, goal, form, max_iters, tol, patience):
-    from .._solve import direct_map
+    from .._solve import direct_maps
     from ..solvers import direct
 
-    cpu = jax.devices("cpu")[0]
     rounds = min(int(max_iters), direct.MAX_ROUNDS)
-    with jax.default_device(cpu):
-        system = jax.device_put(direct.system_for(~occ), cpu)
-        out = direct_map(form.name, rounds, jnp.asarray(occ), jnp.asarray(goal, jnp.int32), system, cpu)
+    out = direct_maps(form.name, rounds, np.asarray(occ)[None], jnp.asarray(goal, jnp.int32)[None])[0]
     return Solution(goal=jnp.asarray(goal, jnp.int32), omega=jnp.float64(jnp.nan), history=jnp.zeros((0,)),
                     omega_iterations=jnp.int32(0), method="direct", formulation=form.name, tol=tol,
                     max_iters=rounds, patience=patience, **out)
