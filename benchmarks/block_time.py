@@ -203,8 +203,8 @@ def pass_costs(grid, goal, omega, repeats, n_sweeps):
 
         def step(p, o, g):
             mk = masks_of(meth, o, g)
-            p = methods._group_pass(p, mk, meth, 0, form, om)
-            p = methods._group_pass(p, mk, meth, 1, form, om)
+            p, _ = methods._group_pass(p, mk, meth, 0, form, om)
+            p, _ = methods._group_pass(p, mk, meth, 1, form, om)
             return p if compact is None else _compact_point_pass(p, compact, jnp.float64(omega))
         return step
 

@@ -57,6 +57,22 @@ def test_peers(tmp_path):
     assert data["ratios"] and "ratio_total" in data["ratios"][0]
 
 
+def test_block_time(tmp_path):
+    """The Table I timing and the table of a sweep's pieces (its prototype compact point pass
+    checked against the dense one)."""
+    from benchmarks import block_time
+
+    payload = block_time.main(["--quick", "--formulations", "paper", "--maps", "authors_room1",
+                               "--methods", "sor,4-blsor", "--no-plots", "--out", str(tmp_path)])
+    data = _check(tmp_path, "block_time", payload, {"map", "method", "iterations", "seconds", "compile_s"})
+    assert {r["method"] for r in data["rows"]} == {"sor", "4-blsor"}
+    pieces = {r["piece"]: r for r in data["passes"]}
+    assert "4-blsor group passes alone" in pieces and "4-blsor-full sweep" in pieces
+    assert all(r["ms_per_sweep"] >= 0.0 for r in data["passes"])
+    compact = pieces["4-blsor + compact point pass (prototype)"]["note"]
+    assert compact.endswith("0.0e+00"), compact
+
+
 def test_sweep_cost(tmp_path):
     from benchmarks import sweep_cost
 
