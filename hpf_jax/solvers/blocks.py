@@ -97,6 +97,11 @@ def point(b1):
 # keep each cell's relative precision whatever the sizes of its neighbours.
 
 
+def adjacent(p, q):
+    """Whether the (row, col) offsets p and q are 4-neighbours."""
+    return abs(p[0] - q[0]) + abs(p[1] - q[1]) == 1
+
+
 def group_system(cells, free):
     """The block system of a group's free cells: the 5-point rows of the free ``cells``
     ((row, col) offsets in block order) with ``free`` (one bool per cell), coupled where two
@@ -106,7 +111,7 @@ def group_system(cells, free):
     for p, i in enumerate(idx):
         a[p, p] = 4.0
         for q, j in enumerate(idx):
-            if abs(cells[i][0] - cells[j][0]) + abs(cells[i][1] - cells[j][1]) == 1:
+            if adjacent(cells[i], cells[j]):
                 a[p, q] = -1.0
     return a
 

@@ -88,10 +88,6 @@ class Masks:
     alone: dict = dataclasses.field(default_factory=dict)
 
 
-def _adjacent(p, q):
-    return abs(p[0] - q[0]) + abs(p[1] - q[1]) == 1
-
-
 def make_masks(free, method: Method, goal=None):
     """Build the update masks of ``method`` (a ``table.Method``) from the free sub-lattices and,
     for a full-block method (which needs it), the goal's."""
@@ -113,11 +109,12 @@ def make_masks(free, method: Method, goal=None):
             fr = [free[ca * T + cb] for ca, cb in cells]
             patterns[corner] = method.pattern(*fr)
             used[corner] = tuple(
-                functools.reduce(jnp.logical_or, [fr[j] for j, q in enumerate(cells) if j == i or _adjacent(p, q)])
+                functools.reduce(jnp.logical_or,
+                                 [fr[j] for j, q in enumerate(cells) if j == i or blocks.adjacent(p, q)])
                 for i, p in enumerate(cells))
             split = jnp.zeros_like(fr[0])
             for i, j in itertools.combinations(range(len(cells)), 2):
-                if not _adjacent(cells[i], cells[j]):
+                if not blocks.adjacent(cells[i], cells[j]):
                     walls = [~fr[k] & ~goal[ca * T + cb] for k, (ca, cb) in enumerate(cells) if k not in (i, j)]
                     split = split | functools.reduce(jnp.logical_and, [fr[i], fr[j]] + walls)
             alone[corner] = split
