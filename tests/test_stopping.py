@@ -1,12 +1,14 @@
 """The stopping rules: convergence, the rounding floor, stagnation, max_iters, and the
 guarantee that a solve always ends; chunked (progress) runs equal one-shot runs."""
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import hpf_jax as hpf
+import reference as ref
 from hpf_jax import mapgen
-from hpf_jax.solvers import core
+from hpf_jax.solvers import core, lattice, methods
 
 
 @pytest.fixture(scope="module")
@@ -125,10 +127,6 @@ def test_wall_damping_keeps_omega_only_where_the_window_is_free():
     """``methods.wall_damped_omega``: omega at the free cells whose 5 x 5 window holds no wall
     and no goal (the padded frame counts as wall), 1 everywhere else; checked against a
     plain loop over the window on random maps with free edges."""
-    import jax.numpy as jnp
-    import reference as ref
-    from hpf_jax.solvers import lattice, methods
-
     rng = np.random.default_rng(4)
     for density in (0.0, 0.02, 0.05):
         occ, goal = ref.random_map(rng, 13, 17, density=density, free_edges=True)

@@ -208,7 +208,7 @@ def run(state: Carry, problem: Problem, omega, tol, patience, limit, *, method: 
     solve started with; the carry's ``backoffs`` says how far it has been brought down."""
     meth = get_method(method)
     masks = methods.make_masks(lattice.split(problem.free), meth, lattice.split(problem.goal_mask))
-    open_ = methods.open_cells(masks.free) if damp_walls else None
+    open_ = methods.open_cells(problem.free) if damp_walls else None
 
     def run_at(c, om, give_up):
         unit = stencil.unit_of(om)

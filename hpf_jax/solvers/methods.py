@@ -290,22 +290,20 @@ def wall_damped_omega(free, omega):
     monotone and keeps every cell's relative accuracy, and narrow corridors' own optimal
     omega is close to 1 (their Jacobi radius is about 0.5-0.7), so little speed is lost.
     """
-    return damped_omega(open_cells(free), omega)
+    return damped_omega(open_cells(lattice.merge(free)), omega)
 
 
 def open_cells(free):
-    """Per sub-lattice, the cells whose 5 x 5 window (``DAMP_DISTANCE``) is all free: where
-    ``wall_damped_omega`` keeps omega. ``free``: the 16 sub-lattices of the free mask. The
-    window is eroded on the whole grid, rows then columns (8 shifts; the shifts wrap around
-    as the sub-lattices' do, onto the padded frame of walls), then split."""
-    full = lattice.merge(free)
-    d = DAMP_DISTANCE
+    """The 16 sub-lattices of the cells whose 5 x 5 window (``DAMP_DISTANCE``) is all free:
+    where ``wall_damped_omega`` keeps omega. ``free``: the solver's padded (Hp, Wp) free
+    mask. The window is eroded rows then columns (8 shifts; they wrap around as the
+    sub-lattices' do, onto the padded frame of walls), then split."""
     for axis in (0, 1):
-        rows = full
-        for k in range(1, d + 1):
-            rows = rows & jnp.roll(full, k, axis=axis) & jnp.roll(full, -k, axis=axis)
-        full = rows
-    return lattice.split(full)
+        eroded = free
+        for k in range(1, DAMP_DISTANCE + 1):
+            eroded = eroded & jnp.roll(free, k, axis=axis) & jnp.roll(free, -k, axis=axis)
+        free = eroded
+    return lattice.split(free)
 
 
 def damped_omega(open_, omega):
