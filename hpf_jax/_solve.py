@@ -68,7 +68,7 @@ def solve(
         sweeps done (``solvers/core.py``).
       history: record the change of the first ``history`` sweeps in ``Solution.history``.
       check_every: run the stopping test every this many sweeps (default 8, or 1 with a
-        ``history``): the test costs about as much as a sweep, and a solve ends at most
+        ``history``): the test costs one or two sweeps, and a solve ends at most
         ``check_every - 1`` sweeps after a test every sweep would have stopped it.
       damp_walls: relax cells next to a wall or the goal with omega = 1 (see
         ``methods.wall_damped_omega``). None: on for "flipped", "log" and "extended", whose relative

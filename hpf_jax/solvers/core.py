@@ -285,7 +285,7 @@ def arrivals(form: Formulation, since, after):
     end ``after``; False for the forms that do not track them."""
     if not form.relative_change:
         return jnp.array(False)
-    return jnp.any(functools.reduce(jnp.logical_or, [form.arrived(o, n) for o, n in zip(since, after)]))
+    return functools.reduce(jnp.logical_or, [jnp.any(form.arrived(o, n)) for o, n in zip(since, after)])
 
 
 def stretch(sweep, phi, n: int, form: Formulation):
@@ -308,7 +308,7 @@ def stretch(sweep, phi, n: int, form: Formulation):
         return jax.lax.fori_loop(0, n, lambda i, pc: sweep(pc[0], i == n - 1), (phi, jnp.zeros((), jnp.float64)))
     before = jax.lax.fori_loop(0, n - 1, lambda i, p: sweep(p, None), phi) if n > 1 else phi
     after = sweep(before, None)
-    change = jnp.max(functools.reduce(jnp.maximum, [form.change(o, x) for o, x in zip(before, after)]))
+    change = stencil.largest_change(form, before, after)
     return after, change
 
 
@@ -323,9 +323,10 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
     ``limit``); the sweeps between are bare. The test is the max-norm change of the tested
     sweep, so CONVERGED means the same as with a test every sweep; a solve just ends up to
     ``check_every - 1`` sweeps later. Why: the test reads both the old and the new field and
-    reduces over all of it, and measured on a 270 x 330 map it cost twice a bare point SOR
-    sweep (``benchmarks/RESULTS.md``). Arrivals (``Carry.moving``) are counted over all the
-    sweeps since the last test, so a front that moves is never missed between tests.
+    reduces over all of it: measured on a 330 x 270 room in the paper form, a test cost
+    about 1.4 bare point SOR sweeps beside the sweep it tests (``benchmarks/RESULTS.md``,
+    section 20). Arrivals (``Carry.moving``) are counted over all the sweeps since the last
+    test, so a front that moves is never missed between tests.
 
     ``settled(e)``, where given (the extended formulation, ``held_sweeps``), takes over the
     stretches of ``check_every`` > 1 sweeps once the front of nonzero values has reached

@@ -82,13 +82,19 @@ def pass_change(form, probe, olds, news):
     measured, no branch."""
     if probe is None:
         return None
-
-    def largest(olds, news):
-        return functools.reduce(jnp.maximum, [jnp.max(form.change(o, n)) for o, n in zip(olds, news)])
-
+    largest = functools.partial(largest_change, form)
     if probe is True:
         return largest(olds, news)
     return jax.lax.cond(probe, largest, lambda o, n: jnp.zeros((), jnp.float64), olds, news)
+
+
+def largest_change(form, olds, news):
+    """The largest ``form.change(old, new)`` over pairs of sub-lattices: each pair reduced to
+    its own maximum, then the maximum of those (exact in any order). Reducing the elementwise
+    maximum of all the pairs' changes instead, one reduction over a fusion of every
+    sub-lattice, made the stopping test of a paper-form SOR solve on a 330 x 270 room cost
+    about 2.4 bare sweeps instead of 1.4 (``benchmarks/RESULTS.md``, section 20)."""
+    return functools.reduce(jnp.maximum, [jnp.max(form.change(o, n)) for o, n in zip(olds, news)])
 
 
 def larger(a, b):
