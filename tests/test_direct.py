@@ -213,16 +213,37 @@ def log_residual(u, occupied, goal):
 
 
 def test_bucket_shapes():
-    """Each axis at least ``BUCKET_MIN``, then the next of eight sizes per octave: never
-    smaller than the map, never more than 12.5 % larger, and the sizes of a bucket share it."""
-    assert direct.bucket_shape((1, 13, 32)) == (32, 32, 32)
+    """A power of two up to ``BUCKET_MIN``, then the next of eight sizes per octave: never
+    smaller than the map, never more than twice (up to 32) or 12.5 % (above) larger, and the
+    sizes of a bucket share it."""
+    assert direct.bucket_shape((1, 3, 13, 17, 32)) == (1, 4, 16, 32, 32)
     assert direct.bucket_shape((33, 100, 270, 330, 512, 513)) == (36, 104, 288, 352, 512, 576)
     for n in range(1, 5000):
         (b,) = direct.bucket_shape((n,))
-        assert b >= n and (n <= direct.BUCKET_MIN or b <= 1.125 * n)
+        assert b >= n and (b <= 2 * n if n <= direct.BUCKET_MIN else b <= 1.125 * n)
         assert direct.bucket_shape((b,)) == (b,)
     padded = direct.on_bucket(np.zeros((2, 13, 40), bool), 2)
-    assert padded.shape == (2, 32, 40) and not padded[:, :13].any() and padded[:, 13:].all()
+    assert padded.shape == (2, 16, 40) and not padded[:, :13].any() and padded[:, 13:].all()
+    # a voxel grid of a few floors stays a few floors deep
+    assert direct.bucket_shape((4, 300, 300)) == (4, 320, 320)
+
+
+def test_superlu_values_do_not_depend_on_the_bucket():
+    """The SuperLU backend (KLU's fallback) factorizes the cells' unknowns without the
+    dummies, so a map padded to another shape gives the same values bit for bit (with the
+    dummies in, its ordering saw their number and the paper form's values, and so its stuck
+    cells, changed at rounding level)."""
+    compiled = _solve._compiled_direct("paper", direct.MAX_ROUNDS, "superlu")
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        grid = rng.random((36, 37)) < 0.25
+        free = np.argwhere(~grid)
+        goal = jax.numpy.asarray(free[rng.integers(len(free))])
+        own = compiled(jax.numpy.asarray(grid), goal, direct.system_for(~grid))
+        wide = np.pad(grid, ((0, 4), (0, 11)), constant_values=True)
+        padded = compiled(jax.numpy.asarray(wide), goal, direct.system_for(~wide))
+        np.testing.assert_array_equal(np.asarray(padded["potential"])[:36, :37], np.asarray(own["potential"]))
+        assert int(padded["stuck_cells"]) == int(own["stuck_cells"])
 
 
 @pytest.mark.parametrize("formulation", ["paper", "extended"])

@@ -151,8 +151,6 @@ def test_table_entries_and_no_point_pass():
     no_goal = tuple(np.zeros((3, 3), bool) for _ in range(16))
     masks = methods.make_masks(free, table.get_method("4-blsor-full"), no_goal)
     assert not any(np.any(p) for p in masks.point) and len(masks.patterns) == 4
-    with pytest.raises(ValueError, match="needs the goal"):
-        methods.make_masks(free, table.get_method("4-blsor-full"))
 
 
 # ---------------------------------------------------------------- solves against spsolve

@@ -110,17 +110,20 @@ FIRST_DEPTH = 4000.0
 #: units (PHI_MIN to PHI_MAX), so a guess this deep needs its slope right to about 10 %.
 MAX_DEPTH = 64000.0
 _LOG_MIN, _LOG_MAX = math.log(PHI_MIN), math.log(PHI_MAX)
-#: ``bucket_shape``: every axis is padded to at least this, and above it to the next of
-#: eight sizes per octave (m 2^k, 8 <= m <= 16): at most 12.5 % more cells per axis, in walls.
+#: ``bucket_shape``: an axis up to this long is padded to the next power of two (1, 2, 4, ...,
+#: 32: few buckets for small maps, whose compile is all their cost, and at most twice the
+#: cells per axis, so a thin map or a voxel grid of a few floors stays thin), a longer one to
+#: the next of eight sizes per octave (m 2^k, 8 <= m <= 16): at most 12.5 % more, in walls.
 BUCKET_MIN = 32
 
 
 def bucket_shape(shape) -> tuple:
-    """The grid a map of ``shape`` is solved on (note 5): each axis at least ``BUCKET_MIN``,
-    rounded up to m 2^k with 8 <= m <= 16 (33 -> 36, 100 -> 104, 270 -> 288, 513 -> 576)."""
+    """The grid a map of ``shape`` is solved on (note 5): each axis rounded up to a power of
+    two up to ``BUCKET_MIN`` (3 -> 4, 13 -> 16, 17 -> 32), above it to m 2^k with
+    8 <= m <= 16 (33 -> 36, 100 -> 104, 270 -> 288, 513 -> 576)."""
     def up(n):
         if n <= BUCKET_MIN:
-            return BUCKET_MIN
+            return 1 << max(n - 1, 0).bit_length()
         step = 1 << (n.bit_length() - 4)
         return -(-n // step) * step
 
@@ -286,20 +289,30 @@ def pattern_size(system: System, shape) -> tuple:
             int(np.sum(np.asarray(system.take) < size * len(stencil.offsets(len(shape))))))
 
 
-def _superlu_host(rows, cols, values, b):
+def _superlu_host(rows, cols, values, b, real):
     """SuperLU with diagonal pivots only (``diag_pivot_thresh=0``: the diagonal is taken
     whenever it is nonzero, and an M-matrix's pivots are positive) and a symmetric
-    fill-reducing ordering of the symmetric pattern."""
+    fill-reducing ordering of the symmetric pattern, on the ``real`` unknowns (the cells')
+    alone; the dummies (``_dummies``) are 0. Unlike KLU's ordering (computed once, on the
+    cells' pattern), SuperLU's would see the dummies, whose number depends on the grid's
+    padded shape, and order the cells differently: the values would change at rounding
+    level with the bucket (note 5)."""
     import scipy.sparse as sp
     from scipy.sparse.linalg import splu
 
-    n = b.shape[0]
-    a = sp.csc_matrix((np.asarray(values), (np.asarray(rows), np.asarray(cols))), shape=(n, n))
+    real = np.asarray(real, bool)
+    rows, cols = np.asarray(rows), np.asarray(cols)
+    index = np.cumsum(real) - 1                   # an unknown's place among the real ones
+    keep = real[rows] & real[cols]                # the dummies touch no cell (``_dummies``)
+    m = int(real.sum())
+    a = sp.csc_matrix((np.asarray(values)[keep], (index[rows[keep]], index[cols[keep]])), shape=(m, m))
     try:
         lu = splu(a, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
     except RuntimeError as e:  # a zero pivot: named, so that the caller can tell it apart
         raise RuntimeError(f"superlu factorization failed: {e}") from e
-    return lu.solve(np.asarray(b, np.float64))
+    x = np.zeros(b.shape[0], np.float64)
+    x[real] = lu.solve(np.asarray(b, np.float64)[real])
+    return x
 
 
 def _lu_solve(planes, rhs, system: System, lu: str = "klu"):
@@ -315,7 +328,8 @@ def _lu_solve(planes, rhs, system: System, lu: str = "klu"):
     b = jnp.take(rhs.reshape(-1), system.cells, mode="fill", fill_value=0.0)
     if lu == "superlu":
         x = jax.pure_callback(_superlu_host, jax.ShapeDtypeStruct((n,), jnp.float64),
-                              system.rows, system.cols, values, b, vmap_method="sequential")
+                              system.rows, system.cols, values, b, system.cells < rhs.size,
+                              vmap_method="sequential")
     else:
         # The primitive itself, not klujax.solve_with_symbol: that wrapper sorts the pattern
         # on every call (constant-folded at compile time for seconds on a large map);

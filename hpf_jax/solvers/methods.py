@@ -88,9 +88,10 @@ class Masks:
     alone: dict = dataclasses.field(default_factory=dict)
 
 
-def make_masks(free, method: Method, goal=None):
-    """Build the update masks of ``method`` (a ``table.Method``) from the free sub-lattices and,
-    for a full-block method (which needs it), the goal's."""
+def make_masks(free, method: Method, goal):
+    """Build the update masks of ``method`` (a ``table.Method``) from the free sub-lattices and
+    the goal's (read by the full-block methods: a fixed cell of a group is a wall or the goal,
+    and the two read differently, ``alone``)."""
     if not method.blocks:
         return Masks(free=free, point=free, group={})
     if method.full:
@@ -100,9 +101,6 @@ def make_masks(free, method: Method, goal=None):
         # values can lie more than float64's range below the group's own (a thin wall between
         # a room near the goal and one reached by a long detour): scaled with them, the free
         # cells' values would flush to 0 and the field would lose them for good.
-        if goal is None:
-            # a fixed cell is a wall or the goal, and the two read differently (``alone``)
-            raise ValueError(f"method {method.name!r} needs the goal's sub-lattices to build its masks")
         patterns, used, alone = {}, {}, {}
         for corner in group_corners(method.group):
             cells = group_cells(corner, method.group)

@@ -144,12 +144,12 @@ def _sweep(occ, goals, form, method, omega, spent, tol, patience, max_iters, dam
         n = min(width, b - i)
         take = np.concatenate([np.arange(i, i + n), np.full(width - n, i)])
         grids, gs, rs = occ_j[take], goals_j[take], jnp.asarray(reach[take])
-        state, used = fns["run"](grids, gs, omega[take], *scalars)
+        state = fns["run"](grids, gs, omega[take], *scalars)
         stopped = np.asarray(fns["done"](state, omega[take], *scalars[:2]))
         if check_every > 1 and np.any(~stopped & (np.asarray(state.k) < max_iters)):
             # the sweeps left before max_iters, fewer than check_every (``core.loop``'s tail)
-            state = fns["tail"](state, grids, gs, used, *scalars)
-        part = dict(fns["finish"](state, grids, gs, rs, *scalars[:2]), omega=used)
+            state = fns["tail"](state, grids, gs, omega[take], *scalars)
+        part = fns["finish"](state, grids, gs, rs, omega[take], *scalars[:2])
         parts.append(jax.tree.map(lambda x: x[:n], part))
     out = parts[0] if len(parts) == 1 else jax.tree.map(lambda *xs: jnp.concatenate(xs), *parts)
     return Solution(
@@ -158,20 +158,21 @@ def _sweep(occ, goals, form, method, omega, spent, tol, patience, max_iters, dam
         formulation=form.name, tol=tol, max_iters=max_iters, patience=patience, **out)
 
 
-def _finish(state, occ, goal, reach, tol, patience, *, form):
-    """The per-grid fields of the Solution from a loop's final state."""
+def _finish(state, occ, goal, reach, omega, tol, patience, *, form):
+    """The per-grid fields of the Solution from a loop's final state; ``omega`` the solve's
+    first, and the result's the omega of its last sweeps (``core.backed_off``)."""
     potential = _sweeps.field(state, occ.shape, form)
     goal_mask = stencil.at(occ.shape, goal)
     stuck = core.stuck_mask(potential, ~occ, reach, goal_mask, form)
     return dict(potential=potential, iterations=state.k, change=state.change, best_change=state.best,
                 best_iteration=state.best_k, status=core.status_of(state, tol, patience, form),
-                stuck_cells=jnp.sum(stuck).astype(jnp.int32))
+                stuck_cells=jnp.sum(stuck).astype(jnp.int32), omega=core.omega_after(omega, state.backoffs))
 
 
 @functools.lru_cache(maxsize=None)
 def _compiled_sweeps(method, form_name, damp, check_every, one: bool = False):
     """The vmapped pieces of a batch's solve: ``run`` (to the last whole stretch of
-    ``check_every`` sweeps before max_iters, backing off omega on a stall; (state, omega)),
+    ``check_every`` sweeps before max_iters, backing off omega on a stall),
     ``tail`` (the sweeps left, compiled only when a solve reaches them), ``done`` (stopped by
     the rule) and ``finish``. ``one``: for groups of one grid, the same (1, ...) arguments and
     results, each piece compiled unbatched on the grid inside: the vmapped loop at batch size
@@ -187,7 +188,7 @@ def _compiled_sweeps(method, form_name, damp, check_every, one: bool = False):
         done=(lambda state, omega, tol, patience: core.done(state, omega, tol, patience, np.iinfo(np.int32).max,
                                                             form=form),
               (0, 0, None, None)),
-        finish=(functools.partial(_finish, form=form), (0, 0, 0, 0, None, None)),
+        finish=(functools.partial(_finish, form=form), (0, 0, 0, 0, 0, None, None)),
     )
     if one:
         return {name: jax.jit(_batch.unbatched(fn, axes)) for name, (fn, axes) in pieces.items()}

@@ -308,26 +308,27 @@ def _prepared(occupancy, goal, method: str, form: Formulation, damp_walls: bool)
 
 def run(occupancy, goal, omega, tol, patience, max_iters, *, method: str, form: Formulation, damp_walls: bool,
         check_every: int = 1, history: int = 0, tail: bool = True):
-    """The loop of one grid: (``core.Carry`` at the stop, the omega of the last sweeps). The
-    loop and its stopping test (every ``check_every`` sweeps) are the 2D solver's
-    (``core.loop``); a solve that stalls goes on with a smaller omega (``core.backed_off``).
+    """The loop of one grid: ``core.Carry`` at the stop (its ``backoffs`` say which omega the
+    last sweeps ran at, ``core.omega_after``). The loop and its stopping test (every
+    ``check_every`` sweeps) are the 2D solver's (``core.loop``); a solve that stalls goes on
+    with a smaller omega (``core.backed_off``).
     ``tail=False``: each loop ends at its last whole stretch of ``check_every`` sweeps before
     ``max_iters``, and ``run_tail`` runs the sweeps left (``core.loop``'s ``tail``)."""
     occupied, goal_mask, run_at = _prepared(occupancy, goal, method, form, damp_walls)
     values = jnp.where(occupied, form.wall, jnp.where(goal_mask, form.goal, form.init)).astype(jnp.float64)
     start = core.start(split(form.encode(values)), history)
-    c = core.backed_off(start, lambda c, om, give_up: run_at(c, om, give_up, tol, patience, max_iters,
-                                                             check_every, tail),
-                        omega, tol, patience, max_iters, form=form)
-    return c, core.omega_after(omega, c.backoffs)
+    return core.backed_off(start, lambda c, om, give_up: run_at(c, om, give_up, tol, patience, max_iters,
+                                                                check_every, tail),
+                           omega, tol, patience, max_iters, form=form)
 
 
 def run_tail(state, occupancy, goal, omega, tol, patience, max_iters, *, method: str, form: Formulation,
              damp_walls: bool):
     """The sweeps that ``run(..., tail=False)`` left before ``max_iters`` (fewer than its
-    ``check_every``), at the omega it ended with, the test every sweep."""
+    ``check_every``), at the omega it ended with (``omega``: the solve's first), the test
+    every sweep."""
     _, _, run_at = _prepared(occupancy, goal, method, form, damp_walls)
-    return run_at(state, omega, None, tol, patience, max_iters, 1)
+    return run_at(state, core.omega_after(omega, state.backoffs), None, tol, patience, max_iters, 1)
 
 
 def field(state, shape, form: Formulation):
