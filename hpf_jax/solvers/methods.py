@@ -139,12 +139,12 @@ def _replaced(phi, updates, form, probe):
     return replace(phi, updates), stencil.pass_change(form, probe, olds, list(updates.values()))
 
 
-def _point_pass(phi, mask, cells, form, omega, scale=None, probe=None):
+def _point_pass(phi, mask, cells, form, omega, scale=None, probe=None, unit=None):
     updates = {}
     for a, b in cells:
         near = [at(phi, a, b, dr, dc) for dr, dc in _STEPS]
         if scale is not None:  # the neighbours in the cell's own scale (``scales``)
-            near = [x * f for x, f in zip(near, scale[(a, b)])]
+            near = stencil.held_terms(near, scale[(a, b)], unit)
         (new,) = form.update((phi[a * T + b],), [near], blocks.point, (omega[a * T + b],))
         updates[(a, b)] = jnp.where(mask[a * T + b], new, phi[a * T + b])
     return _replaced(phi, updates, form, probe)
@@ -193,7 +193,7 @@ def sweep(phi, masks, method: Method, form, omega, scales=None, unit=None, probe
     """One full sweep of ``method`` (a ``table.Method``); phi and omega are tuples of 16
     sub-lattices (omega's entries may be scalars). ``scales``: the factors of a sweep with
     held exponents (``scales``), or None. ``unit``: a run-time 1.0 for the group passes
-    (``_group_pass``). ``probe``: None, the new phi; a bool, traced or not: (the new phi, the
+    (``_group_pass``) and the held point passes (``stencil.held_terms``). ``probe``: None, the new phi; a bool, traced or not: (the new phi, the
     sweep's max-norm change ``form.change``, or 0 where ``probe`` is False), measured pass by
     pass (``stencil.pass_change``)."""
     group, point = (None, None) if scales is None else scales
@@ -204,7 +204,7 @@ def sweep(phi, masks, method: Method, form, omega, scales=None, unit=None, probe
         change = stencil.larger(change, c)
     if not method.full:
         for cells in (RED, BLACK):
-            phi, c = _point_pass(phi, masks.point, cells, form, omega, point, probe)
+            phi, c = _point_pass(phi, masks.point, cells, form, omega, point, probe, unit)
             change = stencil.larger(change, c)
     return phi if probe is None else (phi, change)
 

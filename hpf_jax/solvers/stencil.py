@@ -60,6 +60,22 @@ def sharing(block, unit):
     return functools.partial(block, once=functools.partial(computed_once, unit=unit))
 
 
+def held_terms(near, factors, unit):
+    """A held point update's neighbour terms (``core.held_sweeps``): each neighbour brought to
+    the cell's scale, x * f, and summed in the order ``Formulation.update`` sums them, as one
+    term computed once (``computed_once``) where ``unit`` is given. The update then reads one
+    array where it read four (six in 3D) values and four (six) factors: measured, a held
+    point SOR sweep took a fifth less time for the same bits (``benchmarks/RESULTS.md``,
+    section 20)."""
+    scaled = [x * f for x, f in zip(near, factors)]
+    if unit is None:
+        return scaled
+    total = scaled[0]
+    for x in scaled[1:]:
+        total = total + x
+    return [computed_once(total, unit)]
+
+
 def once_each(once, *xs):
     """``xs``, each through ``once`` (``computed_once`` with its unit bound), or as they are
     where ``once`` is None."""

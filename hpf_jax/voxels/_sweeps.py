@@ -179,13 +179,13 @@ def _replace(subs, updates, form, probe):
     return tuple(out), stencil.pass_change(form, probe, olds, list(updates.values()))
 
 
-def _point_pass(phi, mask, cells, form, omega, scale=None, probe=None):
+def _point_pass(phi, mask, cells, form, omega, scale=None, probe=None, unit=None):
     updates = {}
     for cell in cells:
         i = index(cell)
         near = [at(phi, cell, off) for off in STEPS]
         if scale is not None:  # the neighbours in the voxel's own scale (``scales``)
-            near = [x * f for x, f in zip(near, scale[cell])]
+            near = stencil.held_terms(near, scale[cell], unit)
         (new,) = form.update((phi[i],), [near], _blocks.point, (omega[i],))
         updates[cell] = jnp.where(mask[i], new, phi[i])
     return _replace(phi, updates, form, probe)
@@ -211,7 +211,7 @@ def _group_pass(phi, masks, method: Method3D, colour, form, omega, scale=None, u
 def sweep(phi, masks, method: Method3D, form, omega, scales=None, unit=None, probe=None):
     """One sweep of ``method``; phi and omega are tuples of 8 sub-lattices. ``scales``: the
     factors of a sweep with held exponents (``scales``), or None. ``unit``: a run-time 1.0
-    for the group passes (``stencil.computed_once``), or None. ``probe``: None, the new phi;
+    for the group passes and the held point passes (``stencil.computed_once``), or None. ``probe``: None, the new phi;
     a bool, traced or not: (the new phi, the sweep's max-norm change, 0 where ``probe`` is
     False), as the 2D ``solvers.methods.sweep``."""
     group, point = (None, None) if scales is None else scales
@@ -229,7 +229,7 @@ def sweep(phi, masks, method: Method3D, form, omega, scales=None, unit=None, pro
         else:
             phi, change = jax.lax.fori_loop(0, 2, colour_pass, (phi, jnp.zeros((), jnp.float64)))
     for cells in (RED, BLACK):
-        phi, c = _point_pass(phi, masks.point, cells, form, omega, point, probe)
+        phi, c = _point_pass(phi, masks.point, cells, form, omega, point, probe, unit)
         change = stencil.larger(change, c)
     return phi if probe is None else (phi, change)
 
