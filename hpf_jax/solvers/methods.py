@@ -193,9 +193,10 @@ def sweep(phi, masks, method: Method, form, omega, scales=None, unit=None, probe
     """One full sweep of ``method`` (a ``table.Method``); phi and omega are tuples of 16
     sub-lattices (omega's entries may be scalars). ``scales``: the factors of a sweep with
     held exponents (``scales``), or None. ``unit``: a run-time 1.0 for the group passes
-    (``_group_pass``) and the held point passes (``stencil.held_terms``). ``probe``: None, the new phi; a bool, traced or not: (the new phi, the
-    sweep's max-norm change ``form.change``, or 0 where ``probe`` is False), measured pass by
-    pass (``stencil.pass_change``)."""
+    (``_group_pass``) and the held point passes (``stencil.held_terms``). ``probe``: None,
+    the new phi; a bool, traced or not: (the new phi, the sweep's max-norm change
+    ``form.change``, or 0 where ``probe`` is False), measured pass by pass
+    (``stencil.pass_change``)."""
     group, point = (None, None) if scales is None else scales
     change = None
     if method.blocks:

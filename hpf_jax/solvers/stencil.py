@@ -65,7 +65,7 @@ def held_terms(near, factors, unit):
     the cell's scale, x * f, and summed in the order ``Formulation.update`` sums them, as one
     term computed once (``computed_once``) where ``unit`` is given. The update then reads one
     array where it read four (six in 3D) values and four (six) factors: measured, a held
-    point SOR sweep took a fifth less time for the same bits (``benchmarks/RESULTS.md``,
+    point SOR sweep took 10-25 % less time for the same bits (``benchmarks/RESULTS.md``,
     section 20)."""
     scaled = [x * f for x, f in zip(near, factors)]
     if unit is None:

@@ -211,9 +211,9 @@ def _group_pass(phi, masks, method: Method3D, colour, form, omega, scale=None, u
 def sweep(phi, masks, method: Method3D, form, omega, scales=None, unit=None, probe=None):
     """One sweep of ``method``; phi and omega are tuples of 8 sub-lattices. ``scales``: the
     factors of a sweep with held exponents (``scales``), or None. ``unit``: a run-time 1.0
-    for the group passes and the held point passes (``stencil.computed_once``), or None. ``probe``: None, the new phi;
-    a bool, traced or not: (the new phi, the sweep's max-norm change, 0 where ``probe`` is
-    False), as the 2D ``solvers.methods.sweep``."""
+    for the group passes and the held point passes (``stencil.computed_once``), or None.
+    ``probe``: None, the new phi; a bool, traced or not: (the new phi, the sweep's max-norm
+    change, 0 where ``probe`` is False), as the 2D ``solvers.methods.sweep``."""
     group, point = (None, None) if scales is None else scales
     change = None
     if method.blocks:
