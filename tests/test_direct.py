@@ -240,7 +240,7 @@ def test_superlu_values_do_not_depend_on_the_bucket():
         free = np.argwhere(~grid)
         goal = jax.numpy.asarray(free[rng.integers(len(free))])
         own = compiled(jax.numpy.asarray(grid), goal, direct.system_for(~grid))
-        wide = np.pad(grid, ((0, 4), (0, 11)), constant_values=True)
+        wide = direct.on_bucket(grid, 2)
         padded = compiled(jax.numpy.asarray(wide), goal, direct.system_for(~wide))
         np.testing.assert_array_equal(np.asarray(padded["potential"])[:36, :37], np.asarray(own["potential"]))
         assert int(padded["stuck_cells"]) == int(own["stuck_cells"])

@@ -6,6 +6,7 @@ formulas (``computed_once``) and for a sweep that measures its own change (``pas
 from __future__ import annotations
 
 import functools
+import operator
 
 import jax
 import jax.numpy as jnp
@@ -70,10 +71,7 @@ def held_terms(near, factors, unit):
     scaled = [x * f for x, f in zip(near, factors)]
     if unit is None:
         return scaled
-    total = scaled[0]
-    for x in scaled[1:]:
-        total = total + x
-    return [computed_once(total, unit)]
+    return [computed_once(functools.reduce(operator.add, scaled), unit)]  # left to right
 
 
 def once_each(once, *xs):
