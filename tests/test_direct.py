@@ -267,6 +267,31 @@ def test_the_bucket_changes_no_value(formulation):
     assert int(sol.iterations) > 1 or formulation == "paper"  # the maze: rounds beyond the first
 
 
+def test_the_bucket_changes_no_value_in_a_batch_or_in_3d():
+    """As above for a batch (one pattern: the cells free in any of its maps) and for a voxel
+    grid (each axis to its bucket): bit for bit the solve of the unpadded grids."""
+    import hpf_jax._solve as solve_module
+    from hpf_jax import voxels
+
+    solve_one = solve_module._compiled_direct("extended", direct.MAX_ROUNDS, "klu")
+    occ, goals = random_maps(3, (13, 17), seed=25, free_edges=True)
+    batch = hpf.solve(occ, goals, method="direct", formulation="extended", throw=False)
+    system = direct.system_for(~np.all(occ, axis=0))
+    for i in range(3):
+        own = solve_one(jax.numpy.asarray(occ[i]), jax.numpy.asarray(goals[i]), system)
+        np.testing.assert_array_equal(np.asarray(batch.potential[i]), np.asarray(own["potential"]))
+        assert int(batch.iterations[i]) == int(own["iterations"]) and int(batch.status[i]) == int(own["status"])
+    rng = np.random.default_rng(26)
+    grid = rng.random((5, 7, 6)) < 0.3
+    grid[0, 0, 0] = False
+    assert direct.bucket_shape(grid.shape) == (8, 8, 8)
+    sol = voxels.solve(grid, (0, 0, 0), method="direct", formulation="extended", throw=False)
+    own = solve_one(jax.numpy.asarray(grid), jax.numpy.asarray((0, 0, 0)), direct.system_for(~grid))
+    np.testing.assert_array_equal(np.asarray(sol.potential), np.asarray(own["potential"]))
+    np.testing.assert_array_equal(np.asarray(sol.reachable), np.asarray(own["reachable"]))
+    assert int(sol.iterations) == int(own["iterations"])
+
+
 def test_maps_of_one_bucket_compile_once():
     """Maps of other shapes in one bucket run the program compiled for the first."""
     grids = [mapgen.structured_room(h, w, seed=1) for h, w in ((40, 48), (37, 45), (39, 46))]
