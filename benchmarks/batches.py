@@ -113,7 +113,7 @@ def main(argv=None) -> dict:
             common.progress(f"{kind}: batch {b}, {sweeps} sweeps")
             fixed = dict(kw, tol=1e-300, patience=2 ** 30)
             t = common.time_call(lambda: hpf.solve(occ, g, max_iters=sweeps, **fixed), repeats=repeats,
-                                 warmup=lambda: hpf.solve(occ, g, max_iters=1, **fixed))
+                                 warmup=lambda: hpf.solve(occ, g, max_iters=common.warm_iters(sweeps), **fixed))
             sec = t["median_s"]
             here.append(dict(kind=kind, batch=b, sweeps=sweeps, seconds=sec, compile_s=t["compile_s"],
                              maps_per_s=b / sec, ms_per_map=1e3 * sec / b,
@@ -135,13 +135,13 @@ def main(argv=None) -> dict:
             occ, g = np.ascontiguousarray(grids[:b]), goals[:b]
             common.progress(f"{kind}: batch {b} to convergence")
             t = common.time_call(lambda: hpf.solve(occ, g, **kw), repeats=repeats,
-                                 warmup=lambda: hpf.solve(occ, g, max_iters=1, **kw))
+                                 warmup=lambda: hpf.solve(occ, g, max_iters=common.warm_iters(), **kw))
             sol = t["result"]
             its = np.atleast_1d(np.asarray(sol.iterations))
             alone = 0.0
             for i in range(b):
                 ti = common.time_call(lambda: hpf.solve(occ[i], g[i], **kw), repeats=1,
-                                      warmup=(lambda: hpf.solve(occ[i], g[i], max_iters=1, **kw)) if i == 0 else None)
+                                      warmup=(lambda: hpf.solve(occ[i], g[i], max_iters=common.warm_iters(), **kw)) if i == 0 else None)
                 alone += ti["median_s"]
             ok = int(np.sum(sol.ok))
             wide = None
@@ -149,7 +149,7 @@ def main(argv=None) -> dict:
                 # the same batch as one vmapped loop over all its maps (what an accelerator runs)
                 with common.one_loop():
                     tw = common.time_call(lambda: hpf.solve(occ, g, **kw), repeats=repeats,
-                                          warmup=lambda: hpf.solve(occ, g, max_iters=1, **kw))
+                                          warmup=lambda: hpf.solve(occ, g, max_iters=common.warm_iters(), **kw))
                 same = all(np.array_equal(np.asarray(getattr(tw["result"], f)), np.asarray(getattr(sol, f)))
                            for f in ("potential", "iterations", "status"))
                 wide = dict(one_loop_s=tw["median_s"], one_loop_over_one_by_one=tw["median_s"] / alone,

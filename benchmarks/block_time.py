@@ -10,7 +10,7 @@ Maps (``--maps``): the project's room1 (goal at its centre, (135, 165), the READ
 example) and, when ``../shared/maps/authors/room1_330x270.png`` is present (skipped with a
 message otherwise), the first author's room with goal (40, 40); ``room2`` (goal (147, 145),
 the free cell nearest its centre) on request. Each solve is warm (compiled apart by a
-``max_iters=1`` call), blocked until ready, the median of ``--repeats``; all methods of a map
+``common.warm_iters`` call), blocked until ready, the median of ``--repeats``; all methods of a map
 run side by side in this process. In the relative forms the solve at tol 1e-14 ends at the
 rounding floor, ``patience`` sweeps after its smallest change; ``s@best`` scales the seconds
 to that sweep (median x best_iteration / iterations), the fairer figure there.
@@ -77,7 +77,7 @@ def maps_for(args):
 
 def interleaved(calls: dict, repeats: int) -> dict:
     """Warm medians of several calls timed in turns: ``calls`` maps a name to (fn, warmup);
-    each warmup (a ``max_iters=1`` solve: the same compiled code) runs twice first, and
+    each warmup (a short solve, ``common.warm_iters``: the same compiled code) runs twice first, and
     ``compile_s`` is the first time minus the second. Then ``repeats`` rounds time every fn
     once each, so a slow spell of this shared machine hits all of them alike."""
     compile_s = {}
@@ -100,7 +100,7 @@ def solve_calls(grid, goal, methods_, form, args):
         kw = dict(method=method, omega=args.omega, tol=args.tol, formulation=form, patience=args.patience,
                   throw=False)
         calls[method] = (lambda kw=kw: hpf.solve(grid, goal, max_iters=args.max_iters, **kw),
-                         lambda kw=kw: hpf.solve(grid, goal, max_iters=1, **kw))
+                         lambda kw=kw: hpf.solve(grid, goal, max_iters=common.warm_iters(args.max_iters), **kw))
     return calls
 
 

@@ -3,8 +3,8 @@
 Timing rules (every benchmark follows them):
 
 1. Warm up first. The compile time is reported apart: the time of the first call minus the
-   time of a warm call of the same thing (for solves, both with ``max_iters=1``, so the
-   compile is measured without paying a whole solve twice).
+   time of a warm call of the same thing (for solves, both with ``max_iters=warm_iters(n)``,
+   so the compile is measured without paying a whole solve twice).
 2. ``jax.block_until_ready`` on every result before the clock stops (JAX dispatches
    asynchronously, so without it only the dispatch is timed).
 3. The median of ``--repeats`` warm calls is the figure; min and max are kept in the JSON.
@@ -128,10 +128,23 @@ def timed(fn, *args, **kwargs):
     return time.perf_counter() - t0, out
 
 
+def warm_iters(max_iters: int = 200_000, check_every: int = 8, method: str = "sor") -> int:
+    """The ``max_iters`` of a cheap solve that compiles what a solve of ``max_iters`` sweeps
+    runs: the loop of whole stretches of ``check_every`` sweeps, and the tail of single
+    sweeps only where ``max_iters`` is not a whole number of stretches (the tail is
+    compiled apart, on first use). ``max_iters=1`` would compile the tail alone. The direct
+    method's limit on factorizations is traced: 1 compiles its whole solve."""
+    if method == "direct":
+        return 1
+    if max_iters <= check_every:
+        return max_iters
+    return check_every + max_iters % check_every
+
+
 def time_call(fn, *, repeats: int = 3, warmup=None) -> dict:
     """Median of ``repeats`` warm calls of ``fn()``.
 
-    ``warmup``: a cheap call that compiles the same code (e.g. the solve with max_iters=1);
+    ``warmup``: a cheap call that compiles the same code (a solve with ``warm_iters``);
     it is run twice, and ``compile_s`` is the first time minus the second. Without it, ``fn``
     itself is the warm-up and ``compile_s`` is its first time minus the median.
 

@@ -138,7 +138,7 @@ def main(argv=None) -> dict:
                    direct_s=d["median_s"], direct_compile_s=d["compile_s"],
                    spsolve_s=sp_s, spsolve_stuck=sp_stuck, direct_over_spsolve=d["median_s"] / sp_s)
         if not args.no_iterative:
-            warm = dict(method="sor", formulation="extended", throw=False, max_iters=1)
+            warm = dict(method="sor", formulation="extended", throw=False, max_iters=common.warm_iters())
             common.timed(lambda: hpf.solve(grid, goal, **warm))
             t_it, it = common.timed(lambda: hpf.solve(grid, goal, method="sor", formulation="extended",
                                                       throw=False))

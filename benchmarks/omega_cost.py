@@ -69,7 +69,7 @@ def measure(grid, goal, method, form, repeats, max_iters):
     for key, w in (("185", 1.85), ("auto", "auto")):
         kw = dict(method=method, omega=w, formulation=form, throw=False)
         t = common.time_call(lambda: hpf.solve(grid, goal, max_iters=max_iters, **kw), repeats=repeats,
-                             warmup=lambda: hpf.solve(grid, goal, max_iters=1, **kw))
+                             warmup=lambda: hpf.solve(grid, goal, max_iters=common.warm_iters(max_iters, method=method), **kw))
         sol = t["result"]
         row.update({f"sweeps_{key}": int(sol.iterations), f"seconds_{key}": t["median_s"],
                     f"status_{key}": common.status_name(sol.status), f"stuck_{key}": int(sol.stuck_cells)})

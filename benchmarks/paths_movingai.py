@@ -96,7 +96,7 @@ def main(argv=None) -> dict:
             # copies are ignored), so one compile serves all; it is timed apart
             bsz = min(args.batch, len(goals))
             occ = np.broadcast_to(grid, (bsz,) + grid.shape)
-            warm = dict(kw, max_iters=1)
+            warm = dict(kw, max_iters=common.warm_iters(args.max_iters, method=args.method))
             t_first, _ = common.timed(lambda: hpf.solve(occ, np.asarray(goals[:bsz], np.int32), **warm))
             t_second, _ = common.timed(lambda: hpf.solve(occ, np.asarray(goals[:bsz], np.int32), **warm))
             compile_s = max(t_first - t_second, 0.0)

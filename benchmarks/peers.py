@@ -203,7 +203,7 @@ def main(argv=None) -> dict:
             common.progress(f"{map_name}: hpf {args.method} {form} omega {omega}")
             kw = dict(method=args.method, omega=omega, formulation=form, throw=False)
             t = common.time_call(lambda: hpf.solve(occ, goal, **kw), repeats=repeats,
-                                 warmup=lambda: hpf.solve(occ, goal, max_iters=1, **kw))
+                                 warmup=lambda: hpf.solve(occ, goal, max_iters=common.warm_iters(method=args.method), **kw))
             sol = t["result"]
             psi = psi_of(sol.potential, form)
             err, rel = errors(psi, ref_psi[form], mask, refs['flipped']['psi'])

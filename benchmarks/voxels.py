@@ -91,7 +91,7 @@ def main(argv=None) -> dict:
         for method, form, kw in runs:
             common.progress(f"{name} {grid.shape} {method} {form}")
             kw = dict(kw, method=method, formulation=form, throw=False)
-            warm = dict(kw, max_iters=1)
+            warm = dict(kw, max_iters=common.warm_iters(kw.get("max_iters", 200_000), method=method))
             r = common.time_call(lambda: voxels.solve(grid, goal, **kw), repeats=repeats,
                                  warmup=lambda: voxels.solve(grid, goal, **warm))
             sol = r["result"]
@@ -134,15 +134,15 @@ def batch_rows(sizes, b, method, form, omega, max_iters, repeats):
                   throw=False)
         common.progress(f"batch of {b} buildings {n}^3, {method} {form}")
         t = common.time_call(lambda: voxels.solve(grids, goals, batch=True, **kw), repeats=repeats,
-                             warmup=lambda: voxels.solve(grids, goals, batch=True, **dict(kw, max_iters=1)))
+                             warmup=lambda: voxels.solve(grids, goals, batch=True, **dict(kw, max_iters=common.warm_iters(max_iters, method=method))))
         sol = t["result"]
         with common.one_loop():
             tw = common.time_call(lambda: voxels.solve(grids, goals, batch=True, **kw), repeats=repeats,
-                                  warmup=lambda: voxels.solve(grids, goals, batch=True, **dict(kw, max_iters=1)))
+                                  warmup=lambda: voxels.solve(grids, goals, batch=True, **dict(kw, max_iters=common.warm_iters(max_iters, method=method))))
         alone, same = 0.0, True
         for i in range(b):
             ti = common.time_call(lambda: voxels.solve(grids[i], goals[i], **kw), repeats=repeats,
-                                  warmup=(lambda: voxels.solve(grids[i], goals[i], **dict(kw, max_iters=1)))
+                                  warmup=(lambda: voxels.solve(grids[i], goals[i], **dict(kw, max_iters=common.warm_iters(max_iters, method=method))))
                                   if i == 0 else None)
             alone += ti["median_s"]
             one = ti["result"]

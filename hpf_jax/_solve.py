@@ -289,20 +289,22 @@ def direct_map(form_name, rounds, occ, goal, system, cpu):
     """One map or voxel grid by the direct method, on ``cpu``: the per-map fields of its
     Solution. KLU first; where KLU calls a factor singular (an error raised out of the
     compiled loop; ``solvers/direct.py``, note 1a), SuperLU with diagonal pivots throughout."""
-    args = (jax.device_put(occ, cpu), jax.device_put(goal, cpu), system)
+    args = (jax.device_put(occ, cpu), jax.device_put(goal, cpu), system, jax.device_put(np.int32(rounds), cpu))
     try:
-        return jax.block_until_ready(_compiled_direct(form_name, rounds, "klu")(*args))
+        return jax.block_until_ready(_compiled_direct(form_name, "klu")(*args))
     except jax.errors.JaxRuntimeError as e:
         if "klu" not in str(e).lower():
             raise
-    return jax.block_until_ready(_compiled_direct(form_name, rounds, "superlu")(*args))
+    return jax.block_until_ready(_compiled_direct(form_name, "superlu")(*args))
 
 
 @functools.lru_cache(maxsize=None)
-def _compiled_direct(form_name, rounds, lu):
+def _compiled_direct(form_name, lu):
+    """The jitted direct solve, ``(occupancy, goal, system, max_rounds)``: the limit on
+    factorizations is traced, so one compile per bucket serves every ``max_iters``."""
     from .solvers import direct
 
-    return jax.jit(functools.partial(direct.solve_one, form=get_formulation(form_name), max_rounds=rounds, lu=lu))
+    return jax.jit(functools.partial(direct.solve_one, form=get_formulation(form_name), lu=lu))
 
 
 def _omega(settings, occ, goals, batched):

@@ -131,7 +131,7 @@ def test_a_new_map_of_a_shape_compiles_nothing_new():
     assert first.sum() != second.sum()
     goals = [tuple(np.argwhere(~m)[0]) for m in (first, second)]
     hpf.solve(first, goals[0], method="direct", formulation="extended")
-    compiled = _solve._compiled_direct("extended", direct.MAX_ROUNDS, "klu")
+    compiled = _solve._compiled_direct("extended", "klu")
     size = compiled._cache_size()
     sol = hpf.solve(second, goals[1], method="direct", formulation="extended")
     assert compiled._cache_size() == size
@@ -170,6 +170,12 @@ def test_max_iters_limits_factorizations():
     assert np.isnan(np.asarray(sol.potential)).any()
     with pytest.raises(hpf.SolveError, match="MAX_ITERS"):
         hpf.solve(grid, goal, method="direct", formulation="extended", max_iters=1)
+    # the limit is traced: the whole solve runs the program the limited one compiled
+    compiled = _solve._compiled_direct("extended", "klu")
+    size = compiled._cache_size()
+    full = hpf.solve(grid, goal, method="direct", formulation="extended")
+    assert compiled._cache_size() == size
+    assert full.status == hpf.Status.CONVERGED and int(full.iterations) > 1
 
 
 def test_bad_input():
@@ -233,7 +239,7 @@ def test_superlu_values_do_not_depend_on_the_bucket():
     dummies, so a map padded to another shape gives the same values bit for bit (with the
     dummies in, its ordering saw their number and the paper form's values, and so its stuck
     cells, changed at rounding level)."""
-    compiled = _solve._compiled_direct("paper", direct.MAX_ROUNDS, "superlu")
+    compiled = _solve._compiled_direct("paper", "superlu")
     rng = np.random.default_rng(7)
     for _ in range(3):
         grid = rng.random((36, 37)) < 0.25
@@ -258,7 +264,7 @@ def test_the_bucket_changes_no_value(formulation):
     maze = mapgen.perfect_maze(61, 67, corridor=1, wall=1, seed=1)
     maps.append((maze, tuple(int(v) for v in np.argwhere(~maze)[0])))
     for grid, goal in maps:
-        own = solve_module._compiled_direct(formulation, direct.MAX_ROUNDS, "klu")(
+        own = solve_module._compiled_direct(formulation, "klu")(
             jax.numpy.asarray(grid), jax.numpy.asarray(goal), direct.system_for(~grid))
         sol = hpf.solve(grid, goal, method="direct", formulation=formulation, throw=False)
         np.testing.assert_array_equal(np.asarray(sol.potential), np.asarray(own["potential"]))
@@ -273,7 +279,7 @@ def test_the_bucket_changes_no_value_in_a_batch_or_in_3d():
     import hpf_jax._solve as solve_module
     from hpf_jax import voxels
 
-    solve_one = solve_module._compiled_direct("extended", direct.MAX_ROUNDS, "klu")
+    solve_one = solve_module._compiled_direct("extended", "klu")
     occ, goals = random_maps(3, (13, 17), seed=25, free_edges=True)
     batch = hpf.solve(occ, goals, method="direct", formulation="extended", throw=False)
     system = direct.system_for(~np.all(occ, axis=0))
@@ -296,7 +302,7 @@ def test_maps_of_one_bucket_compile_once():
     """Maps of other shapes in one bucket run the program compiled for the first."""
     grids = [mapgen.structured_room(h, w, seed=1) for h, w in ((40, 48), (37, 45), (39, 46))]
     assert {direct.bucket_shape(g.shape) for g in grids} == {(40, 48)}
-    compiled = _solve._compiled_direct("extended", direct.MAX_ROUNDS, "klu")
+    compiled = _solve._compiled_direct("extended", "klu")
     size = None
     for grid in grids:
         goal = tuple(int(v) for v in np.argwhere(~grid)[0])
@@ -323,7 +329,7 @@ def test_klu_pivoting_off_the_diagonal_is_caught_and_solved_again(monkeypatch):
     monkeypatch.setattr(direct, "BACKWARD_LIMIT", np.inf)  # no check: no rescue
     solve_module._compiled_direct.cache_clear()
     try:
-        out = solve_module._compiled_direct("extended", direct.MAX_ROUNDS, "klu")(*args)
+        out = solve_module._compiled_direct("extended", "klu")(*args)
         unchecked = int(out["status"]) == hpf.Status.CONVERGED and log_residual(
             np.asarray(out["potential"]), grid, goal) < 1e-11
     except jax.errors.JaxRuntimeError as e:
@@ -358,8 +364,8 @@ def test_diagonal_pivot_lu_equals_klu(formulation):
     grids, goals = random_maps(3, (24, 28), seed=11, free_edges=True)
     for grid, goal in zip(grids, goals):
         args = (jax.numpy.asarray(grid), jax.numpy.asarray(goal), direct.system_for(~grid))
-        a = solve_module._compiled_direct(formulation, direct.MAX_ROUNDS, "klu")(*args)
-        b = solve_module._compiled_direct(formulation, direct.MAX_ROUNDS, "superlu")(*args)
+        a = solve_module._compiled_direct(formulation, "klu")(*args)
+        b = solve_module._compiled_direct(formulation, "superlu")(*args)
         reach = np.asarray(a["reachable"])
         u, v = np.asarray(a["potential"])[reach], np.asarray(b["potential"])[reach]
         assert np.max(np.abs(u - v) / np.maximum(1.0, np.abs(u))) < 1e-12
@@ -376,12 +382,12 @@ def test_a_map_klu_calls_singular_is_solved_with_diagonal_pivots(monkeypatch):
     want = hpf.solve(grid, goal, method="direct", formulation="extended")
     compiled = solve_module._compiled_direct
 
-    def klu_fails(form_name, rounds, lu):
+    def klu_fails(form_name, lu):
         if lu == "klu":
             def fail(*args):
                 raise jax.errors.JaxRuntimeError("INTERNAL: klu_factor/z_factor failed (singular matrix?)")
             return fail
-        return compiled(form_name, rounds, lu)
+        return compiled(form_name, lu)
 
     monkeypatch.setattr(solve_module, "_compiled_direct", klu_fails)
     got = hpf.solve(grid, goal, method="direct", formulation="extended")

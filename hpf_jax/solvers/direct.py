@@ -523,10 +523,11 @@ def _complete(occ, goal_mask, goal, system, max_rounds, lu):
     return u, reach, s.k, s.correction, status
 
 
-def solve_one(occupancy, goal, system: System, *, form: Formulation, max_rounds: int,
+def solve_one(occupancy, goal, system: System, max_rounds=MAX_ROUNDS, *, form: Formulation,
               lu: str = "klu"):
     """The direct solve of one (h, w) map or (d, h, w) voxel grid: a dict of the per-map fields of a ``Solution``
-    (``potential`` in the formulation's variable; ``iterations`` counts factorizations).
+    (``potential`` in the formulation's variable; ``iterations`` counts factorizations, at
+    most ``max_rounds``, an int or a traced int32).
     ``lu``: "klu" (a round that fails the check of note 1a is solved again, by KLU on the
     cautious guess, then by SuperLU) or "superlu" (every round). Not vmapped: the rescues
     are ``lax.cond``s, which under vmap would run every branch."""
