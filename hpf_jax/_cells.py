@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numbers
+
 import jax.numpy as jnp
 import numpy as np
 
@@ -11,11 +13,14 @@ def as_cells(x, name: str, *, pairs: bool = True) -> np.ndarray:
     are accepted. A ValueError names ``name`` otherwise. ``pairs=False``: the shape is left to
     the caller to check."""
     a = np.asarray(x)
-    if a.dtype.kind not in "iu":
-        if a.dtype.kind == "f" and a.size and np.all(np.isfinite(a)) and np.all(a == np.round(a)):
-            a = a.astype(np.int64)
-        else:
-            raise ValueError(f"{name} must be integer (row, col) cell indices, got {x!r}")
+    if a.dtype.kind == "O" and a.size and all(isinstance(v, numbers.Integral) for v in a.flat):
+        a = a.astype(np.float64)  # Python ints beyond int64: refused as outside any grid below
+    integral = a.dtype.kind == "f" and np.all(np.isfinite(a)) and np.all(a == np.round(a))
+    if a.dtype.kind not in "iu" and not integral:
+        raise ValueError(f"{name} must be integer (row, col) cell indices, got {x!r}")
+    # beyond int64 the cast would wrap round (a uint64 2**63 + 5 to a negative index)
+    if a.size and np.max(np.abs(a.astype(np.float64))) >= 2.0 ** 62:
+        raise ValueError(f"{name} {x!r} lies outside any grid (a coordinate of 2**62 or more)")
     if pairs and (a.ndim == 0 or a.shape[-1] != 2):
         raise ValueError(f"{name} must be (row, col) pairs (last axis of length 2), got shape {a.shape}")
     return a.astype(np.int64)

@@ -17,7 +17,7 @@ from ._x64 import require_x64
 from .formulations import get_formulation
 from .solution import Solution, SolveError
 from .solvers import core
-from .solvers.settings import SolverSettings
+from .solvers.settings import SolverSettings, check_flag
 from .solvers.table import get_method
 from .status import Status
 
@@ -54,7 +54,7 @@ def solve(
         "flipped", a few rescaled ones for "log" and "extended"; ``iterations`` counts them).
         Default ``default_method()``: "direct" when JAX's default backend is the CPU, "sor"
         on an accelerator.
-      omega: relaxation factor in (0, 2), one per map, or "auto" (each map's optimum from its
+      omega: relaxation factor in [0.01, 2), one per map, or "auto" (each map's optimum from its
         Jacobi spectral radius, ``solvers/omega.py``; within [1.85, 1.95] in the relative formulations);
         default 1.85 (1 for "gs").
       tol: stop when the max-norm change between two sweeps is below this (default 1e-16).
@@ -104,6 +104,9 @@ def solve(
     settings = _settings(settings, method=method, omega=omega, tol=tol, max_iters=max_iters,
                          formulation=formulation, patience=patience, history=history,
                          damp_walls=damp_walls, check_every=check_every)
+    check_flag(throw, "throw")
+    if not (progress is None or isinstance(progress, bool) or callable(progress)):
+        raise ValueError(f"progress must be None, True or a callable progress(iterations, change), got {progress!r}")
     occ = as_occupancy(occupancy)
     batched = occ.ndim == 3
     check_free(occ)
@@ -202,6 +205,7 @@ def solve_problem(occupancy, goal, settings: SolverSettings | None = None) -> So
     """
     from .solvers import omega as omega_mod
 
+    require_x64()
     settings = SolverSettings("sor") if settings is None else settings
     if not get_method(settings.method).iterative:
         raise ValueError(f"solve_problem runs the iterative methods; method {settings.method!r} needs "
@@ -417,6 +421,12 @@ def as_occupancy(occupancy):
     else:
         if isinstance(occupancy, (list, tuple)) and occupancy and hasattr(occupancy[0], "grid"):
             occupancy = [m.grid for m in occupancy]
+        if isinstance(occupancy, (list, tuple)) and occupancy and all(np.ndim(m) == 2 for m in occupancy):
+            shapes = sorted({np.shape(m) for m in occupancy})
+            if len(shapes) > 1:
+                raise ValueError(f"the maps of a batch must share one shape, got {len(shapes)} shapes: "
+                                 f"{', '.join(map(str, shapes[:4]))}{'...' if len(shapes) > 4 else ''}; "
+                                 "solve them one by one (or pad them with walls to one shape)")
         x = np.asarray(occupancy)
         kind = x.dtype.kind
     if x.ndim not in (2, 3):

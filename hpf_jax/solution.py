@@ -76,9 +76,19 @@ class Solution:
         return int(np.shape(self.potential)[0])
 
     def __getitem__(self, i) -> "Solution":
-        """The i-th map of a batch, as a single-map Solution."""
+        """The i-th map of a batch, as a single-map Solution; a slice or a 1-D sequence of
+        ints gives a smaller batch. Out of range is an IndexError (JAX would clamp it)."""
         if not self.batched:
             raise TypeError("a single-map Solution cannot be indexed")
+        n = len(self)
+        if not isinstance(i, slice):
+            idx = np.asarray(i)
+            if idx.dtype.kind not in "iu" or idx.ndim > 1:
+                raise TypeError(f"a batched Solution is indexed by an int, a slice or a 1-D sequence of ints, "
+                                f"got {i!r}")
+            if np.any((idx < -n) | (idx >= n)):
+                raise IndexError(f"map index {i!r} out of range for a batch of {n} maps")
+            i = idx % n if idx.ndim else int(idx) % n
         return jax.tree_util.tree_map(lambda x: x[i], self)
 
     @property

@@ -19,8 +19,9 @@ GRID = np.zeros((10, 12), bool)
         (dict(goal=(4, 4), occupancy="wall"), r"goal \(4, 4\) lies on an occupied cell"),
         (dict(goal=(4.5, 3)), "integer"),
         (dict(goal=(4, 3, 1)), "one \\(row, col\\) pair.*voxels.solve"),
-        (dict(goal=(4, 3), omega=2.0, method="sor"), r"omega must lie in \(0, 2\)"),
-        (dict(goal=(4, 3), omega=0.0, method="sor"), r"\(0, 2\)"),
+        (dict(goal=(4, 3), omega=2.0, method="sor"), r"omega must lie in \[0.01, 2\)"),
+        (dict(goal=(4, 3), omega=0.0, method="sor"), r"\[0.01, 2\)"),
+        (dict(goal=(4, 3), omega=1e-12, method="sor"), r"\[0.01, 2\)"),
         (dict(goal=(4, 3), omega="fast", method="sor"), "auto"),
         (dict(goal=(4, 3), method="gs", omega=1.5), "omega = 1"),
         (dict(goal=(4, 3), method="jacobi"), "unknown method 'jacobi'"),
@@ -31,6 +32,13 @@ GRID = np.zeros((10, 12), bool)
         (dict(goal=(4, 3), max_iters=2.5), "max_iters"),
         (dict(goal=(4, 3), patience=2**31), "patience must be at most"),
         (dict(goal=(4, 3), check_every=0), "check_every must be an integer >= 1"),
+        (dict(goal=(4, 3), omega=1.5), "'direct' is the default on the CPU: pass a sweep method"),
+        (dict(goal=(4, 3), throw="no"), "throw must be True or False, got 'no'"),
+        (dict(goal=(4, 3), method="sor", damp_walls="no"), "damp_walls must be True, False or None"),
+        (dict(goal=(4, 3), progress="yes"), "progress must be None, True or a callable"),
+        (dict(goal=(2**70, 1)), "lies outside any grid"),
+        (dict(goal=(np.uint64(2**63 + 5), 1)), "lies outside any grid"),
+        (dict(goal=(1e300, 0)), "lies outside any grid"),
     ],
 )
 def test_bad_arguments(kwargs, match):
@@ -55,6 +63,70 @@ def test_bad_arguments(kwargs, match):
 def test_bad_grids(grid, match):
     with pytest.raises(ValueError, match=match):
         hpf.solve(grid, goal=(2, 2))
+
+
+def test_maps_of_other_shapes_are_not_a_batch():
+    with pytest.raises(ValueError, match=r"one shape, got 2 shapes: \(6, 6\), \(6, 7\)"):
+        hpf.solve([np.zeros((6, 6), bool), np.zeros((6, 7), bool)], [(0, 0), (0, 0)])
+
+
+def test_a_batched_solution_is_indexed_in_range():
+    occ = np.zeros((2, 6, 6), bool)
+    occ[1, :, 3] = True
+    sol = hpf.solve(occ, [(0, 0), (5, 5)])
+    assert tuple(sol[-1].goal) == (5, 5) and tuple(sol[np.int64(0)].goal) == (0, 0)
+    assert np.asarray(sol[[1, 0]].goal).tolist() == [[5, 5], [0, 0]] and len(sol[:1]) == 1
+    for bad in (2, -3, [0, 7]):  # JAX would clamp these to the last map
+        with pytest.raises(IndexError, match="out of range for a batch of 2 maps"):
+            sol[bad]
+    with pytest.raises(TypeError, match="indexed by an int, a slice"):
+        sol[1.0]
+
+
+def test_trace_options_are_checked_before_the_solve(monkeypatch):
+    import hpf_jax._solve as solve_module
+
+    def no_solve(*args, **kwargs):
+        raise AssertionError("solved before the trace's options were checked")
+
+    monkeypatch.setattr(solve_module, "solve", no_solve)
+    for kw, match in [(dict(connectivity=6), "connectivity must be 4 or 8"),
+                      (dict(max_steps=2.7), "max_steps must be an integer >= 0, got 2.7"),
+                      (dict(max_steps=-1), "max_steps must be >= 0"),
+                      (dict(resolution=-1.0), "resolution must be a positive number"),
+                      (dict(start=np.zeros((0, 2), int)), r"no start given: an empty array of shape \(0, 2\)")]:
+        start = kw.pop("start", (1, 1))
+        with pytest.raises(ValueError, match=match):
+            hpf.plan(GRID, start, (4, 3), method="sor", **kw)
+
+
+def test_one_start_for_every_map_of_a_batch():
+    occ = np.zeros((2, 10, 10), bool)
+    occ[1, :, 5] = True  # map 1: the start's half is cut off from the goal
+    goals = [(0, 0), (9, 9)]
+    sol = hpf.solve(occ, goals)
+    assert hpf.trace(sol, (2, 2)).statuses == [hpf.PathStatus.REACHED, hpf.PathStatus.UNREACHABLE]
+    _, path = hpf.plan(occ, (2, 2), goals)
+    assert path.statuses == [hpf.PathStatus.REACHED, hpf.PathStatus.UNREACHABLE]
+    with pytest.raises(ValueError, match=r"a batch of 2 maps needs starts of shape \(2,\), \(2, 2\) or"):
+        hpf.trace(sol, np.zeros((3, 2), int))
+    # a step limit beyond the grid's cells is kept to them: the path buffer is not 10**9 long
+    assert hpf.trace(sol[0], (2, 2), max_steps=10**9).buffer.shape == (101, 2)
+
+
+def test_the_2d_path_functions_refuse_a_voxel_solution():
+    sol = hpf.voxels.solve(np.zeros((3, 4, 5), bool), (0, 0, 0))
+    for fn in (lambda: hpf.trace(sol, (0, 0)), lambda: hpf.streamline(sol, (0, 0)),
+               lambda: hpf.paths.stuck_mask(sol)):
+        with pytest.raises(TypeError, match="goes to hpf_jax.voxels"):
+            fn()
+    with pytest.raises(TypeError, match="takes a Solution"):
+        hpf.trace(np.zeros((4, 4)), (0, 0))
+    flat = hpf.solve(GRID, (4, 3))
+    with pytest.raises(ValueError, match="resolution must be a positive number"):
+        hpf.streamline(flat, (1, 1), resolution=-1)
+    with pytest.raises(ValueError, match="max_steps must be an integer >= 0"):
+        hpf.streamline(flat, (1, 1), max_steps=-5)
 
 
 def test_integer_grid_is_accepted():

@@ -178,10 +178,12 @@ def test_bad_input():
         voxels.solve(grid, (1, 1, 1), method="8-blsor", omega="auto", formulation="paper")
     with pytest.raises(ValueError, match="got 'sor' in 'extended'"):
         voxels.solve(grid, (1, 1, 1), method="sor", omega="auto")
-    with pytest.raises(ValueError, match="omega must be a number in \\(0, 2\\) or 'auto', got 'fast'"):
+    with pytest.raises(ValueError, match="omega must be a number in \\[0.01, 2\\) or 'auto', got 'fast'"):
         voxels.solve(grid, (1, 1, 1), method="sor", omega="fast")
-    with pytest.raises(ValueError, match=r"omega must lie in \(0, 2\)"):
+    with pytest.raises(ValueError, match=r"omega must lie in \[0.01, 2\)"):
         voxels.solve(grid, (1, 1, 1), method="4-blsor", omega=2.0)
+    with pytest.raises(ValueError, match="omega in 3D is one number for every grid, got \\[1.5\\]"):
+        voxels.solve(grid, (1, 1, 1), method="sor", omega=[1.5])
     with pytest.raises(ValueError, match="check_every must be an integer >= 1, got 0"):
         voxels.solve(grid, (1, 1, 1), method="sor", check_every=0)
     # the loop's numbers are checked as in 2D (a patience of 0 used to stop at sweep 0)

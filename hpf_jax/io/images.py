@@ -217,6 +217,8 @@ def grey_from_channels(ch: np.ndarray, names: str) -> np.ndarray:
 def _to_map(grey, path, threshold, invert, require_free=True):
     if not 0.0 <= float(threshold) <= 1.0:
         raise ValueError(f"threshold must be in [0, 1], got {threshold!r}")
+    if not isinstance(invert, (bool, np.bool_)):  # a string such as "no" would be truthy
+        raise ValueError(f"invert must be True or False, got {invert!r}")
     occ = grey < threshold
     if invert:
         occ = ~occ

@@ -7,7 +7,7 @@ import numpy as np
 # The defaults are the solver's own, so that ``plan`` and ``solve`` give the same field for the
 # same map and goal.
 from ..solvers.settings import DEFAULT_FORMULATION, default_method
-from ._trace import trace, validate_starts
+from ._trace import trace, trace_inputs
 
 __all__ = ["plan", "DEFAULT_FORMULATION", "default_method"]
 
@@ -58,9 +58,10 @@ def plan(grid_or_map, start, goal, method: str | None = None, *, formulation: st
         raise ValueError(f"units must be 'cells' or 'm', got {units!r}")
     if resolution is None and m is not None:
         resolution = m.resolution
-    # Check the start before the (much longer) solve.
+    # Check the start and the trace's options before the (much longer) solve.
     occ = np.asarray(as_occupancy(grid_or_map))
-    validate_starts(start, occ, batched=occ.ndim == 3)
+    trace_inputs(start, occ, batched=occ.ndim == 3, connectivity=connectivity, max_steps=max_steps,
+                 resolution=resolution)
     sol = solve(grid_or_map, goal, method, formulation=formulation, **solve_kwargs)
     path = trace(sol, start, connectivity=connectivity, max_steps=max_steps, resolution=resolution)
     return sol, path

@@ -23,11 +23,12 @@ from __future__ import annotations
 
 import itertools
 import math
+import numbers
 from typing import NamedTuple
 
 import numpy as np
 
-from ._trace import PathStatus
+from ._trace import PathStatus, check_map_solution, check_resolution
 
 __all__ = ["Streamline", "streamline", "follow"]
 
@@ -76,6 +77,7 @@ def streamline(sol, start, step: float = 0.25, max_steps: int | None = None, *,
       ``Streamline(points, status)``; ends within one cell of the goal, then at the goal
       itself, when REACHED.
     """
+    check_map_solution(sol, "streamline")
     if getattr(sol, "batched", False):
         raise TypeError("streamline takes a single-map Solution: index a batched one, sol[i]")
     step = float(step)
@@ -106,10 +108,14 @@ def follow(log_distance, occupied, goal, start, step: float, max_steps: int | No
     shape, n = occ.shape, occ.ndim
     p = np.asarray(start, np.float64)
     goal = np.asarray(goal, np.float64)
+    resolution = check_resolution(resolution)
     if max_steps is None:
         max_steps = int(min(4 * int((~occ).sum()) / step, 10_000_000))
     if patience is None:
         patience = int(math.ceil(4 / step))
+    for name, value, least in (("max_steps", max_steps, 0), ("patience", patience, 1)):
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (numbers.Integral, np.integer)) or value < least:
+            raise ValueError(f"{name} must be an integer >= {least}, got {value!r}")
     # one layer of wall (-inf) around the grid: padded index = cell index + 1
     L = np.pad(np.where(occ, -np.inf, np.asarray(log_distance, np.float64)), 1, constant_values=-np.inf)
     corners = np.array(list(itertools.product((0, 1), repeat=n)), np.float64)  # (2^n, n), C order

@@ -16,6 +16,7 @@ import enum
 import functools
 import itertools
 import math
+import numbers
 
 import jax
 import jax.numpy as jnp
@@ -316,12 +317,73 @@ def _compiled(max_steps: int, connectivity: int, descend: bool, mode: str):
 def validate_starts(starts, occupied, *, name="start", batched=False):
     """Check integer (row, col) starts against the (H, W) or (B, H, W) occupancy.
 
-    Raises a ValueError naming the first bad start and why. Returns an int64 numpy array.
+    Raises a ValueError naming the first bad start and why. Returns an int64 numpy array:
+    for a batch, (B, 2) or (B, K, 2), one (row, col) given for every map broadcast to (B, 2).
     """
     s = as_cells(starts, name)
+    if s.size == 0:
+        raise ValueError(f"no {name} given: an empty array of shape {s.shape}")
+    if batched:
+        b = occupied.shape[0]
+        if s.shape == (2,):
+            s = np.broadcast_to(s, (b, 2))
+        if s.ndim not in (2, 3) or s.shape[0] != b:
+            raise ValueError(f"a batch of {b} maps needs {name}s of shape (2,), ({b}, 2) or ({b}, K, 2), "
+                             f"got {s.shape}")
+    elif s.ndim > 2:
+        raise ValueError(f"{name}s for a single map must have shape (2,) or (K, 2), got {s.shape}")
     check_cells(s, occupied, name=name, batched=batched)
     return s
 
+
+def check_max_steps(max_steps, occupied, ndim: int = 2) -> int:
+    """The step limit of a trace on ``occupied``, its last ``ndim`` axes a grid (any leading
+    axes a batch): ``default_max_steps`` for None; else an integer >= 0, kept to at most the
+    grid's cells (a path that steps to strictly better cells never visits one twice, so a
+    longer buffer would hold only padding)."""
+    cells = int(np.prod(occupied.shape[-ndim:]))
+    if max_steps is None:
+        return default_max_steps(int((~occupied).reshape(-1, cells).sum(axis=1).max()), cells)
+    if isinstance(max_steps, (bool, np.bool_)) or not isinstance(max_steps, (numbers.Integral, np.integer)):
+        raise ValueError(f"max_steps must be an integer >= 0, got {max_steps!r}")
+    if max_steps < 0:
+        raise ValueError(f"max_steps must be >= 0, got {max_steps}")
+    return min(int(max_steps), cells)
+
+
+def check_resolution(resolution):
+    """``resolution`` (metres per cell) as a float, or None; a ValueError unless positive and
+    finite."""
+    if resolution is None:
+        return None
+    try:
+        value = float(resolution)
+    except (TypeError, ValueError):
+        value = float("nan")
+    if not (math.isfinite(value) and value > 0):
+        raise ValueError(f"resolution must be a positive number (metres per cell), got {resolution!r}")
+    return value
+
+
+def check_map_solution(sol, what: str) -> None:
+    """A TypeError unless ``sol`` is a 2D map's Solution (or a batch of maps)."""
+    if not all(hasattr(sol, k) for k in ("goal", "potential", "occupied", "batched")):
+        raise TypeError(f"{what} takes a Solution (from hpf_jax.solve), got {type(sol).__name__}")
+    if np.shape(sol.goal)[-1:] != (2,):
+        hint = ("; a voxel grid's Solution goes to hpf_jax.voxels (voxels.trace, voxels.streamline)"
+                if np.shape(sol.goal)[-1:] == (3,) else "")
+        raise TypeError(f"{what} takes the Solution of a 2D map (goal (row, col)), got goal shape "
+                        f"{np.shape(sol.goal)}{hint}")
+
+
+def trace_inputs(start, occupied, *, batched, connectivity, max_steps, resolution):
+    """The checked arguments of ``trace``, all checked before anything is solved or traced
+    (``plan`` calls it before its solve): (starts, mode, max_steps, resolution)."""
+    if connectivity not in (4, 8):
+        raise ValueError(f"connectivity must be 4 or 8, got {connectivity!r}")
+    s = validate_starts(start, occupied, batched=batched)
+    mode = ("batch1" if s.ndim == 2 else "batchK") if batched else ("one" if s.ndim == 1 else "many")
+    return s, mode, check_max_steps(max_steps, occupied), check_resolution(resolution)
 
 # ---------------------------------------------------------------- entry point
 
@@ -359,39 +421,11 @@ def trace(sol, start=None, *, starts=None, connectivity: int = 4, max_steps: int
     """
     if (start is None) == (starts is None):
         raise ValueError("give exactly one of start=(row, col) or starts=(K, 2) array")
-    s_in = start if start is not None else starts
-    if connectivity not in (4, 8):
-        raise ValueError(f"connectivity must be 4 or 8, got {connectivity!r}")
+    check_map_solution(sol, "trace")
     batched = sol.batched
-    occupied = np.asarray(sol.occupied)
-    s = validate_starts(s_in, occupied, batched=batched)
-    if max_steps is None:
-        free_cells = (~occupied).reshape(-1, occupied.shape[-2] * occupied.shape[-1]).sum(axis=1).max()
-        max_steps = default_max_steps(int(free_cells), occupied.shape[-2] * occupied.shape[-1])
-    max_steps = int(max_steps)
-    if max_steps < 0:
-        raise ValueError(f"max_steps must be >= 0, got {max_steps}")
-    if resolution is not None and not (math.isfinite(float(resolution)) and float(resolution) > 0):
-        raise ValueError(f"resolution must be a positive number, got {resolution!r}")
-
-    if batched:
-        b = occupied.shape[0]
-        if s.shape == (2,):
-            s = np.broadcast_to(s, (b, 2))
-        if s.ndim == 2 and s.shape[0] == b:
-            mode = "batch1"
-        elif s.ndim == 3 and s.shape[0] == b:
-            mode = "batchK"
-        else:
-            raise ValueError(f"a batch of {b} maps needs starts of shape (2,), ({b}, 2) or ({b}, K, 2), got {s.shape}")
-    else:
-        if s.ndim == 1:
-            mode = "one"
-        elif s.ndim == 2:
-            mode = "many"
-        else:
-            raise ValueError(f"starts for a single map must have shape (2,) or (K, 2), got {s.shape}")
-
+    s, mode, max_steps, resolution = trace_inputs(start if start is not None else starts, np.asarray(sol.occupied),
+                                                  batched=batched, connectivity=connectivity,
+                                                  max_steps=max_steps, resolution=resolution)
     fn = _compiled(max_steps, connectivity, bool(sol.form.descend), mode)
     potential = jnp.asarray(sol.potential)
     free = ~jnp.asarray(sol.occupied)
@@ -404,7 +438,7 @@ def trace(sol, start=None, *, starts=None, connectivity: int = 4, max_steps: int
     if plan is not None:
         buf, lengths, codes = plan.unpad((buf, lengths, codes))
     return Path(buffer=np.asarray(buf), lengths=np.asarray(lengths), codes=np.asarray(codes),
-                connectivity=connectivity, resolution=None if resolution is None else float(resolution))
+                connectivity=connectivity, resolution=resolution)
 
 
 # ---------------------------------------------------------------- helpers
@@ -416,6 +450,7 @@ def stuck_mask(sol) -> np.ndarray:
     Single-map Solution."""
     from ..solvers.core import stuck_mask as _stuck_mask
 
+    check_map_solution(sol, "stuck_mask")
     if sol.batched:
         raise TypeError("stuck_mask takes a single-map Solution: index a batched one first")
     occupied = jnp.asarray(sol.occupied)

@@ -11,6 +11,12 @@ from ..formulations import get_formulation
 from .table import get_method
 
 DEFAULT_OMEGA = 1.85  # the paper's choice (section 6)
+#: The least omega taken. SOR converges for every omega in (0, 2), and below 1 it only
+#: slows; far below 1 a sweep moves the field so little that the stopping tests, which read
+#: the change between sweeps, take a frozen field for a converged one (omega 1e-12, a
+#: 16 x 16 room, "paper" form: ROUNDING_FLOOR after 72 sweeps, far from the solution). At
+#: 0.01 the same room stops within 3e-13 of the direct solve, after 56,000 sweeps.
+MIN_OMEGA = 0.01
 #: The paper's tolerance on the max-norm change between sweeps.
 DEFAULT_TOL = 1e-16
 DEFAULT_MAX_ITERS = 200_000
@@ -44,8 +50,8 @@ class SolverSettings:
 
     - ``method``: "gs", "sor", "2-blsor", "4-blsor" or "direct" (``solvers/table.py``);
       None: ``default_method()``.
-    - ``omega``: relaxation factor in (0, 2), an array of one per map, or "auto"; None gives
-      1.85 (the paper's), and "gs" is always omega = 1.
+    - ``omega``: relaxation factor in [0.01, 2) (``MIN_OMEGA``), an array of one per map,
+      or "auto"; None gives 1.85 (the paper's), and "gs" is always omega = 1.
     - ``tol``: stop when the max-norm change between sweeps is below it (default 1e-16).
     - ``max_iters``: hard limit on sweeps (for "direct": on factorizations, at most
       ``direct.MAX_ROUNDS``). ``patience``: the least number of sweeps without a record (a
@@ -105,11 +111,7 @@ class SolverSettings:
         object.__setattr__(self, "method", method)
         form = get_formulation(self.formulation)
         object.__setattr__(self, "formulation", form.name)
-        if self.damp_walls is None:
-            object.__setattr__(self, "damp_walls", form.relative_change)
-        elif not isinstance(self.damp_walls, (bool, np.bool_)):
-            raise ValueError(f"damp_walls must be True, False or None, got {self.damp_walls!r}")
-        object.__setattr__(self, "damp_walls", bool(self.damp_walls))
+        object.__setattr__(self, "damp_walls", check_flag(self.damp_walls, "damp_walls", form.relative_change))
         object.__setattr__(self, "omega", _check_omega(self.omega, method))
         history = _integer(self.history, "history", 0)
         numbers_ = check_loop(self.tol, self.max_iters, self.patience, self.check_every, history)
@@ -156,23 +158,42 @@ def _number(x, name):
     return float(x)
 
 
+def check_flag(value, name: str, default=None) -> bool:
+    """``value``, a bool (None: ``default``, where one is given); anything else is refused,
+    as a string such as "no" would be taken for True."""
+    if value is None and default is not None:
+        return bool(default)
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be {'True or False' if default is None else 'True, False or None'}, got {value!r}")
+    return bool(value)
+
+
+def omega_values(omega) -> np.ndarray:
+    """A given omega (a number, or one per map) as float64, each checked to lie in
+    [``MIN_OMEGA``, 2)."""
+    values = np.asarray(omega)
+    if values.dtype.kind not in "fiu" or values.ndim > 1:
+        raise ValueError(f"omega must be a number in [{MIN_OMEGA}, 2), one per map, or 'auto', got {omega!r}")
+    values = values.astype(np.float64)
+    if not np.all((values >= MIN_OMEGA) & (values < 2)):
+        raise ValueError(f"omega must lie in [{MIN_OMEGA}, 2) (SOR diverges from 2 up, and below {MIN_OMEGA} a "
+                         f"sweep moves the field too little for the stopping test to tell), got {omega!r}")
+    return values
+
+
 def _check_omega(omega, method):
     if not get_method(method).iterative:
         if omega is not None:
-            raise ValueError(f"method {method!r} takes no omega (it factorizes, it does not relax), got {omega!r}")
+            raise ValueError(f"method {method!r} takes no omega (it factorizes, it does not relax), got {omega!r}; "
+                             f"'direct' is the default on the CPU: pass a sweep method (method='sor') to relax")
         return float("nan")
     if isinstance(omega, str):
         if omega.lower() != "auto":
-            raise ValueError(f"omega must be a number in (0, 2) or 'auto', got {omega!r}")
+            raise ValueError(f"omega must be a number in [{MIN_OMEGA}, 2) or 'auto', got {omega!r}")
         return "auto" if method != "gs" else 1.0
     if omega is None:
         return 1.0 if method == "gs" else DEFAULT_OMEGA
-    values = np.asarray(omega)
-    if values.dtype.kind not in "fiu" or values.ndim > 1:
-        raise ValueError(f"omega must be a number in (0, 2), one per map, or 'auto', got {omega!r}")
-    values = values.astype(np.float64)
-    if not np.all((values > 0) & (values < 2)):
-        raise ValueError(f"omega must lie in (0, 2) (SOR diverges otherwise), got {omega!r}")
+    values = omega_values(omega)
     if method == "gs" and not np.all(values == 1.0):
         raise ValueError("method 'gs' is SOR with omega = 1; pass method='sor' to use another omega")
     return float(values) if values.ndim == 0 else tuple(float(v) for v in values)

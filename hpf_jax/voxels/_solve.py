@@ -14,7 +14,8 @@ from .._x64 import require_x64
 from ..formulations import get_formulation
 from ..solution import Solution
 from ..solvers import core, stencil
-from ..solvers.settings import DEFAULT_MAX_ITERS, DEFAULT_PATIENCE, DEFAULT_TOL, check_loop, default_method
+from ..solvers.settings import (DEFAULT_MAX_ITERS, DEFAULT_PATIENCE, DEFAULT_TOL, MIN_OMEGA, check_flag, check_loop,
+                                default_method, omega_values)
 from . import _omega, _sweeps
 
 #: The methods in 3D: the sweeps of ``_sweeps.METHODS`` (red-black point GS/SOR and block SOR
@@ -47,7 +48,7 @@ def solve(occupancy, goal, *, method: str | None = None, formulation: str = "ext
         touching a wall or the goal by point SOR. Every method runs every formulation.
       formulation: "paper", "flipped", "log" or "extended" as in 2D ("log" and "extended":
         log(psi), complete far below float64's range).
-      omega: the relaxation factor in (0, 2), default ``DEFAULT_OMEGA_3D`` (1.7); "gs" is
+      omega: the relaxation factor in [0.01, 2), default ``DEFAULT_OMEGA_3D`` (1.7); "gs" is
         omega = 1. A solve that stalls (no new smallest change for 4 x ``patience`` sweeps
         above the rounding level) goes on from its field with omega brought nearer 1 (1.7 ->
         1.49 -> 1.34 -> 1.24, ``core.backed_off``; at the last omega the stopping rule alone
@@ -77,7 +78,8 @@ def solve(occupancy, goal, *, method: str | None = None, formulation: str = "ext
     ``stuck_cells`` counts free voxels with no strictly better face neighbour.
     """
     require_x64()
-    occ = _as_grids(occupancy, batch)
+    check_flag(throw, "throw")
+    occ = _as_grids(occupancy, check_flag(batch, "batch"))
     g = _as_goals(goal, occ, batch)
     method = default_method() if method is None else str(method).lower()
     if method not in METHODS:
@@ -99,18 +101,18 @@ def solve(occupancy, goal, *, method: str | None = None, formulation: str = "ext
         spent = np.zeros(occ.shape[0], np.int32)
         if isinstance(omega, str):
             if omega.lower() != "auto":
-                raise ValueError(f"omega must be a number in (0, 2) or 'auto', got {omega!r}")
+                raise ValueError(f"omega must be a number in [{MIN_OMEGA}, 2) or 'auto', got {omega!r}")
             if method != "sor" or form.name != "paper":
                 raise ValueError(f"omega='auto' in 3D is for method 'sor' in the 'paper' formulation, got "
-                                 f"{method!r} in {form.name!r}: give a number in (0, 2) (default "
+                                 f"{method!r} in {form.name!r}: give a number in [{MIN_OMEGA}, 2) (default "
                                  f"{DEFAULT_OMEGA_3D}); no automatic rule is measured for the others")
             omega, spent = (np.asarray(x) for x in _omega.auto_omega(occ, g))
         else:
-            omega = DEFAULT_OMEGA_3D if omega is None else float(omega)
-            if not 0.0 < omega < 2.0:
-                raise ValueError(f"omega must lie in (0, 2) (SOR diverges otherwise), got {omega!r}")
-            omega = np.full(occ.shape[0], omega)
-        damp = form.relative_change if damp_walls is None else bool(damp_walls)
+            values = omega_values(DEFAULT_OMEGA_3D if omega is None else omega)
+            if values.ndim:
+                raise ValueError(f"omega in 3D is one number for every grid, got {omega!r}")
+            omega = np.full(occ.shape[0], values)
+        damp = check_flag(damp_walls, "damp_walls", form.relative_change)
         sol = _sweep(occ, g, form, method, omega, spent, tol, patience, max_iters, damp, every)
         if not batch:
             sol = sol[0]
