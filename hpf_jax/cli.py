@@ -18,6 +18,7 @@ import dataclasses
 import json
 import math
 import os
+import re
 import sys
 import threading
 import time
@@ -33,9 +34,32 @@ class Failure(Exception):
     """The work ran but failed (solve did not converge, path not found): exit code 1."""
 
 
+#: a word that starts like a negative number ("-1.8,-0.8", "-.5,2"): a value, never an option
+_NEGATIVE_VALUE = re.compile(r"-\.?\d")
+
+
+def join_negative_values(argv) -> list:
+    """``argv`` with each option followed by a negative value joined to it, ``--goal -1.8,-0.8``
+    as ``--goal=-1.8,-0.8``: argparse takes a word starting with "-" for an option unless it is
+    one plain number, and no option here starts with a digit. Words after ``--`` are left."""
+    out = []
+    for a in argv:
+        prev = out[-1] if out else ""
+        if ("--" not in out and _NEGATIVE_VALUE.match(a) and prev.startswith("--") and len(prev) > 2
+                and "=" not in prev):
+            out[-1] = f"{prev}={a}"
+        else:
+            out.append(a)
+    return out
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line instead of usage + message
         raise UsageError(message)
+
+    def parse_known_args(self, args=None, namespace=None):
+        args = sys.argv[1:] if args is None else args
+        return super().parse_known_args(join_negative_values(list(args)), namespace)
 
 
 # ---------------------------------------------------------------- argument types
@@ -61,7 +85,7 @@ def _omega(text):
     try:
         return float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"omega must be a number in (0, 2) or 'auto', got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"omega must be a number in [0.01, 2) or 'auto', got {text!r}") from None
 
 
 def _positive_int(text):
@@ -72,6 +96,17 @@ def _positive_int(text):
     if v < 1:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
     return v
+
+
+def _spelled(names):
+    """An argument type that takes any case of ``names`` and gives the name as spelled there
+    (the library's spelling); anything else is left for ``choices`` to refuse."""
+    by_lower = {str(n).lower(): n for n in names}
+
+    def parse(text):
+        return by_lower.get(str(text).lower(), text)
+
+    return parse
 
 
 def _devices(text):
@@ -110,11 +145,12 @@ def add_solver_options(sp):
 
     d = solver_defaults()
     g = sp.add_argument_group("solver options")
-    g.add_argument("--method", default=d["method"], choices=list(METHODS),
-                   help="solver method (default: direct on the CPU, sor on an accelerator)")
+    g.add_argument("--method", type=_spelled(METHODS), default=d["method"], choices=list(METHODS),
+                   help="solver method, any case (default: direct on the CPU, sor on an accelerator)")
     g.add_argument("--omega", type=_omega, default=d["omega"], metavar="OMEGA",
-                   help="relaxation factor in (0, 2) or 'auto' (iterative methods only; default 1.85)")
-    g.add_argument("--formulation", default=d["formulation"], choices=list(FORMULATIONS),
+                   help="relaxation factor in [0.01, 2) or 'auto' (iterative methods only; default 1.85)")
+    g.add_argument("--formulation", type=_spelled(FORMULATIONS), default=d["formulation"],
+                   choices=list(FORMULATIONS),
                    help=f"potential formulation (default {d['formulation']})")
     g.add_argument("--tol", type=float, default=d["tol"],
                    help=f"stop when the change between sweeps is below this (default {d['tol']:g})")
@@ -132,7 +168,8 @@ def _add_map_and_goal(sp, *, units):
     sp.add_argument("map", metavar="MAP",
                     help="a map file (png, pgm, yaml, map, npy) or a project map name (room1, ...)")
     sp.add_argument("--goal", type=_pair, required=True, metavar="R,C",
-                    help="goal cell (row, col), or (x, y) metres with --units m")
+                    help="goal cell (row, col), or (x, y) metres with --units m; negative values "
+                    "work as written: --goal -1.8,-0.8")
     if units:
         sp.add_argument("--units", choices=["cells", "m"], default="cells",
                         help="what --start and --goal give: cells ROW,COL (default) or world X,Y "
@@ -150,12 +187,16 @@ def build_parser():
 
     p = _Parser(prog=PROG, description="Harmonic potential field path planning (JAX).")
     p.add_argument("--version", action="version", version=f"{PROG} {__version__}")
+    # its own dest: a subcommand's default (False) would overwrite a shared one
+    p.add_argument("--quiet", dest="quiet_before", action="store_true",
+                   help="no progress line and no notes on stderr (as --quiet after the command)")
     sub = p.add_subparsers(dest="command", metavar="{plan,solve,scen,demo,voxels}", parser_class=_Parser)
 
     sp = sub.add_parser("plan", help="solve a map and trace a path from a start to the goal")
     _add_map_and_goal(sp, units=True)
     sp.add_argument("--start", type=_pair, required=True, metavar="R,C",
-                    help="start cell (row, col), or (x, y) metres with --units m")
+                    help="start cell (row, col), or (x, y) metres with --units m; negative values "
+                    "work as written: --start -1.8,-0.8")
     sp.add_argument("--connectivity", type=int, choices=[4, 8], default=8,
                     help="trace connectivity (default 8, as hpf.plan: diagonal steps that never cut "
                          "a wall's corner; 4 is the paper's descent)")
@@ -363,6 +404,13 @@ def _load(spec):
     if os.path.exists(spec):
         if os.path.isdir(spec):
             raise UsageError(f"map {spec!r} is a folder, not a map file")
+        ext = os.path.splitext(spec)[1].lower()
+        if ext == ".scen":
+            raise UsageError(f"map {spec}: a .scen file is a scenario list, not a map: plan its "
+                             f"problems with `{PROG} scen {spec}`")
+        if ext == ".binvox":
+            raise UsageError(f"map {spec}: a .binvox file is a 3D voxel grid, not a 2D map: solve it "
+                             f"with `{PROG} voxels {spec} --out DIR`")
         try:
             return load_map(spec)
         except (ValueError, OSError) as e:  # MapFormatError is a ValueError
@@ -445,6 +493,44 @@ def _check_target(path, option):
         raise UsageError(f"{option} {path}: folder {d} is not writable")
 
 
+def _picture_path(path, option):
+    """The file that a picture saved at ``path`` becomes (matplotlib adds ".png" to a name
+    without a suffix), its format checked against matplotlib's before the solve."""
+    if not path:
+        return path
+    import matplotlib
+    from matplotlib.figure import Figure
+
+    formats = Figure().canvas.get_supported_filetypes()
+    fmt = os.path.splitext(path)[1][1:].lower()
+    if not fmt:
+        fmt = str(matplotlib.rcParams["savefig.format"]).lower()
+        path = path.rstrip(".") + "." + fmt
+    if fmt not in formats:
+        raise UsageError(f"{option} {path}: picture format {fmt!r} is not supported; use one of "
+                         f"{', '.join(sorted(formats))}")
+    return path
+
+
+def _check_folder(path, option):
+    """The folder ``path`` exists and is writable, or can be made: its nearest existing
+    parent is a writable folder. Creates nothing."""
+    full = os.path.abspath(path)
+    if os.path.exists(full):
+        if not os.path.isdir(full):
+            raise UsageError(f"{option} {path}: is a file, expected a folder")
+        if not os.access(full, os.W_OK):
+            raise UsageError(f"{option} {path}: folder is not writable")
+        return
+    parent = os.path.dirname(full)
+    while not os.path.exists(parent):
+        parent = os.path.dirname(parent)
+    if not os.path.isdir(parent):
+        raise UsageError(f"{option} {path}: cannot create it, {parent} is a file")
+    if not os.access(parent, os.W_OK):
+        raise UsageError(f"{option} {path}: cannot create it, folder {parent} is not writable")
+
+
 def _need_matplotlib(option):
     try:
         import matplotlib  # noqa: F401
@@ -470,7 +556,8 @@ def _check_settings(args):
                              "runs on the CPU")
         have = jax.local_device_count()
         if args.devices != "all" and args.devices > have:
-            raise UsageError(f"--devices {args.devices}: there are {have} local devices")
+            raise UsageError(f"--devices {args.devices}: there {'is' if have == 1 else 'are'} {have} "
+                             f"local device{'' if have == 1 else 's'}")
 
 
 # ---------------------------------------------------------------- helpers
@@ -590,9 +677,10 @@ def cmd_solve(args):
     goal = _to_cell(m, args.goal, "goal", args.units)
     _check_cell(m.grid, goal, "goal")
     _check_target(args.save, "--save")
-    _check_target(args.out, "--out")
     if args.out:
         _need_matplotlib("--out")
+        args.out = _picture_path(args.out, "--out")
+    _check_target(args.out, "--out")
     _note_if_long(args, free, f"{args.map} ({m.grid.shape[0]}x{m.grid.shape[1]})")
     with _progress(args) as progress:
         sol, seconds, status = _solve(args, m, goal, progress, f"solving {args.map} ({args.method})")
@@ -636,9 +724,10 @@ def cmd_plan(args):
     grid = np.asarray(m.grid)
     _check_cell(grid, goal, "goal")
     _check_cell(grid, start, "start")
-    _check_target(args.out, "--out")
     if args.out:
         _need_matplotlib("--out")
+        args.out = _picture_path(args.out, "--out")
+    _check_target(args.out, "--out")
     rec = _solve_record(args, m, goal)
     rec.update(start=list(start), connectivity=args.connectivity)
     _units_record(rec, args)
@@ -1104,12 +1193,12 @@ def _add_voxels_parser(sub):
     sv.add_argument("--goal", type=_triple, metavar="Z,R,C", help="goal voxel (default: the first free voxel)")
     sv.add_argument("--start", type=_triple, metavar="Z,R,C", help="start voxel (default: the last free voxel)")
     sv.add_argument("--connectivity", type=int, choices=[6, 26], default=26, help="trace connectivity (default 26)")
-    sv.add_argument("--method", dest="voxel_method", choices=list(VOXEL_METHODS), default=None,
-                    help="3D solver (default: direct on the CPU, sor on an accelerator)")
-    sv.add_argument("--formulation", dest="voxel_formulation", choices=list(FORMULATIONS), default="extended",
-                    help="potential formulation (default extended)")
+    sv.add_argument("--method", dest="voxel_method", type=_spelled(VOXEL_METHODS), choices=list(VOXEL_METHODS),
+                    default=None, help="3D solver, any case (default: direct on the CPU, sor on an accelerator)")
+    sv.add_argument("--formulation", dest="voxel_formulation", type=_spelled(FORMULATIONS),
+                    choices=list(FORMULATIONS), default="extended", help="potential formulation (default extended)")
     sv.add_argument("--omega", dest="voxel_omega", type=_omega, default=None, metavar="OMEGA",
-                    help="SOR relaxation factor of the sweep methods, a number in (0, 2) (default 1.7) "
+                    help="SOR relaxation factor of the sweep methods, a number in [0.01, 2) (default 1.7) "
                     "or 'auto' (method sor, formulation paper)")
     sv.add_argument("--out", required=True, metavar="DIR", help="folder for the pictures and summary.json")
     sv.add_argument("--json", action="store_true", help="print the summary as one JSON object to stdout")
@@ -1162,15 +1251,12 @@ def cmd_voxels(args):
         if grid[cell]:
             raise UsageError(f"{what} {cell} lies on an occupied voxel")
     if not _connected(grid, start, goal):
-        raise UsageError(f"start {start} and goal {goal} lie in separate free regions: no path exists")
+        raise Failure(f"path UNREACHABLE: start {start} and goal {goal} lie in separate free regions, "
+                      "so no path exists (checked before solving)")
     _need_matplotlib("voxels")
-    try:
-        os.makedirs(args.out, exist_ok=True)
-    except OSError as e:
-        raise UsageError(f"cannot create {args.out}: {e.strerror or e}") from None
-    if not os.access(args.out, os.W_OK):
-        raise UsageError(f"--out {args.out}: folder is not writable")
+    _check_folder(args.out, "--out")
 
+    # The solve checks its settings before any work: the folder is made after them.
     t0 = time.perf_counter()
     try:
         sol = voxels.solve(grid, goal, method=args.voxel_method, formulation=args.voxel_formulation,
@@ -1179,6 +1265,10 @@ def cmd_voxels(args):
     except ValueError as e:
         raise UsageError(str(e)) from None
     seconds = time.perf_counter() - t0
+    try:
+        os.makedirs(args.out, exist_ok=True)
+    except OSError as e:
+        raise UsageError(f"cannot create {args.out}: {e.strerror or e}") from None
     status = Status(int(sol.status))
     path = voxels.trace(sol, start, connectivity=args.connectivity)
     line = voxels.streamline(sol, start)
@@ -1237,6 +1327,8 @@ def main(argv=None) -> int:
         if args.command is None:
             parser.print_help(sys.stderr)
             return 2
+        if args.quiet_before:
+            args.quiet = True
         if getattr(args, "method", "") is None:
             from .solvers.settings import default_method
 

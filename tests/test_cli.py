@@ -233,7 +233,7 @@ def test_devices_with_an_iterative_method(map_file, capsys):
     (["--devices", "1", "--method", "direct"], ["--devices", "direct"]),
     (["--devices", "0", "--method", "sor"], ["--devices"]),
     (["--devices", "many", "--method", "sor"], ["--devices"]),
-    (["--devices", "4096", "--method", "sor"], ["--devices 4096", "local devices"]),
+    (["--devices", "4096", "--method", "sor"], ["--devices 4096", "local device"]),
     (["--method", "direct", "--omega", "1.5"], ["omega"]),
     (["--method", "sor", "--omega", "2.5"], ["omega"]),
 ])
@@ -243,6 +243,87 @@ def test_bad_solver_options_exit_2_before_the_solve(map_file, capsys, no_solve, 
     assert rc == 2
     for w in words:
         assert w in line
+
+
+@pytest.mark.parametrize("have, words", [(1, "there is 1 local device"), (3, "there are 3 local devices")])
+def test_devices_beyond_the_local_ones_worded(map_file, capsys, no_solve, monkeypatch, have, words):
+    import jax
+
+    monkeypatch.setattr(jax, "local_device_count", lambda *a: have)
+    rc = main(["plan", map_file, "--start", "2,2", "--goal", "20,35", "--quiet", "--method", "sor",
+               "--devices", "8"])
+    assert rc == 2
+    assert _one_error_line(capsys.readouterr().err).endswith(f"--devices 8: {words}")
+
+
+# ---------------------------------------------------------------- how options are written
+
+
+@pytest.fixture
+def negative_origin_map(tmp_path):
+    """The room as a ROS map at 0.5 m per cell with origin (-10, -10): cell (r, c) has its
+    centre at x = -10 + 0.5 (c + 0.5), y = -10 + 0.5 (H - 1 - r + 0.5)."""
+    g = room()
+    h, w = g.shape
+    pix = np.where(g, 0, 254).astype(np.uint8)
+    (tmp_path / "neg.pgm").write_bytes(f"P5\n{w} {h}\n255\n".encode() + pix.tobytes())
+    y = tmp_path / "neg.yaml"
+    y.write_text("image: neg.pgm\nresolution: 0.5\norigin: [-10.0, -10.0, 0.0]\nnegate: 0\n"
+                 "occupied_thresh: 0.65\nfree_thresh: 0.196\n")
+    return str(y)
+
+
+def test_negative_coordinates_as_written(negative_origin_map, capsys, no_solve):
+    """--start -8.75,-8.25 (not only --start=-8.75,-8.25): cell (20, 2) of a map whose origin
+    is (-10, -10); start = goal, so the answer needs no solve."""
+    for argv in (["--start", "-8.75,-8.25", "--goal", "-8.75,-8.25"],
+                 ["--start=-8.75,-8.25", "--goal", "-8.75, -8.25"],
+                 ["--sta", "-8.75,-8.25", "--goal", "-.875e1,-8.25"]):
+        rc = main(["plan", negative_origin_map, "--units", "m", "--json", "--quiet"] + argv)
+        out, err = capsys.readouterr()
+        assert rc == 0, err
+        rec = json.loads(out)
+        assert rec["start"] == rec["goal"] == [20, 2] and rec["start_m"] == [-8.75, -8.25]
+
+
+def test_negative_values_joined_to_their_option():
+    join = cli.join_negative_values
+    assert join(["plan", "m", "--goal", "-1.8,-0.8", "--start", "1,2"]) == ["plan", "m", "--goal=-1.8,-0.8",
+                                                                        "--start", "1,2"]
+    assert join(["--tol", "-1", "--goal", "-.5,3", "--seed", "-3"]) == ["--tol=-1", "--goal=-.5,3", "--seed=-3"]
+    # an option's own value, an option after an option, a word after "--": left as they are
+    for argv in (["--goal=-1,2"], ["--goal", "--start", "1,2"], ["--", "-1,2"], ["--json", "--", "--x", "-1,2"],
+                 ["-h", "-1,2"], ["--goal", "-x"]):
+        assert join(argv) == argv
+    parser = cli.build_parser()
+    args = parser.parse_args(["solve", "m", "--goal", "-1.8,-0.8", "--tol", "-1"])
+    assert args.goal == (-1.8, -0.8) and args.tol == -1
+    assert parser.parse_args(["voxels", "--world", "maze", "--goal", "-1,0,2", "--out", "d"]).goal == (-1, 0, 2)
+    assert "negative values" in parser._subparsers._group_actions[0].choices["plan"].format_help()
+
+
+def test_method_and_formulation_in_any_case(map_file, capsys, no_solve):
+    parser = cli.build_parser()
+    args = parser.parse_args(["solve", "m", "--goal", "1,1", "--method", "SOR", "--formulation", "Log"])
+    assert args.method == "sor" and args.formulation == "log"
+    assert parser.parse_args(["plan", "m", "--goal", "1,1", "--start", "2,2", "--method", "4-BLSOR"]).method == "4-blsor"
+    args = parser.parse_args(["voxels", "--world", "maze", "--method", "8-BLSOR", "--formulation", "PAPER",
+                              "--out", "d"])
+    assert args.voxel_method == "8-blsor" and args.voxel_formulation == "paper"
+    rc = main(["plan", map_file, "--start", "20,35", "--goal", "20,35", "--json", "--quiet", "--method", "Direct"])
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    assert json.loads(out)["method"] == "direct"
+    assert main(["plan", map_file, "--start", "2,2", "--goal", "20,35", "--quiet", "--method", "Magic"]) == 2
+    assert "invalid choice: 'Magic'" in _one_error_line(capsys.readouterr().err)
+
+
+def test_quiet_before_the_command(map_file, capsys, terminal, no_solve):
+    assert cli.build_parser().parse_args(["--quiet", "demo"]).quiet_before is True
+    rc = main(["--quiet", "plan", map_file, "--start", "20,35", "--goal", "20,35", "--json"])
+    out, err = capsys.readouterr()
+    assert rc == 0 and err == ""
+    assert json.loads(out)["path_status"] == "REACHED"
 
 
 # ---------------------------------------------------------------- answers before the solve
@@ -263,6 +344,56 @@ def test_start_is_goal_text(map_file, tmp_path, capsys, no_solve):
     out = capsys.readouterr().out
     assert "nothing to solve" in out and "path: REACHED" in out
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_start_is_goal_picture_without_suffix(map_file, tmp_path, capsys, no_solve):
+    """A picture name without a suffix is written as a PNG under the name + ".png", and the
+    output says so."""
+    base = tmp_path / "picnoext"
+    for extra in (["--json"], []):
+        assert main(["plan", map_file, "--start", "20,35", "--goal", "20,35", "--quiet",
+                     "--out", str(base)] + extra) == 0
+        out = capsys.readouterr().out
+        if extra:
+            assert json.loads(out)["picture"] == str(base) + ".png"
+        else:
+            assert f"picture written to {base}.png" in out
+    assert (tmp_path / "picnoext.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not base.exists()
+
+
+def test_picture_without_suffix_after_a_solve(map_file, tmp_path, capsys):
+    base = tmp_path / "field"
+    rc = main(["solve", map_file, "--goal", "20,35", "--quiet", "--json", "--out", str(base)])
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    assert json.loads(out)["picture"] == str(base) + ".png"
+    assert (tmp_path / "field.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize("cmd", ["plan", "solve"])
+def test_picture_format_checked_before_the_solve(map_file, tmp_path, capsys, no_solve, cmd):
+    pic = str(tmp_path / "pic.foo")
+    argv = [cmd, map_file, "--goal", "20,35", "--out", pic, "--quiet"] + (["--start", "2,2"] if cmd == "plan" else [])
+    assert main(argv) == 2
+    line = _one_error_line(capsys.readouterr().err)
+    assert f"--out {pic}" in line and "'foo' is not supported" in line and "png" in line and "svg" in line
+    assert not (tmp_path / "pic.foo").exists()
+
+
+@pytest.mark.parametrize("name, words", [
+    ("grid.binvox", ["grid.binvox", "3D voxel grid", "hpf-jax voxels"]),
+    ("tiny.map.scen", ["tiny.map.scen", "scenario list", "hpf-jax scen"]),
+])
+def test_files_of_other_commands_name_the_command(tmp_path, capsys, no_solve, name, words):
+    f = tmp_path / name
+    f.write_bytes(b"#binvox 1\ndim 2 2 2\ndata\n\x00\x08" if name.endswith(".binvox") else
+                  b"version 1\n0\ttiny.map\t8\t8\t0\t0\t7\t7\t9.9\n")
+    assert main(["solve", str(f), "--goal", "0,0", "--quiet"]) == 2
+    line = _one_error_line(capsys.readouterr().err)
+    for w in words:
+        assert w in line
+    assert "hpf_jax.io" not in line
 
 
 def test_unreachable_start_answered_at_once(pocket_file, capsys, no_solve):

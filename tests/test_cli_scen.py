@@ -210,6 +210,22 @@ def test_scen_iterative_method_and_devices(pair, tmp_path, capsys):
     assert all(r["solve_status"] in ("CONVERGED", "ROUNDING_FLOOR") for r in read_csv(out_csv))
 
 
+def test_scen_quiet_before_the_command(pair, capsys):
+    scen, _ = pair
+    assert main(["scen", scen, "--batch", "2", "--problems", "2"]) == 0
+    assert "problems on tiny.map" in capsys.readouterr().err
+    assert main(["--quiet", "scen", scen, "--batch", "2", "--problems", "2"]) == 0
+    out, err = capsys.readouterr()
+    assert err == "" and "reached: 2 of 2" in out
+
+
+def test_scen_file_given_to_solve_names_the_scen_command(pair, capsys, no_solve):
+    scen, _ = pair
+    assert main(["solve", scen, "--goal", "0,0", "--quiet"]) == 2
+    line = _error_line(capsys.readouterr().err)
+    assert "scenario list" in line and f"hpf-jax scen {scen}" in line
+
+
 def test_scen_with_map_option(tmp_path, capsys):
     scen, mp = write_pair(tmp_path)
     other = tmp_path / "problems.scen"

@@ -57,7 +57,7 @@ def test_voxels_command_takes_omega(tmp_path, capsys):
     (["voxels", "--world", "forest", "--size", "8", "--method", "sor", "--omega", "auto", "--out", "{d}"],
      "omega='auto' in 3D is for method 'sor' in the 'paper' formulation"),
     (["voxels", "--world", "forest", "--size", "8", "--method", "sor", "--omega", "2.5", "--out", "{d}"],
-     r"omega must lie in \(0, 2\)"),
+     r"omega must lie in [(\[]0(\.01)?, 2\)"),
 ])
 def test_voxels_command_input_errors(tmp_path, capsys, argv, words):
     np.save(tmp_path / "flat.npy", np.zeros((4, 4), bool))
@@ -66,3 +66,45 @@ def test_voxels_command_input_errors(tmp_path, capsys, argv, words):
     assert rc == 2
     assert err.startswith("hpf-jax: error: ") and "Traceback" not in err
     assert re.search(words, err), err
+
+
+def test_voxels_settings_refused_before_the_folder_is_made(tmp_path, capsys):
+    """A bad omega (the direct method takes none) is refused before --out's folder exists."""
+    new = tmp_path / "new" / "dir"
+    rc = main(["voxels", "--world", "forest", "--size", "8", "--omega", "1.5", "--out", str(new)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "takes no omega" in err, err
+    assert not (tmp_path / "new").exists()
+
+
+@pytest.mark.parametrize("where, words", [("afile", "is a file, expected a folder"),
+                                          ("afile/sub", "cannot create it")])
+def test_voxels_out_checked_before_the_solve(tmp_path, capsys, monkeypatch, where, words):
+    (tmp_path / "afile").write_text("x")
+
+    def boom(*a, **k):
+        raise AssertionError("solved although --out cannot be written")
+
+    monkeypatch.setattr(voxels, "solve", boom)
+    rc = main(["voxels", "--world", "forest", "--size", "8", "--out", str(tmp_path / where)])
+    err = capsys.readouterr().err
+    assert rc == 2 and words in err and "Traceback" not in err, err
+
+
+def test_voxels_unreachable_start_exits_1_before_the_solve(tmp_path, capsys, monkeypatch):
+    """An unreachable start is a failed plan (exit 1), as in ``plan``; not a usage error."""
+    grid = np.zeros((5, 5, 5), bool)
+    grid[:, 2, :] = True
+    f = voxels.save_npy(tmp_path / "split.npy", grid)
+    monkeypatch.setattr(voxels, "solve", lambda *a, **k: pytest.fail("solved an unreachable start"))
+    rc = main(["voxels", str(f), "--goal", "0,0,0", "--start", "0,4,0", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 1, err
+    assert err.startswith("hpf-jax: error: path UNREACHABLE") and "no path exists" in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_voxels_negative_voxel_as_written(tmp_path, capsys):
+    rc = main(["voxels", "--world", "forest", "--size", "8", "--goal", "-1,0,0", "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert rc == 2 and r"goal (-1, 0, 0) lies outside the 8x8x8 voxel grid" in err, err

@@ -1,7 +1,8 @@
-"""3D extras of ``hpf_jax.voxels``: the streamline, the .npy grids and the pictures
-(``hpf_jax.voxels.plotting``)."""
+"""3D extras of ``hpf_jax.voxels``: the streamline, the checks of the trace's and the
+streamline's options, the .npy and .binvox grids and the pictures (``hpf_jax.voxels.plotting``)."""
 
 import dataclasses
+import re
 
 import numpy as np
 import pytest
@@ -148,6 +149,72 @@ def test_streamline_bad_input_and_unreachable(sol2d):
         voxels.streamline(sol, (0, 3))
     with pytest.raises(TypeError, match="one voxel grid"):
         voxels.streamline(sol2d, (1, 1, 1))
+
+
+@pytest.mark.parametrize("kw, words", [
+    (dict(resolution=-1), "resolution must be a positive number"),
+    (dict(resolution=0), "resolution must be a positive number"),
+    (dict(resolution=float("inf")), "resolution must be a positive number"),
+    (dict(resolution="abc"), r"resolution must be a positive number .*'abc'"),
+    (dict(max_steps=-5), "max_steps must be >= 0, got -5"),
+    (dict(max_steps=2.5), "max_steps must be an integer"),
+])
+@pytest.mark.parametrize("follow", ["trace", "streamline"])
+def test_trace_and_streamline_refuse_bad_limits_and_resolutions(building, follow, kw, words):
+    """Refused up front, as the 2D trace refuses them; from an unreachable start too."""
+    grid, sol, path = building
+    fn = getattr(voxels, follow)
+    start = tuple(int(v) for v in path.cells[0])
+    with pytest.raises(ValueError, match=words):
+        fn(sol, start, **kw)
+    assert fn(sol, start, resolution=0.5).length_m == pytest.approx(0.5 * fn(sol, start).length_cells)
+    assert fn(sol, start, max_steps=np.int64(0)).status is not PathStatus.REACHED
+
+
+def test_streamline_refuses_a_bad_limit_from_an_unreachable_start():
+    grid = np.zeros(SHAPE, bool)
+    grid[2] = True
+    sol = solve(grid, (0, 1, 1))
+    assert voxels.streamline(sol, (4, 3, 3)).status is PathStatus.UNREACHABLE
+    for kw in (dict(max_steps=-5), dict(resolution=-1)):
+        with pytest.raises(ValueError, match="max_steps|resolution"):
+            voxels.streamline(sol, (4, 3, 3), **kw)
+
+
+# ---------------------------------------------------------------- binvox files
+
+
+@pytest.mark.parametrize("grid", [np.full((2, 2, 2), 0.3), np.full((2, 2, 2), np.nan), np.full((2, 2, 2), 2),
+                                  np.ones((2, 2, 2), np.float32)])
+def test_save_binvox_refuses_grids_that_are_not_bool(tmp_path, grid):
+    f = tmp_path / "g.binvox"
+    with pytest.raises(ValueError, match="save_binvox: expected a boolean or 0/1 integer voxel grid"):
+        voxels.save_binvox(f, grid)
+    assert not f.exists()
+
+
+def test_save_binvox_takes_bool_and_0_1_integers(tmp_path):
+    world = voxels.worlds.forest(4, 5, 6, seed=1)
+    for g in (world, world.astype(np.uint8), world.astype(int)):
+        voxels.save_binvox(tmp_path / "g.binvox", g)
+        back, _ = voxels.load_binvox(tmp_path / "g.binvox")
+        assert back.dtype == bool and np.array_equal(back, world)
+    with pytest.raises(ValueError, match="save_binvox: a voxel grid must be 3-D"):
+        voxels.save_binvox(tmp_path / "g.binvox", np.zeros((3, 3), bool))
+
+
+def test_load_binvox_errors_name_the_file_and_the_problem(tmp_path):
+    f = tmp_path / "blank.binvox"
+    f.write_bytes(b"#binvox 1\n\ndim 2 2 2\ndata\n\x00\x08")
+    with pytest.raises(MapFormatError, match=r"blank.binvox: line 2: blank line in the header"):
+        voxels.load_binvox(f)
+    f.write_bytes(b"#binvox 1\ndim 2 2 2\n   \ndata\n\x00\x08")
+    with pytest.raises(MapFormatError, match=r"blank.binvox: line 3: blank line"):
+        voxels.load_binvox(f)
+    with pytest.raises(MapFormatError, match=re.escape(f"{tmp_path}: not a regular file")):
+        voxels.load_binvox(tmp_path)
+    with pytest.raises(FileNotFoundError, match="nothere.binvox"):
+        voxels.load_binvox(tmp_path / "nothere.binvox")
 
 
 # ---------------------------------------------------------------- .npy grids

@@ -31,16 +31,23 @@ def load_npy(path) -> np.ndarray:
     return np.ascontiguousarray(grid, dtype=bool)
 
 
+def grid_to_save(grid, what: str) -> np.ndarray:
+    """The (D, H, W) bool grid a saver (``what``) writes: bool, or integers holding only 0 and
+    1; anything else (floats, NaN) a ValueError, not a grid of True."""
+    g = np.asarray(grid)
+    if g.ndim != 3:
+        raise ValueError(f"{what}: a voxel grid must be 3-D (D, H, W), got shape {g.shape}")
+    if g.dtype != np.bool_:
+        if g.dtype.kind not in "iu" or not np.isin(g, (0, 1)).all():
+            raise ValueError(f"{what}: expected a boolean or 0/1 integer voxel grid, got dtype {g.dtype}")
+        g = g.astype(bool)
+    return g
+
+
 def save_npy(path, grid) -> Path:
     """Write a (D, H, W) voxel grid as a boolean ``.npy`` at exactly ``path`` (no suffix is
     added); the argument order of ``save_binvox``. Bool or 0/1 integer grids are accepted."""
-    g = np.asarray(grid)
-    if g.ndim != 3:
-        raise ValueError(f"save_npy: a voxel grid must be 3-D (D, H, W), got shape {g.shape}")
-    if g.dtype != np.bool_:
-        if g.dtype.kind not in "iu" or not np.isin(g, (0, 1)).all():
-            raise ValueError(f"save_npy: expected a boolean or 0/1 integer voxel grid, got dtype {g.dtype}")
-        g = g.astype(bool)
+    g = grid_to_save(grid, "save_npy")
     p = Path(path)
     with open(p, "wb") as fh:  # an open file: np.save does not append '.npy'
         np.save(fh, np.ascontiguousarray(g), allow_pickle=False)

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..paths._streamline import Streamline, _cell, follow
-from ..paths._trace import PathStatus
+from ..paths._trace import PathStatus, check_max_steps, check_resolution
 
 
 def streamline(sol, start, step: float = 0.25, max_steps: int | None = None, *,
@@ -23,8 +23,9 @@ def streamline(sol, start, step: float = 0.25, max_steps: int | None = None, *,
       sol: the ``Solution`` of one voxel grid.
       start: (z, row, col), floats allowed, inside a free voxel.
       step: step length in voxels (0 < step <= 0.5).
-      max_steps: limit on steps (default 4 * free voxels / step, at most 10 million).
-      resolution: metres per voxel for ``length_m``.
+      max_steps: limit on steps, an integer >= 0 (default 4 * free voxels / step, at most 10
+        million).
+      resolution: metres per voxel (a positive number) for ``length_m``.
       patience: steps without getting closer to the goal (in field value) before reporting
         STUCK (default 4 / step).
 
@@ -41,6 +42,9 @@ def streamline(sol, start, step: float = 0.25, max_steps: int | None = None, *,
     step = float(step)
     if not (0.0 < step <= 0.5):
         raise ValueError(f"step must be in (0, 0.5] voxels, got {step}")
+    if max_steps is not None:
+        check_max_steps(max_steps, occ, ndim=3)  # checked as trace's; its cap to the voxels is trace's own
+    resolution = check_resolution(resolution)
     shape = occ.shape
     p = np.asarray(start, np.float64)
     if p.shape != (3,) or not np.all(np.isfinite(p)):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from ..paths._trace import Path, _compiled, default_max_steps
+from ..paths._trace import Path, _compiled, check_max_steps, check_resolution
 
 
 def trace(sol, start=None, *, starts=None, connectivity: int = 26, max_steps: int | None = None,
@@ -18,9 +18,10 @@ def trace(sol, start=None, *, starts=None, connectivity: int = 26, max_steps: in
       start: (z, row, col), or (K, 3) starts. ``starts=`` is an alias.
       connectivity: 6 (face neighbours) or 26 (edges and corners too; a step never cuts past
         an occupied voxel: every voxel it brushes is free).
-      max_steps: step limit per path (default: the free voxels' count rounded up to a power
-        of two, at most the grid's voxels: ``paths._trace.default_max_steps``).
-      resolution: metres per voxel, to get ``Path.length_m``.
+      max_steps: step limit per path, an integer >= 0 (default: the free voxels' count
+        rounded up to a power of two, at most the grid's voxels:
+        ``paths._trace.default_max_steps``; a larger limit is kept to the grid's voxels).
+      resolution: metres per voxel (a positive number), to get ``Path.length_m``.
 
     Returns a ``Path`` of (n, 3) voxel cells.
     """
@@ -28,6 +29,7 @@ def trace(sol, start=None, *, starts=None, connectivity: int = 26, max_steps: in
         raise ValueError("give exactly one of start=(z, row, col) or starts=(K, 3) array")
     if connectivity not in (6, 26):
         raise ValueError(f"connectivity in 3D must be 6 or 26, got {connectivity!r}")
+    resolution = check_resolution(resolution)
     occupied = np.asarray(sol.occupied)
     if occupied.ndim != 3 or np.shape(sol.goal) != (3,):
         raise TypeError("voxels.trace takes the Solution of one voxel grid (voxels.solve)")
@@ -41,11 +43,8 @@ def trace(sol, start=None, *, starts=None, connectivity: int = 26, max_steps: in
             raise ValueError(f"start {c} lies outside the {'x'.join(map(str, occupied.shape))} voxel grid")
         if occupied[c]:
             raise ValueError(f"start {c} lies on an occupied voxel")
-    if max_steps is None:
-        max_steps = default_max_steps(int((~occupied).sum()), occupied.size)
-    if int(max_steps) < 0:
-        raise ValueError(f"max_steps must be >= 0, got {max_steps}")
-    fn = _compiled(int(max_steps), connectivity, bool(sol.form.descend), "one" if s.ndim == 1 else "many")
+    max_steps = check_max_steps(max_steps, occupied, ndim=3)
+    fn = _compiled(max_steps, connectivity, bool(sol.form.descend), "one" if s.ndim == 1 else "many")
     buf, lengths, codes = fn(jnp.asarray(sol.potential), jnp.asarray(~occupied), jnp.asarray(sol.reachable),
                              jnp.asarray(sol.goal), jnp.asarray(s, jnp.int32))
     return Path(np.asarray(buf), np.asarray(lengths), np.asarray(codes), connectivity=connectivity,

@@ -22,15 +22,17 @@ from pathlib import Path
 
 import numpy as np
 
-from ..io.errors import MapFormatError
+from ..io.errors import MapFormatError, read_bytes
+from ._npy import grid_to_save
 
 
 def load_binvox(path):
     """(grid, meta) from a ``.binvox`` file: grid (NY, NZ, NX) bool, True = occupied;
-    meta = dict(dims=(NX, NY, NZ), translate=(tx, ty, tz), scale=s). A malformed file raises
-    ``MapFormatError`` naming the file and what is wrong."""
+    meta = dict(dims=(NX, NY, NZ), translate=(tx, ty, tz), scale=s). A malformed file (or a
+    folder) raises ``MapFormatError`` naming the file and what is wrong, a missing file
+    ``FileNotFoundError`` naming the path."""
     path = Path(path)
-    raw = path.read_bytes()
+    raw = read_bytes(path)
     header, pos = {}, 0
     for lineno in range(1, 6):
         end = raw.find(b"\n", pos)
@@ -44,6 +46,9 @@ def load_binvox(path):
             continue
         if line == "data":
             break
+        if not line:
+            raise MapFormatError(path, "blank line in the header (expected 'dim', 'translate', "
+                                 "'scale' or 'data')", line=lineno)
         key, *values = line.split()
         header[key] = values
     else:
@@ -72,10 +77,9 @@ def load_binvox(path):
 
 
 def save_binvox(path, grid, *, translate=(0.0, 0.0, 0.0), scale: float = 1.0) -> None:
-    """Write a (D, H, W) grid (``grid[y, z, x]``, as ``load_binvox`` reads) as a binvox file."""
-    grid = np.asarray(grid, bool)
-    if grid.ndim != 3:
-        raise ValueError(f"a voxel grid must be 3-D (D, H, W), got shape {grid.shape}")
+    """Write a (D, H, W) grid (``grid[y, z, x]``, as ``load_binvox`` reads) as a binvox file.
+    Bool or 0/1 integer grids are accepted, as by ``save_npy``."""
+    grid = grid_to_save(grid, "save_binvox")
     ny, nz, nx = grid.shape
     flat = np.transpose(grid, (2, 1, 0)).reshape(-1).astype(np.uint8)  # x, z, y: y fastest
     starts = np.concatenate([[0], np.flatnonzero(np.diff(flat)) + 1])
