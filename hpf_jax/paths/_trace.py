@@ -385,6 +385,7 @@ def trace_inputs(start, occupied, *, batched, connectivity, max_steps, resolutio
     mode = ("batch1" if s.ndim == 2 else "batchK") if batched else ("one" if s.ndim == 1 else "many")
     return s, mode, check_max_steps(max_steps, occupied), check_resolution(resolution)
 
+
 # ---------------------------------------------------------------- entry point
 
 
@@ -407,8 +408,8 @@ def trace(sol, start=None, *, starts=None, connectivity: int = 4, max_steps: int
         (B, K, 2), or one (row, col) for every map. ``starts=`` is an alias.
       connectivity: 4 (the paper) or 8 (diagonal steps too, never cutting a corner).
       max_steps: step limit per path (default: ``default_max_steps``, at least the number of
-        free cells, which a strictly monotone path can never exceed). Each path holds a
-        buffer of ``max_steps + 1`` cells.
+        free cells, which a strictly monotone path can never exceed; a larger limit is kept
+        to the grid's cells). Each path holds a buffer of ``max_steps + 1`` cells.
       resolution: metres per cell, to get ``Path.length_m``.
       devices: for a batched Solution, split the maps over devices as ``hpf.solve`` does
         (``hpf_jax.sharding``); None follows the sharding of ``sol.potential``.

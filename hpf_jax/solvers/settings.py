@@ -15,7 +15,8 @@ DEFAULT_OMEGA = 1.85  # the paper's choice (section 6)
 #: slows; far below 1 a sweep moves the field so little that the stopping tests, which read
 #: the change between sweeps, take a frozen field for a converged one (omega 1e-12, a
 #: 16 x 16 room, "paper" form: ROUNDING_FLOOR after 72 sweeps, far from the solution). At
-#: 0.01 the same room stops within 3e-13 of the direct solve, after 56,000 sweeps.
+#: 0.01 the same room stops within 3e-13 of the direct solve, after 56,000 sweeps
+#: (``benchmarks/RESULTS.md``, section 21a).
 MIN_OMEGA = 0.01
 #: The paper's tolerance on the max-norm change between sweeps.
 DEFAULT_TOL = 1e-16

@@ -88,7 +88,8 @@ def solve(occupancy, goal, *, method: str | None = None, formulation: str = "ext
     tol, max_iters, patience, every = check_loop(tol, max_iters, patience, check_every)
     if method == "direct":
         if omega is not None:
-            raise ValueError(f"method 'direct' takes no omega, got {omega!r}")
+            raise ValueError(f"method 'direct' takes no omega, got {omega!r}; 'direct' is the default on the "
+                             "CPU: pass a sweep method (method='sor') to relax")
         if check_every is not None:
             raise ValueError("method 'direct' has no sweeps: check_every is for the sweep methods")
         sols = [_direct(o, x, form, max_iters, tol, patience) for o, x in zip(occ, g)]
