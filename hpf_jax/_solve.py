@@ -458,7 +458,9 @@ def as_goals(goal, occ):
         if g.shape == (2,):
             g = np.broadcast_to(g, (b, 2))
         if g.shape != (b, 2):
-            raise ValueError(f"a batch of {b} maps needs goals of shape ({b}, 2) or (2,), got shape {g.shape}")
+            raise ValueError(f"a batch of {b} maps needs goals of shape ({b}, 2) or (2,), got shape {g.shape}"
+                             + ("; a (z, row, col) goal belongs to a voxel grid: hpf_jax.voxels.solve"
+                                if g.shape == (3,) else ""))
     elif g.shape != (2,):
         raise ValueError(f"goal must be one (row, col) pair for a single map, got shape {g.shape}"
                          + ("; a (z, row, col) goal belongs to a voxel grid: hpf_jax.voxels.solve"

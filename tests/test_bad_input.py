@@ -158,3 +158,11 @@ def test_float32_mode_fails_with_instructions():
     env = {k: v for k, v in __import__("os").environ.items() if k != "JAX_ENABLE_X64"}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
     assert "REFUSED True" in out.stdout, out.stderr
+
+
+def test_voxel_input_to_the_2d_functions_points_to_voxels(tmp_path):
+    with pytest.raises(ValueError, match="belongs to a voxel grid: hpf_jax.voxels.solve"):
+        hpf.solve(np.zeros((3, 4, 5), bool), (1, 1, 1))
+    np.save(tmp_path / "v.npy", np.zeros((3, 4, 5), bool))
+    with pytest.raises(ValueError, match="v.npy.*a 3-D voxel grid is read by hpf_jax.voxels.load_npy"):
+        hpf.io.load_map(tmp_path / "v.npy")

@@ -30,7 +30,9 @@ def read_npy(path, *, require_free: bool = True) -> OccupancyMap:
     grid = read_binary_array(path, 2, shape_error="expected a 2-D array, got shape {shape}",
                              empty_error="empty array of shape {shape}",
                              value_error="integer occupancy array must hold only 0 and 1, found {value} at {cell}",
-                             dtype_error="expected a boolean (or 0/1 integer) array, got dtype {dtype}")
+                             dtype_error="expected a boolean (or 0/1 integer) array, got dtype {dtype}",
+                             shape_hints={3: "; a 3-D voxel grid is read by hpf_jax.voxels.load_npy "
+                                             "(the command line's voxels command)"})
     if require_free:
         check_has_free(grid, path)
     return OccupancyMap(np.asarray(grid, dtype=bool), source=os.fspath(path))
