@@ -57,6 +57,17 @@ def test_scenarios(tmp_path, version):
     assert load_scenarios(p) == sc
 
 
+def test_scenarios_on_a_map_of_another_format(tmp_path):
+    """The map a scenario file is checked against may be any format ``load_map`` reads."""
+    (tmp_path / "s.map").write_text(SMALL)
+    np.save(tmp_path / "s.npy", load_map(tmp_path / "s.map").grid)
+    p = tmp_path / "s.map.scen"
+    p.write_text(SCEN)
+    assert load_scenarios(p, map=tmp_path / "s.npy") == load_scenarios(p)
+    with pytest.raises(FileNotFoundError, match="scenario file not found"):
+        load_scenarios(tmp_path / "none.scen")
+
+
 # -- real maps ------------------------------------------------------------------------
 
 REAL = {  # name: (rows, cols, free cells, scenario rows)

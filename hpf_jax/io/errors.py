@@ -36,11 +36,11 @@ class MapFormatError(ValueError):
 # -- helpers shared by the readers (private) --------------------------------
 
 
-def read_bytes(path) -> bytes:
-    """Read a whole file; missing file -> FileNotFoundError naming the path."""
+def read_bytes(path, what: str = "map file") -> bytes:
+    """Read a whole file; missing file -> FileNotFoundError naming the path (as ``what``)."""
     p = Path(path)
     if not p.exists():
-        raise FileNotFoundError(2, f"map file not found: {os.fspath(path)}", os.fspath(path))
+        raise FileNotFoundError(2, f"{what} not found: {os.fspath(path)}", os.fspath(path))
     if not p.is_file():
         raise MapFormatError(path, "not a regular file")
     try:
@@ -49,8 +49,8 @@ def read_bytes(path) -> bytes:
         raise MapFormatError(path, f"cannot read file ({exc.strerror or exc})") from exc
 
 
-def read_text(path) -> str:
-    data = read_bytes(path)
+def read_text(path, what: str = "map file") -> str:
+    data = read_bytes(path, what)
     try:
         return data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:

@@ -134,7 +134,7 @@ def load_scenarios(path, map=None) -> list[Scenario]:
     must be inside it and on a free cell; otherwise MapFormatError names the
     offending line.
     """
-    text = read_text(path)
+    text = read_text(path, "scenario file")
     lines = text.split("\n")
     rows = []  # (lineno, fields)
     seen_version = False
@@ -212,4 +212,6 @@ def load_scenarios(path, map=None) -> list[Scenario]:
 
 
 def _load_map_for_scen(p):
-    return read_movingai_map(p)
+    from .formats import load_map  # formats imports this module
+
+    return load_map(p)
