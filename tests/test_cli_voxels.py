@@ -57,7 +57,7 @@ def test_voxels_command_takes_omega(tmp_path, capsys):
     (["voxels", "--world", "forest", "--size", "8", "--method", "sor", "--omega", "auto", "--out", "{d}"],
      "omega='auto' in 3D is for method 'sor' in the 'paper' formulation"),
     (["voxels", "--world", "forest", "--size", "8", "--method", "sor", "--omega", "2.5", "--out", "{d}"],
-     r"omega must lie in [(\[]0(\.01)?, 2\)"),
+     r"omega must lie in \[0.01, 2\)"),
 ])
 def test_voxels_command_input_errors(tmp_path, capsys, argv, words):
     np.save(tmp_path / "flat.npy", np.zeros((4, 4), bool))
