@@ -40,12 +40,17 @@ def pocket_file(tmp_path):
 def metric_map(tmp_path):
     """The room as a ROS map (PGM + YAML), 0.5 m per cell, origin (1, 2): cell (r, c) has its
     centre at x = 1 + 0.5 (c + 0.5), y = 2 + 0.5 (H - 1 - r + 0.5)."""
+    return ros_room(tmp_path, "room", (1.0, 2.0))
+
+
+def ros_room(folder, name, origin):
+    """The room written as ``name``.pgm and ``name``.yaml, 0.5 m per cell at ``origin``."""
     g = room()
     h, w = g.shape
     pix = np.where(g, 0, 254).astype(np.uint8)
-    (tmp_path / "room.pgm").write_bytes(f"P5\n{w} {h}\n255\n".encode() + pix.tobytes())
-    y = tmp_path / "room.yaml"
-    y.write_text("image: room.pgm\nresolution: 0.5\norigin: [1.0, 2.0, 0.0]\nnegate: 0\n"
+    (folder / f"{name}.pgm").write_bytes(f"P5\n{w} {h}\n255\n".encode() + pix.tobytes())
+    y = folder / f"{name}.yaml"
+    y.write_text(f"image: {name}.pgm\nresolution: 0.5\norigin: [{origin[0]}, {origin[1]}, 0.0]\nnegate: 0\n"
                  "occupied_thresh: 0.65\nfree_thresh: 0.196\n")
     return str(y)
 
@@ -263,14 +268,7 @@ def test_devices_beyond_the_local_ones_worded(map_file, capsys, no_solve, monkey
 def negative_origin_map(tmp_path):
     """The room as a ROS map at 0.5 m per cell with origin (-10, -10): cell (r, c) has its
     centre at x = -10 + 0.5 (c + 0.5), y = -10 + 0.5 (H - 1 - r + 0.5)."""
-    g = room()
-    h, w = g.shape
-    pix = np.where(g, 0, 254).astype(np.uint8)
-    (tmp_path / "neg.pgm").write_bytes(f"P5\n{w} {h}\n255\n".encode() + pix.tobytes())
-    y = tmp_path / "neg.yaml"
-    y.write_text("image: neg.pgm\nresolution: 0.5\norigin: [-10.0, -10.0, 0.0]\nnegate: 0\n"
-                 "occupied_thresh: 0.65\nfree_thresh: 0.196\n")
-    return str(y)
+    return ros_room(tmp_path, "neg", (-10.0, -10.0))
 
 
 def test_negative_coordinates_as_written(negative_origin_map, capsys, no_solve):
