@@ -23,11 +23,12 @@ from __future__ import annotations
 
 import itertools
 import math
-import numbers
+import sys
 from typing import NamedTuple
 
 import numpy as np
 
+from ..solvers.settings import check_integer
 from ._trace import PathStatus, check_map_solution, check_resolution
 
 __all__ = ["Streamline", "streamline", "follow"]
@@ -113,9 +114,8 @@ def follow(log_distance, occupied, goal, start, step: float, max_steps: int | No
         max_steps = int(min(4 * int((~occ).sum()) / step, 10_000_000))
     if patience is None:
         patience = int(math.ceil(4 / step))
-    for name, value, least in (("max_steps", max_steps, 0), ("patience", patience, 1)):
-        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (numbers.Integral, np.integer)) or value < least:
-            raise ValueError(f"{name} must be an integer >= {least}, got {value!r}")
+    max_steps = check_integer(max_steps, "max_steps", 0, sys.maxsize)
+    patience = check_integer(patience, "patience", 1, sys.maxsize)
     # one layer of wall (-inf) around the grid: padded index = cell index + 1
     L = np.pad(np.where(occ, -np.inf, np.asarray(log_distance, np.float64)), 1, constant_values=-np.inf)
     corners = np.array(list(itertools.product((0, 1), repeat=n)), np.float64)  # (2^n, n), C order

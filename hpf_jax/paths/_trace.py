@@ -17,6 +17,7 @@ import functools
 import itertools
 import math
 import numbers
+import sys
 
 import jax
 import jax.numpy as jnp
@@ -25,6 +26,7 @@ import numpy as np
 from .. import sharding
 from .._cells import as_cells, check_cells
 from ..formulations import better
+from ..solvers.settings import check_integer
 
 __all__ = ["PathStatus", "Path", "trace", "stuck_mask", "validate_starts"]
 
@@ -344,11 +346,9 @@ def check_max_steps(max_steps, occupied, ndim: int = 2) -> int:
     cells = int(np.prod(occupied.shape[-ndim:]))
     if max_steps is None:
         return default_max_steps(int((~occupied).reshape(-1, cells).sum(axis=1).max()), cells)
-    if isinstance(max_steps, (bool, np.bool_)) or not isinstance(max_steps, (numbers.Integral, np.integer)):
-        raise ValueError(f"max_steps must be an integer >= 0, got {max_steps!r}")
-    if max_steps < 0:
+    if isinstance(max_steps, numbers.Integral) and not isinstance(max_steps, bool) and max_steps < 0:
         raise ValueError(f"max_steps must be >= 0, got {max_steps}")
-    return min(int(max_steps), cells)
+    return min(check_integer(max_steps, "max_steps", 0, sys.maxsize), cells)
 
 
 def check_resolution(resolution):

@@ -114,7 +114,7 @@ class SolverSettings:
         object.__setattr__(self, "formulation", form.name)
         object.__setattr__(self, "damp_walls", check_flag(self.damp_walls, "damp_walls", form.relative_change))
         object.__setattr__(self, "omega", _check_omega(self.omega, method))
-        history = _integer(self.history, "history", 0)
+        history = check_integer(self.history, "history", 0)
         numbers_ = check_loop(self.tol, self.max_iters, self.patience, self.check_every, history)
         for name, value in zip(("tol", "max_iters", "patience", "check_every"), numbers_):
             object.__setattr__(self, name, value)
@@ -131,14 +131,15 @@ def check_loop(tol, max_iters, patience, check_every=None, history: int = 0):
     if check_every is None:
         check_every = 1 if history else DEFAULT_CHECK_EVERY
     top = int(np.iinfo(np.int32).max)
-    check_every = _integer(check_every, "check_every", 1, 1 << 20)
+    check_every = check_integer(check_every, "check_every", 1, 1 << 20)
     # the loop compares k + check_every with the limit in int32
-    max_iters = _integer(max_iters, "max_iters", 1, top - check_every)
-    patience = _integer(patience, "patience", 1, top)
+    max_iters = check_integer(max_iters, "max_iters", 1, top - check_every)
+    patience = check_integer(patience, "patience", 1, top)
     return float(tol_), max_iters, patience, check_every
 
 
-def _integer(value, name, low, high=int(np.iinfo(np.int32).max)):
+def check_integer(value, name, low, high=int(np.iinfo(np.int32).max)):
+    """``value`` as an int in [low, high] (a bool is refused), or a ValueError naming ``name``."""
     if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < low:
         raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
     if value > high:
