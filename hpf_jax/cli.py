@@ -1251,6 +1251,10 @@ def cmd_voxels(args):
         if grid[cell]:
             raise UsageError(f"{what} {cell} lies on an occupied voxel")
     if not _connected(grid, start, goal):
+        if args.json:  # a record as ``plan`` prints: no solve, no pictures
+            _print_json({"grid": name, "shape": list(grid.shape), "goal": list(goal), "start": list(start),
+                         "solved": False, "connectivity": args.connectivity, "path_status": "UNREACHABLE",
+                         "path_cells": [list(start)], "path_length": 0.0})
         raise Failure(f"path UNREACHABLE: start {start} and goal {goal} lie in separate free regions, "
                       "so no path exists (checked before solving)")
     _need_matplotlib("voxels")

@@ -92,7 +92,7 @@ def test_trace_options_are_checked_before_the_solve(monkeypatch):
     monkeypatch.setattr(solve_module, "solve", no_solve)
     for kw, match in [(dict(connectivity=6), "connectivity must be 4 or 8"),
                       (dict(max_steps=2.7), "max_steps must be an integer >= 0, got 2.7"),
-                      (dict(max_steps=-1), "max_steps must be >= 0"),
+                      (dict(max_steps=-1), "max_steps must be an integer >= 0, got -1"),
                       (dict(resolution=-1.0), "resolution must be a positive number"),
                       (dict(start=np.zeros((0, 2), int)), r"no start given: an empty array of shape \(0, 2\)")]:
         start = kw.pop("start", (1, 1))

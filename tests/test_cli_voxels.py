@@ -102,6 +102,12 @@ def test_voxels_unreachable_start_exits_1_before_the_solve(tmp_path, capsys, mon
     assert rc == 1, err
     assert err.startswith("hpf-jax: error: path UNREACHABLE") and "no path exists" in err
     assert not (tmp_path / "o").exists()
+    # with --json, the record of the failed plan on stdout, as ``plan`` prints one
+    rc = main(["voxels", str(f), "--goal", "0,0,0", "--start", "0,4,0", "--out", str(tmp_path / "o"), "--json"])
+    out, err = capsys.readouterr()
+    rec = json.loads(out)
+    assert rc == 1 and rec["path_status"] == "UNREACHABLE" and rec["solved"] is False, (out, err)
+    assert rec["start"] == [0, 4, 0] and rec["path_cells"] == [[0, 4, 0]]
 
 
 def test_voxels_negative_voxel_as_written(tmp_path, capsys):

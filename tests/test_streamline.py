@@ -67,6 +67,12 @@ def test_streamline_errors_and_unreachable():
     g[4:9, 4] = g[4:9, 8] = True
     sol = hpf.solve(g, (12, 20), "sor", formulation="log", throw=False)
     assert streamline(sol, (6, 6)).status is PathStatus.UNREACHABLE
+    # a bad limit is refused from an unreachable start too, as in 3D
+    for kw, words in [(dict(max_steps=-5), "max_steps must be an integer >= 0, got -5"),
+                      (dict(patience=0), "patience must be an integer >= 1"),
+                      (dict(resolution=-1), "resolution must be a positive number")]:
+        with pytest.raises(ValueError, match=words):
+            streamline(sol, (6, 6), **kw)
     with pytest.raises(ValueError, match="outside"):
         streamline(sol, (30, 3))
     with pytest.raises(ValueError, match="occupied"):

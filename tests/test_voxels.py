@@ -140,6 +140,10 @@ def test_bad_input():
     with pytest.raises(ValueError, match="no free voxel"):
         voxels.solve(np.ones((2, 2, 2), bool), (0, 0, 0))
     sol = voxels.solve(grid, (1, 1, 1))
+    # an integer-valued float goal is the same voxel, as in 2D; a fractional one is refused
+    assert np.asarray(voxels.solve(grid, (1.0, 1.0, 1.0)).goal).tolist() == [1, 1, 1]
+    with pytest.raises(ValueError, match="three integers"):
+        voxels.solve(grid, (1.5, 1.0, 1.0))
     with pytest.raises(ValueError, match="connectivity in 3D"):
         voxels.trace(sol, (2, 2, 2), connectivity=8)
     with pytest.raises(ValueError, match=r"start \(1, 2, 3\) lies on an occupied voxel"):

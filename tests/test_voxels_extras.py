@@ -156,7 +156,7 @@ def test_streamline_bad_input_and_unreachable(sol2d):
     (dict(resolution=0), "resolution must be a positive number"),
     (dict(resolution=float("inf")), "resolution must be a positive number"),
     (dict(resolution="abc"), r"resolution must be a positive number .*'abc'"),
-    (dict(max_steps=-5), "max_steps must be >= 0, got -5"),
+    (dict(max_steps=-5), "max_steps must be an integer >= 0, got -5"),
     (dict(max_steps=2.5), "max_steps must be an integer"),
 ])
 @pytest.mark.parametrize("follow", ["trace", "streamline"])

@@ -94,9 +94,22 @@ def streamline(sol, start, step: float = 0.25, max_steps: int | None = None, *,
         raise ValueError(f"start ({p[0]:g}, {p[1]:g}) lies outside the {h}x{w} grid")
     if occ[r0, c0]:
         raise ValueError(f"start ({p[0]:g}, {p[1]:g}) lies in occupied cell ({r0}, {c0})")
+    max_steps, patience, resolution = limits(occ, step, max_steps, patience, resolution)
     if not bool(np.asarray(sol.reachable)[r0, c0]):
         return Streamline(p[None, :].copy(), PathStatus.UNREACHABLE, resolution)
     return follow(sol.log_distance(), occ, sol.goal, p, step, max_steps, patience, resolution)
+
+
+def limits(occupied, step: float, max_steps, patience, resolution):
+    """A streamline's (max_steps, patience, resolution), checked and with their defaults
+    (``follow``), in any number of dimensions; the front ends call it before they look at
+    the start's reachability, so that a bad limit is refused from every start."""
+    if max_steps is None:
+        max_steps = int(min(4 * int((~np.asarray(occupied, bool)).sum()) / step, 10_000_000))
+    if patience is None:
+        patience = int(math.ceil(4 / step))
+    return (check_integer(max_steps, "max_steps", 0, sys.maxsize), check_integer(patience, "patience", 1, sys.maxsize),
+            check_resolution(resolution))
 
 
 def follow(log_distance, occupied, goal, start, step: float, max_steps: int | None, patience: int | None,
@@ -109,13 +122,7 @@ def follow(log_distance, occupied, goal, start, step: float, max_steps: int | No
     shape, n = occ.shape, occ.ndim
     p = np.asarray(start, np.float64)
     goal = np.asarray(goal, np.float64)
-    resolution = check_resolution(resolution)
-    if max_steps is None:
-        max_steps = int(min(4 * int((~occ).sum()) / step, 10_000_000))
-    if patience is None:
-        patience = int(math.ceil(4 / step))
-    max_steps = check_integer(max_steps, "max_steps", 0, sys.maxsize)
-    patience = check_integer(patience, "patience", 1, sys.maxsize)
+    max_steps, patience, resolution = limits(occ, step, max_steps, patience, resolution)
     # one layer of wall (-inf) around the grid: padded index = cell index + 1
     L = np.pad(np.where(occ, -np.inf, np.asarray(log_distance, np.float64)), 1, constant_values=-np.inf)
     corners = np.array(list(itertools.product((0, 1), repeat=n)), np.float64)  # (2^n, n), C order

@@ -16,7 +16,6 @@ import enum
 import functools
 import itertools
 import math
-import numbers
 import sys
 
 import jax
@@ -346,8 +345,6 @@ def check_max_steps(max_steps, occupied, ndim: int = 2) -> int:
     cells = int(np.prod(occupied.shape[-ndim:]))
     if max_steps is None:
         return default_max_steps(int((~occupied).reshape(-1, cells).sum(axis=1).max()), cells)
-    if isinstance(max_steps, numbers.Integral) and not isinstance(max_steps, bool) and max_steps < 0:
-        raise ValueError(f"max_steps must be >= 0, got {max_steps}")
     return min(check_integer(max_steps, "max_steps", 0, sys.maxsize), cells)
 
 

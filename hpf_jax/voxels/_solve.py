@@ -255,6 +255,8 @@ def _as_grid(occupancy, which) -> np.ndarray:
 
 def _as_goal(goal, occ, which) -> np.ndarray:
     g = np.asarray(goal)
+    if g.dtype.kind == "f" and np.all(np.isfinite(g)) and np.all(g == np.round(g)) and np.all(np.abs(g) < 2.0 ** 62):
+        g = g.astype(np.int64)  # integer-valued floats, as the 2D solve takes them
     if g.shape != (3,) or g.dtype.kind not in "iu":
         raise ValueError(f"a voxel grid's goal must be three integers (z, row, col), got {goal!r}"
                          + (" (a 2D goal: this grid is 3-D)" if g.shape == (2,) else ""))

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..paths._streamline import Streamline, _cell, follow
-from ..paths._trace import PathStatus, check_max_steps, check_resolution
+from ..paths._streamline import Streamline, _cell, follow, limits
+from ..paths._trace import PathStatus
 
 
 def streamline(sol, start, step: float = 0.25, max_steps: int | None = None, *,
@@ -42,9 +42,7 @@ def streamline(sol, start, step: float = 0.25, max_steps: int | None = None, *,
     step = float(step)
     if not (0.0 < step <= 0.5):
         raise ValueError(f"step must be in (0, 0.5] voxels, got {step}")
-    if max_steps is not None:
-        check_max_steps(max_steps, occ, ndim=3)  # checked as trace's; its cap to the voxels is trace's own
-    resolution = check_resolution(resolution)
+    max_steps, patience, resolution = limits(occ, step, max_steps, patience, resolution)
     shape = occ.shape
     p = np.asarray(start, np.float64)
     if p.shape != (3,) or not np.all(np.isfinite(p)):
