@@ -112,6 +112,41 @@ def test_png_image_in_yaml(tmp_path):
     assert np.array_equal(load_map(y).grid, g)
 
 
+def test_pixel_value_is_map_servers_unrounded_mean_with_alpha_in_trinary_mode(tmp_path):
+    """map_server's pixel value: the mean of the channels, not rounded (an RGB mean of 205.33 is
+    free at free_thresh 0.196, where 205 is not; a 16-bit value keeps its depth), and in
+    trinary mode alpha is averaged in (a transparent white pixel is unknown, not free)."""
+    Image = pytest.importorskip("PIL.Image")
+    body = "image: {}\nresolution: 1\norigin: [0, 0, 0]\n"
+    rgb = np.array([[[205, 205, 206], [205, 205, 205], [89, 89, 90], [0, 0, 0]]], np.uint8)
+    Image.fromarray(rgb, "RGB").save(tmp_path / "rgb.png")
+    (tmp_path / "rgb.yaml").write_text(body.format("rgb.png"))
+    # 205.33: free; 205: unknown; 89.33: unknown (p 0.6497); 0: occupied
+    m = read_ros_yaml(tmp_path / "rgb.yaml", unknown="free")
+    assert m.grid[0].tolist() == [False, False, False, True]
+    assert read_ros_yaml(tmp_path / "rgb.yaml").grid[0].tolist() == [False, True, True, True]
+    rgba = np.array([[[200, 200, 200, 255], [255, 255, 255, 0], [254, 254, 254, 255], [0, 0, 0, 255]]], np.uint8)
+    Image.fromarray(rgba, "RGBA").save(tmp_path / "rgba.png")
+    (tmp_path / "rgba.yaml").write_text(body.format("rgba.png"))
+    # (200 * 3 + 255) / 4 = 213.75: free; (255 * 3 + 0) / 4 = 191.25: unknown
+    assert read_ros_yaml(tmp_path / "rgba.yaml").grid[0].tolist() == [False, True, False, True]
+    assert read_ros_yaml(tmp_path / "rgba.yaml", unknown="free").grid[0].tolist() == [False, False, False, True]
+    la = np.array([[[254, 255], [254, 0], [0, 255]]], np.uint8)
+    Image.fromarray(la, "LA").save(tmp_path / "la.png")
+    (tmp_path / "la.yaml").write_text(body.format("la.png"))
+    # (254 * 3 + 0) / 4 = 190.5: unknown
+    assert read_ros_yaml(tmp_path / "la.yaml").grid[0].tolist() == [False, True, True]
+    (tmp_path / "scale.yaml").write_text(body.format("rgba.png") + "mode: scale\n")
+    # scale mode leaves alpha out of the mean (200: p 0.216, between the thresholds, unknown);
+    # a pixel not fully opaque is unknown (as Nav2)
+    assert read_ros_yaml(tmp_path / "scale.yaml").grid[0].tolist() == [True, True, False, True]
+    assert read_ros_yaml(tmp_path / "scale.yaml", unknown="free").grid[0].tolist() == [False, False, False, True]
+    Image.fromarray(np.array([[52762, 65535, 0]], np.uint16)).save(tmp_path / "g16.png")
+    (tmp_path / "g16.yaml").write_text(body.format("g16.png"))
+    # p = 1 - 52762 / 65535 = 0.19490 < 0.196: free at 16 bits (8 bits would round it to 205)
+    assert read_ros_yaml(tmp_path / "g16.yaml").grid[0].tolist() == [False, False, True]
+
+
 @pytest.mark.parametrize("suffix", [".bmp", ".jpg", ".tif", ".gif"])
 def test_yaml_with_other_image_formats(tmp_path, suffix):
     Image = pytest.importorskip("PIL.Image")

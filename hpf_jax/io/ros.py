@@ -6,14 +6,21 @@ The YAML is parsed by PyYAML (``yaml.safe_load``); the keys map_server reads are
 ``negate``, ``occupied_thresh``, ``free_thresh``, ``mode``. Numbers written in a form YAML
 1.1 reads as text (``5e-2``) are accepted as numbers, as map_server accepts them.
 
-Occupancy follows ROS 1 map_server's image loader:
+Occupancy follows map_server's image loader (ROS 1's ``image_loader.cpp``; Nav2's
+``map_io.cpp`` agrees but where said):
 
-* the pixel value ``v`` (0..255; 16-bit images are scaled to 0..255) is the
-  mean of the colour channels (alpha excluded);
-* ``negate: 1`` replaces ``v`` by ``255 - v`` (in every mode);
+* the pixel value ``v`` is the mean of the channels, unrounded, on the scale 0..255 (16-bit
+  images keep their full depth: a 16-bit value k counts as 255 k / 65535). In ``trinary``
+  mode the mean includes alpha, as both loaders average it in (a grey and alpha pixel counts
+  as (v, v, v, a), so a fully transparent white pixel has v = 191.25: unknown with the
+  default thresholds); in ``scale`` and ``raw`` modes alpha is left out;
+* ``negate: 1`` replaces ``v`` by ``255 - v`` (in every mode, as ROS 1; Nav2's raw mode
+  ignores ``negate``);
 * ``trinary`` (default) and ``scale``: ``p = (255 - v) / 255``; ``p >
-  occupied_thresh`` is occupied, ``p < free_thresh`` free, the rest unknown.
-  In ``scale`` mode a pixel whose alpha is below full is unknown too;
+  occupied_thresh`` is occupied, ``p < free_thresh`` free, the rest unknown (map_server's
+  scale mode gives the rest graded values 1..99; a yes/no grid has none).
+  In ``scale`` mode a pixel whose alpha is below full is unknown too, as in Nav2 (ROS 1
+  makes only a fully transparent pixel between the thresholds unknown);
 * ``raw``: ``v`` is the occupancy in percent: ``v > 100`` is unknown, else
   ``p = v / 100`` is compared with the same thresholds (so 0 free, 100
   occupied with the usual thresholds).
@@ -122,9 +129,23 @@ def _number(d, key, default, name):
 def ros_occupancy(channels: np.ndarray, names: str, *, negate=False,
                   occupied_thresh=DEFAULT_OCCUPIED_THRESH, free_thresh=DEFAULT_FREE_THRESH,
                   mode="trinary") -> tuple[np.ndarray, np.ndarray]:
-    """(occupied, unknown) boolean arrays from image channels in [0, 1]."""
-    colour = channels[:, :, :1] if names in ("grey", "grey_alpha") else channels[:, :, :3]
-    v = np.rint(colour.mean(axis=2) * 255.0)
+    """(occupied, unknown) boolean arrays from image channels in [0, 1] (``image_channels``),
+    by map_server's pixel rule (the module docstring)."""
+    v255 = channels * 255.0
+    exact = np.rint(v255)
+    # an 8-bit channel back to its integer exactly (k / 255 * 255 can miss k by an ulp), so
+    # that the mean below is map_server's integer sum over the channels in double, bit for bit
+    v255 = np.where(np.abs(v255 - exact) < 1e-6, exact, v255)
+    alpha = names in ("grey_alpha", "rgba")
+    if names in ("grey", "grey_alpha"):
+        total, n = v255[:, :, 0], 1
+    else:
+        total, n = v255[:, :, :3].sum(axis=2), 3
+    if alpha and mode == "trinary":
+        # map_server averages alpha in with the colour channels in trinary mode, a grey and
+        # alpha pixel as (v, v, v, a): a transparent pixel reads lighter
+        total, n = (3.0 * total if n == 1 else total) + v255[:, :, -1], 4
+    v = total / n
     if negate:
         v = 255.0 - v
     if mode == "raw":
@@ -136,7 +157,7 @@ def ros_occupancy(channels: np.ndarray, names: str, *, negate=False,
     occ = (p > occupied_thresh) & ~unknown
     free = (p < free_thresh) & ~unknown
     unknown = ~(occ | free)
-    if mode == "scale" and names in ("grey_alpha", "rgba"):
+    if mode == "scale" and alpha:
         transparent = channels[:, :, -1] < 1.0
         occ &= ~transparent
         unknown |= transparent
