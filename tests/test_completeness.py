@@ -29,6 +29,26 @@ def test_complete_field_where_paper_and_flipped_fail(maze, formulation):
         assert int(sol.stuck_cells) > 0, formulation
 
 
+@pytest.mark.parametrize("method, formulation", [("direct", "extended"), ("sor", "extended"), ("sor", "log")])
+def test_a_corridor_far_below_float64_against_its_exact_field(method, formulation):
+    """A one-cell corridor of N cells, the goal at its end 0: 4 psi_k = psi_(k-1) + psi_(k+1)
+    (walls above and below), psi_0 = 1, psi_N = 0 beyond the far end, so with r = 2 - sqrt(3)
+    psi_k = r^k (1 - r^(2 (N - k))) / (1 - r^(2 N)) exactly. At N = 600 the far end's psi is
+    about e^-789, below float64's smallest number: an independent reference for the complete
+    forms where they differ from the linear ones."""
+    n = 600
+    r = 2.0 - np.sqrt(3.0)
+    k = np.arange(n)
+    exact = k * np.log(r) + np.log1p(-(r ** (2.0 * (n - k)))) - np.log1p(-(r ** (2.0 * n)))
+    assert exact[-1] < np.log(np.finfo(np.float64).tiny) - 40  # the premise: beyond float64
+    sol = hpf.solve(np.zeros((1, n), bool), (0, 0), method=method, formulation=formulation)
+    assert sol.ok and int(sol.stuck_cells) == 0
+    # 1e-12 in log units, and in the log form a few dozen ulps of log psi itself: its sweeps
+    # round in log space (measured: 5.3e-12 at log psi = -789, 6.9e-15 relative)
+    np.testing.assert_allclose(np.asarray(sol.log_distance())[0], exact, rtol=1e-14 if formulation == "log" else 0,
+                               atol=1e-12)
+
+
 def test_every_reachable_start_reaches_the_goal(maze):
     grid, goal = maze
     sol = hpf.solve(grid, goal, method="sor", formulation="log")

@@ -19,6 +19,7 @@ import pytest
 
 import hpf_jax as hpf
 import reference as ref
+from hpf_jax import _batch
 from hpf_jax.solvers import blocks, methods, omega as om, table
 
 FULL = ("2-blsor-full", "4-blsor-full")
@@ -194,7 +195,7 @@ def test_matches_direct_solve(maps, solved, method, form):
     np.testing.assert_allclose(np.asarray(sol.to_paper()), exact, rtol=0, atol=1e-12)
     reach = np.asarray(sol.reachable)
     psi = np.exp(np.asarray(sol.log_distance()))
-    assert np.max(np.abs(psi - flipped)[reach] / flipped[reach]) < 1e-10
+    assert np.max(np.abs(psi - flipped)[reach] / flipped[reach]) < 1e-12
     assert np.all(np.asarray(sol.stuck_cells) == 0)
 
 
@@ -210,11 +211,14 @@ def test_extended_takes_the_flipped_forms_sweeps(solved, method):
 
 
 @pytest.mark.parametrize("method", FULL)
-def test_a_batch_equals_its_maps_solved_alone(maps, solved, method):
+def test_a_batch_equals_its_maps_solved_alone(maps, method, monkeypatch):
     """In the paper form at tol 1e-16, which stops at the rounding floor: any last-ulp
-    difference between the batched and the single-map code would change the sweeps."""
+    difference between the batched and the single-map code would change the sweeps. The batch
+    runs in one vmapped loop, as on an accelerator (on the CPU a batch's maps run one at a
+    time through the single-map loop: ``_batch.default_width``)."""
     occ, goals, _, _ = maps
-    batch = solved(method, "paper")
+    monkeypatch.setattr(_batch, "default_width", lambda n_maps: n_maps)
+    batch = hpf.solve(occ, goals, method=method, formulation="paper")
     for i in range(len(occ)):
         one = hpf.solve(occ[i], tuple(goals[i]), method=method, formulation="paper")
         assert int(one.iterations) == int(batch.iterations[i])

@@ -117,6 +117,9 @@ def test_stuck_on_underflowed_corridor(corr_paper):
     assert p.status is PathStatus.STUCK and not p.reached
     check_path(corr_paper, p.cells, (10, 38), p.status)
     assert "flat" in p.status.message
+    # a dead end is STUCK whatever the step limit (more steps would not help), 0 included
+    for limit in (0, 1, len(p.cells) - 1):
+        assert trace(corr_paper, start=(10, 38), max_steps=limit).status is PathStatus.STUCK, limit
 
 def test_log_formulation_reaches_through_corridor():
     # omega = 1 (Gauss-Seidel): over-relaxed log solves of this corridor do not settle yet

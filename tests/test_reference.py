@@ -1,6 +1,7 @@
 """Every method, in every formulation, against a direct sparse solve of the same 5-point system
 (scipy.sparse.linalg.spsolve) on many small random maps: obstacles, one-cell gaps, the goal
-anywhere, odd and even sizes. Each batch of maps is solved in one vmapped call."""
+anywhere, odd and even sizes. Each batch of maps is solved in one call (on the CPU its maps
+run one at a time through the single-map loop; tests/test_vmap.py checks the vmapped loop)."""
 
 import numpy as np
 import pytest
@@ -54,8 +55,8 @@ def test_complete_formulations_match_direct_solve(batches, method, formulation, 
     reach = np.asarray(sol.reachable)
     psi = np.exp(np.asarray(sol.log_distance()))
     rel = np.abs(psi - flipped)[reach] / flipped[reach]
-    # At omega = 1.85, far above these small maps' optimum, rounding is amplified: ~1e-11 measured.
-    assert np.max(rel) < 1e-10
+    # (at most 9e-15 measured on these maps, every method and form)
+    assert np.max(rel) < 1e-12
     # The formulation's own conversion to psi gives the same values.
     np.testing.assert_allclose(np.asarray(sol.form.to_psi(sol.potential))[reach], psi[reach], rtol=1e-13)
 

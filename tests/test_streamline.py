@@ -79,3 +79,40 @@ def test_streamline_errors_and_unreachable():
         streamline(sol, (4.2, 5))
     with pytest.raises(ValueError, match="step"):
         streamline(sol, (2, 2), step=2.0)
+
+
+def test_streamline_does_not_pass_between_cells_touching_at_a_corner():
+    """A diagonal wall of cells that touch only at their corners is closed to the 4-connected
+    field and to the trace; a streamline must not slip through its zero-width gaps either
+    (sampled points on both sides of a corner are free). The wall runs (i, 8 - i) with one
+    opening at (0, 8); starts beside the corner gaps near the goal."""
+    occ = np.zeros((9, 9), bool)
+    for i in range(9):
+        occ[i, 8 - i] = True
+    occ[0, 8] = False
+    side = lambda p: np.sign(sum(int(np.floor(v + 0.5)) for v in p) - 8)  # noqa: E731
+    for goal, starts in [((4, 5), [(3.444, 4.375), (3.1, 4.1), (3.4, 4.45), (3.3, 3.9)]),
+                         ((6, 6), [(3.3, 4.3), (2.4, 5.4), (4.4, 3.4)])]:
+        sol = hpf.solve(occ, goal)
+        assert hpf.trace(sol, (3, 4), connectivity=8).reached  # the long way round exists
+        for start in starts:
+            line = streamline(sol, start)
+            check_free(sol, line.points)
+            for a, b in zip(line.points[:-1], line.points[1:]):
+                cells = {tuple(int(np.floor(v + 0.5)) for v in a + t * (b - a)) for t in np.linspace(0, 1, 201)}
+                # a move across the wall is through the opening or not at all
+                assert side(a) * side(b) >= 0 or (0, 8) in cells, (goal, start, a, b)
+            if line.reached:
+                assert line.length_cells > 8.0, (goal, start, line.length_cells)
+
+
+def test_streamline_limit_counts_steps_as_trace_does():
+    """At the goal with max_steps=0 is REACHED; a line that needs n steps is REACHED with
+    max_steps=n (the goal is tested after the last step), MAX_STEPS with n - 1."""
+    sol = hpf.solve(corridor(), (2, 1))
+    assert streamline(sol, (2.0, 1.0), max_steps=0).status is PathStatus.REACHED
+    full = streamline(sol, (2.0, 10.0))
+    assert full.reached
+    n = len(full.points) - 2  # the steps, then the last hop to the goal
+    assert streamline(sol, (2.0, 10.0), max_steps=n).status is PathStatus.REACHED
+    assert streamline(sol, (2.0, 10.0), max_steps=n - 1).status is PathStatus.MAX_STEPS

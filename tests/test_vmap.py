@@ -1,14 +1,22 @@
-"""A batch solved in one vmapped call equals the same maps solved one by one."""
+"""A batch solved in one vmapped call equals the same maps solved one by one.
+
+On the CPU a batch's maps run one at a time through the single-map loop
+(``_batch.default_width``); an accelerator runs them in one vmapped loop. The batch test here
+runs that vmapped loop on the CPU (the width set to the batch), so that its results are
+checked against the single-map loop's in every formulation kind."""
 
 import numpy as np
 import pytest
 
 import hpf_jax as hpf
 import reference as ref
+from hpf_jax import _batch
 
 
-@pytest.mark.parametrize("method", ["sor", "4-blsor"])
-def test_batch_equals_one_by_one(method):
+@pytest.mark.parametrize("method, formulation", [("sor", "paper"), ("4-blsor", "paper"), ("sor", "log"),
+                                                 ("4-blsor-full", "extended")])
+def test_batch_equals_one_by_one(method, formulation, monkeypatch):
+    monkeypatch.setattr(_batch, "default_width", lambda n_maps: n_maps)
     rng = np.random.default_rng(5)
     maps = [ref.random_map(rng, 13, 17) for _ in range(4)]
     # 16 maps (the 4 repeated): XLA emitted batches of 8 and of 16 differently, which once
@@ -16,9 +24,9 @@ def test_batch_equals_one_by_one(method):
     occ = np.stack([m for m, _ in maps] * 4)
     goals = np.array([g for _, g in maps] * 4)
     omegas = np.array([1.5, 1.85, 1.7, 1.2] * 4)
-    batch = hpf.solve(occ, goals, method=method, omega=omegas, formulation="paper")
+    batch = hpf.solve(occ, goals, method=method, omega=omegas, formulation=formulation)
     for i in range(4):
-        one = hpf.solve(occ[i], tuple(goals[i]), method=method, omega=float(omegas[i]), formulation="paper")
+        one = hpf.solve(occ[i], tuple(goals[i]), method=method, omega=float(omegas[i]), formulation=formulation)
         np.testing.assert_array_equal(np.asarray(batch.potential[i]), np.asarray(one.potential))
         assert int(batch.iterations[i]) == int(one.iterations)
         assert int(batch.status[i]) == int(one.status)

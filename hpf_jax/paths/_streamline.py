@@ -14,9 +14,11 @@ field is padded with one layer of -inf. Where all 2^n values are -inf (the paper
 formulation's flat, underflowed regions) or the gradient vanishes, the streamline is STUCK.
 
 Coordinates are floats with cell i centred at i, so the cell holding a point p is
-``floor(p + 0.5)``. No sample point, and no midpoint of a step, lies in an occupied cell: a
-blocked step is shortened, then slid along the wall by dropping one (in 3D also two) of its
-components, the candidate closest to the gradient's direction winning.
+``floor(p + 0.5)``. No step, and not the last hop to the goal, passes through an occupied cell
+or between two occupied cells that touch at a corner (the 4-connected field and the trace
+treat such a wall as closed; ``free_segment``): a blocked step is shortened, then slid along
+the wall by dropping one (in 3D also two) of its components, the candidate closest to the
+gradient's direction winning.
 """
 
 from __future__ import annotations
@@ -160,23 +162,36 @@ def follow(log_distance, occupied, goal, start, step: float, max_steps: int | No
             return None
         return g / norm
 
-    def free_point(q):
-        c = _cell(q)
-        return all(0 <= x < s for x, s in zip(c, shape)) and not occ[c]
+    blocked = np.pad(occ, 1, constant_values=True)  # outside the grid is wall; index = cell + 1
 
     def free_segment(a, b):
-        return free_point(b) and free_point(0.5 * (a + b))
+        """Whether the segment a-b keeps to free cells: every cell of the box spanned by the
+        cells of its two ends is free. A segment under half a cell long touches no cell
+        outside that box, and where its ends' cells differ on two axes or more, the box also
+        holds the cells it brushes at their shared corner, which must be free as for a trace
+        (``_trace._steps``): a wall of cells touching only at their corners is closed."""
+        lo = np.floor(np.minimum(a, b) + 0.5).astype(int) + 1
+        hi = np.floor(np.maximum(a, b) + 0.5).astype(int) + 2
+        return bool(np.all(lo >= 0) and np.all(hi <= blocked.shape)
+                    and not blocked[tuple(slice(x, y) for x, y in zip(lo, hi))].any())
+
+    def free_path(a, b):
+        """``free_segment`` for a segment of any length, cut into pieces of at most half a cell."""
+        k = max(1, int(math.ceil(2.0 * float(np.linalg.norm(b - a)))))
+        ends = [a + (b - a) * (i / k) for i in range(k + 1)]
+        return all(free_segment(x, y) for x, y in zip(ends, ends[1:]))
 
     points = [p.copy()]
     best, since = value(p), 0
     status = PathStatus.MAX_STEPS
-    for _ in range(max_steps):
-        if float(np.linalg.norm(p - goal)) <= 1.0:
-            if all(free_point(p + t * (goal - p)) for t in (0.25, 0.5, 0.75, 1.0)):
-                if np.any(p != goal):
-                    points.append(goal.copy())
-                status = PathStatus.REACHED
-                break
+    for i in range(max_steps + 1):
+        if float(np.linalg.norm(p - goal)) <= 1.0 and free_path(p, goal):
+            if np.any(p != goal):
+                points.append(goal.copy())
+            status = PathStatus.REACHED
+            break
+        if i == max_steps:  # the goal is tested once more after the last step
+            break
         d = direction(p)
         if d is None:
             status = PathStatus.STUCK

@@ -254,10 +254,11 @@ def _walk(potential, free, reachable, goal, start, *, max_steps, connectivity, d
     def body(state):
         i, pos, _ = state
         new_pos, improves, at_goal = step(pos)
+        # the goal, then a dead end (STUCK: more steps would not help), then the limit
         status = jnp.where(
             at_goal, PathStatus.REACHED,
-            jnp.where(i >= max_steps, PathStatus.MAX_STEPS,
-                      jnp.where(improves, _RUNNING, PathStatus.STUCK))).astype(jnp.int32)
+            jnp.where(~improves, PathStatus.STUCK,
+                      jnp.where(i >= max_steps, PathStatus.MAX_STEPS, _RUNNING))).astype(jnp.int32)
         move = status == _RUNNING
         return i + move.astype(jnp.int32), jnp.where(move, new_pos, pos), status
 
