@@ -428,3 +428,9 @@ def test_a_failed_factorization_falls_back_to_the_sweeps(monkeypatch):
         sol = hpf.solve(grid, goal, method="direct", formulation="extended")
     assert sol.method == "sor" and sol.formulation == "extended" and sol.ok
     assert int(sol.stuck_cells) == 0
+    monkeypatch.undo()
+    direct_sol = hpf.solve(grid, goal, method="direct", formulation="extended")
+    assert direct_sol.method == "direct"
+    reach = np.asarray(sol.reachable)
+    np.testing.assert_allclose(np.asarray(sol.potential)[reach], np.asarray(direct_sol.potential)[reach],
+                               rtol=0, atol=1e-9)

@@ -38,7 +38,7 @@ def test_sor_stops_at_rounding_floor_by_itself(room64):
 def test_gauss_seidel_reaches_an_exact_fixed_point(room64):
     sol = hpf.solve(room64, free_goal(room64), method="gs", formulation="paper")
     assert int(sol.status) == hpf.Status.CONVERGED
-    assert float(sol.change) < 1e-16
+    assert float(sol.change) == 0.0  # a sweep that changed no cell at all
 
 
 def test_max_iters_status_and_throw(room64):
@@ -52,9 +52,14 @@ def test_max_iters_status_and_throw(room64):
 
 
 def test_loose_tolerance_converges(room64):
-    sol = hpf.solve(room64, free_goal(room64), method="4-blsor", tol=1e-8, formulation="paper")
+    goal = free_goal(room64)
+    sol = hpf.solve(room64, goal, method="4-blsor", tol=1e-8, formulation="paper")
     assert int(sol.status) == hpf.Status.CONVERGED
-    assert float(sol.change) < 1e-8
+    tight = hpf.solve(room64, goal, method="4-blsor", tol=1e-14, formulation="paper")
+    assert int(sol.iterations) < 0.8 * int(tight.iterations)  # it stops earlier (112 against 200)
+    # and its field is as close as that tolerance allows (3e-9 from the direct solve measured)
+    exact = hpf.solve(room64, goal, method="direct", formulation="paper")
+    np.testing.assert_allclose(np.asarray(sol.potential), np.asarray(exact.potential), rtol=0, atol=1e-7)
 
 
 def test_history_added_to_settings_records_each_sweep(room64):
