@@ -51,6 +51,18 @@ def reference(grid, goal, wall, goal_value):
     return out
 
 
+def assert_complete_field(potential, psi):
+    """A complete form's log(psi) against the reference ``psi``, everywhere: equal to its log
+    where psi is representable (> 1e-300); -inf, log 0, exactly where psi is 0, at walls and
+    unreachable pockets (``Solution.potential``); finite at the reachable voxels between, where
+    the reference's absolute precision leaves log psi undetermined."""
+    u = np.asarray(potential)
+    zero, representable = psi == 0, psi > 1e-300
+    np.testing.assert_allclose(u[representable], np.log(psi[representable]), rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(u[zero], -np.inf)
+    assert np.all(np.isfinite(u[~zero & ~representable]))
+
+
 @pytest.mark.parametrize("method", ["direct", "sor", "gs"])
 @pytest.mark.parametrize("formulation", ["paper", "flipped"])
 def test_linear_forms_equal_spsolve(method, formulation):
@@ -60,8 +72,8 @@ def test_linear_forms_equal_spsolve(method, formulation):
         form = hpf.get_formulation(formulation)
         want = reference(grid, goal, form.wall, form.goal)
         sol = voxels.solve(grid, goal, method=method, formulation=formulation, tol=1e-15)
-        reach = np.asarray(sol.reachable)
-        np.testing.assert_allclose(np.asarray(sol.potential)[reach], want[reach], rtol=0, atol=1e-12)
+        # the whole field: walls and unreachable pockets hold the wall value, as in the reference
+        np.testing.assert_allclose(np.asarray(sol.potential), want, rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("formulation", ["extended", "log"])
@@ -71,8 +83,7 @@ def test_complete_forms_equal_spsolve_where_representable(formulation):
         grid, goal = random_grid(rng, (6, 6, 8))
         psi = reference(grid, goal, 0.0, 1.0)
         sol = voxels.solve(grid, goal, method="direct", formulation=formulation)
-        reach = np.asarray(sol.reachable) & (psi > 1e-300)
-        np.testing.assert_allclose(np.asarray(sol.potential)[reach], np.log(psi[reach]), rtol=1e-12, atol=1e-12)
+        assert_complete_field(sol.potential, psi)
 
 
 def test_deep_field_is_complete():

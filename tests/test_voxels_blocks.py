@@ -1,10 +1,12 @@
 """The 3D block methods ("2-blsor", "4-blsor", "8-blsor"), every 3D sweep in every formulation,
 and batches of voxel grids: against scipy's spsolve of the 7-point system on small random
-grids, the block inverses against numpy.linalg.solve, a batch against its grids alone, and
-bad input.
+grids, the block sweeps against block Gauss-Seidel in numpy, the block inverses against
+numpy.linalg.solve, a batch against its grids alone, and bad input.
 
 One grid shape throughout, so each (method, formulation) compiles once; "gs" and "sor" share
 their compiled loop (omega is an argument)."""
+
+import itertools
 
 import numpy as np
 import pytest
@@ -12,7 +14,7 @@ import pytest
 import hpf_jax as hpf
 from hpf_jax import _batch, voxels
 from hpf_jax.voxels import _blocks, worlds
-from test_voxels import random_grid, reference
+from test_voxels import assert_complete_field, random_grid, reference
 
 SHAPE = (4, 6, 8)
 BLOCKS = ("2-blsor", "4-blsor", "8-blsor")
@@ -33,6 +35,47 @@ def all_free_groups(grid, goal, size):
 
 
 SIZES = {"2-blsor": (1, 1, 2), "4-blsor": (1, 2, 2), "8-blsor": (2, 2, 2)}
+
+
+def block_gauss_seidel(grid, goal, size, sweeps):
+    """``sweeps`` sweeps of block Gauss-Seidel (omega = 1) in the flipped form, voxel by voxel
+    in numpy, in the order ``voxels/_sweeps.py`` documents: the all-free groups of ``size``
+    voxels with even corners, colour (sum of coordinate // size) mod 2, colour 0 then colour 1,
+    each group's system (6 I - A) x = b solved by numpy.linalg.solve; then the free voxels of
+    no such group, red (z + r + c even) then black, each a sixth of its six neighbours. Walls
+    and the space outside the grid hold 0, the goal 1."""
+    fixed = np.asarray(grid, bool).copy()
+    fixed[goal] = True
+    x = np.zeros(fixed.shape)
+    x[goal] = 1.0
+    steps = [s * e for e in np.eye(3, dtype=int) for s in (-1, 1)]
+
+    def outside_sum(v, group):
+        near = (tuple(np.add(v, d)) for d in steps)
+        return sum(x[n] for n in near if n not in group and all(0 <= i < m for i, m in zip(n, x.shape)))
+
+    offsets = list(itertools.product(*map(range, size)))
+    groups = {0: [], 1: []}
+    for corner in itertools.product(*(range(0, n - n % s, s) for n, s in zip(x.shape, size))):
+        cells = [tuple(np.add(corner, o)) for o in offsets]
+        if not fixed[tuple(np.transpose(cells))].any():
+            groups[sum(c // s for c, s in zip(corner, size)) % 2].append(cells)
+    grouped = {v for colour in groups.values() for cells in colour for v in cells}
+    alone = [tuple(v) for v in np.argwhere(~fixed) if tuple(v) not in grouped]
+    for _ in range(sweeps):
+        for colour in (0, 1):  # groups of one colour never touch: each from the same values
+            new = {}
+            for cells in groups[colour]:
+                a = 6.0 * np.eye(len(cells)) - np.array([[np.abs(np.subtract(p, q)).sum() == 1 for q in cells]
+                                                         for p in cells])
+                new.update(zip(cells, np.linalg.solve(a, [outside_sum(v, set(cells)) for v in cells])))
+            for v, value in new.items():
+                x[v] = value
+        for parity in (0, 1):  # red, then black
+            new = {v: outside_sum(v, ()) / 6.0 for v in alone if sum(v) % 2 == parity}
+            for v, value in new.items():
+                x[v] = value
+    return x
 
 
 @pytest.mark.parametrize("n, block, den, by_distance", [
@@ -63,21 +106,37 @@ def test_block_methods_equal_spsolve(method, formulation):
         assert all_free_groups(grid, goal, SIZES[method]) >= 3
         want = reference(grid, goal, form.wall, form.goal)
         sol = voxels.solve(grid, goal, method=method, formulation=formulation, tol=1e-15)
-        reach = np.asarray(sol.reachable)
-        np.testing.assert_allclose(np.asarray(sol.potential)[reach], want[reach], rtol=0, atol=1e-12)
+        # the whole field: walls and unreachable pockets hold the wall value, as in the reference
+        np.testing.assert_allclose(np.asarray(sol.potential), want, rtol=0, atol=1e-12)
 
 
-@pytest.mark.parametrize("method", ("sor",) + BLOCKS)   # "gs" is "sor" at omega 1: the same loop
+@pytest.mark.parametrize("method", BLOCKS)
+def test_block_sweeps_are_block_gauss_seidel(method):
+    """The block methods solve their groups' systems: at omega = 1, 8 sweeps (one stretch of
+    the stopping test, so no other loop compiles) equal 8 sweeps of block Gauss-Seidel in
+    numpy, to rounding (1e-15 relative). Point sweeps in the block methods' place (no group
+    ever all free) are off by far more than that, 45% to 67% of a voxel's value at worst on
+    these grids: a pair, square or cube solved at once moves further per sweep than a
+    red-black pass."""
+    for grid, goal in grids(17):
+        assert all_free_groups(grid, goal, SIZES[method]) >= 3
+        want = block_gauss_seidel(grid, goal, SIZES[method], 8)
+        sol = voxels.solve(grid, goal, method=method, formulation="flipped", omega=1.0, tol=1e-15, max_iters=8,
+                           throw=False)
+        assert int(sol.iterations) == 8 and np.count_nonzero(want) > 0.5 * (~grid).sum()
+        np.testing.assert_allclose(np.asarray(sol.potential), want, rtol=1e-14, atol=0)
+
+
+@pytest.mark.parametrize("method", ("gs", "sor") + BLOCKS)  # "gs" is "sor" at omega 1: the same loop
 @pytest.mark.parametrize("formulation", ["log", "extended"])
 def test_complete_forms_by_sweeps_equal_spsolve(method, formulation):
-    """log(psi) against the log of the reference where that is representable."""
+    """log(psi) over the whole field against the reference (``assert_complete_field``)."""
     for grid, goal in grids(12):
         psi = reference(grid, goal, 0.0, 1.0)
         sol = voxels.solve(grid, goal, method=method, formulation=formulation, tol=1e-15)
         assert int(sol.stuck_cells) == 0
-        reach = np.asarray(sol.reachable) & (psi > 1e-300)
-        assert reach.sum() > 0.5 * (~grid).sum()
-        np.testing.assert_allclose(np.asarray(sol.potential)[reach], np.log(psi[reach]), rtol=1e-12, atol=1e-12)
+        assert (psi > 1e-300).sum() > 0.5 * (~grid).sum()
+        assert_complete_field(sol.potential, psi)
 
 
 def test_extended_is_flipped_bit_for_bit():

@@ -121,7 +121,7 @@ def follow(log_distance, occupied, goal, start, step: float, max_steps: int | No
     a free cell; ``step`` in (0, 0.5]. Defaults: ``max_steps`` 4 * free cells / step (at most
     10 million), ``patience`` 4 / step."""
     occ = np.asarray(occupied, bool)
-    shape, n = occ.shape, occ.ndim
+    n = occ.ndim
     p = np.asarray(start, np.float64)
     goal = np.asarray(goal, np.float64)
     max_steps, patience, resolution = limits(occ, step, max_steps, patience, resolution)
