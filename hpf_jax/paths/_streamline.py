@@ -166,10 +166,11 @@ def follow(log_distance, occupied, goal, start, step: float, max_steps: int | No
 
     def free_segment(a, b):
         """Whether the segment a-b keeps to free cells: every cell of the box spanned by the
-        cells of its two ends is free. A segment under half a cell long touches no cell
-        outside that box, and where its ends' cells differ on two axes or more, the box also
-        holds the cells it brushes at their shared corner, which must be free as for a trace
-        (``_trace._steps``): a wall of cells touching only at their corners is closed."""
+        cells of its two ends is free. No segment touches a cell outside that box. For one
+        under half a cell long the box holds at most two cells per axis: those it passes
+        through and, where its ends' cells differ on two axes or more, those it brushes at
+        their shared corner, which must be free as for a trace's diagonal move
+        (``_trace._steps``): a wall of cells that touch only at their corners is closed."""
         lo = np.floor(np.minimum(a, b) + 0.5).astype(int) + 1
         hi = np.floor(np.maximum(a, b) + 0.5).astype(int) + 2
         return bool(np.all(lo >= 0) and np.all(hi <= blocked.shape)
