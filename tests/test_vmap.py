@@ -3,7 +3,7 @@
 On the CPU a batch's maps run one at a time through the single-map loop
 (``_batch.default_width``); an accelerator runs them in one vmapped loop. The batch test here
 runs that vmapped loop on the CPU (the width set to the batch), so that its results are
-checked against the single-map loop's in every formulation kind."""
+checked against the single-map loop's in the paper, log and extended forms."""
 
 import numpy as np
 import pytest
