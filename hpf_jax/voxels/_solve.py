@@ -9,6 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import _batch
+from .._cells import as_cells
 from .._solve import _raise_on_failure
 from .._x64 import require_x64
 from ..formulations import get_formulation
@@ -254,12 +255,13 @@ def _as_grid(occupancy, which) -> np.ndarray:
 
 
 def _as_goal(goal, occ, which) -> np.ndarray:
-    g = np.asarray(goal)
-    if g.dtype.kind == "f" and np.all(np.isfinite(g)) and np.all(g == np.round(g)) and np.all(np.abs(g) < 2.0 ** 62):
-        g = g.astype(np.int64)  # integer-valued floats, as the 2D solve takes them
-    if g.shape != (3,) or g.dtype.kind not in "iu":
+    try:  # integers, or integer-valued floats, as the 2D solve takes them
+        g = as_cells(goal, "goal", pairs=False)
+    except ValueError:
+        g = None
+    if g is None or g.shape != (3,):
         raise ValueError(f"a voxel grid's goal must be three integers (z, row, col), got {goal!r}"
-                         + (" (a 2D goal: this grid is 3-D)" if g.shape == (2,) else ""))
+                         + (" (a 2D goal: this grid is 3-D)" if np.shape(goal) == (2,) else ""))
     d, h, w = occ.shape
     if not all(0 <= int(v) < n for v, n in zip(g, occ.shape)):
         raise ValueError(f"goal{which} {tuple(int(v) for v in g)} lies outside the {d}x{h}x{w} voxel grid")
