@@ -47,6 +47,9 @@ def solve(
         ``hpf_jax.io.OccupancyMap``, or a (B, H, W) batch (one shape for the whole batch;
         pad smaller maps with occupied cells). Cells on the map's edge are ordinary cells:
         the solver puts its own frame of walls around the map and removes it from the result.
+        A small map is swept on a grid grown with walls to the next power of two
+        (``core.bucket_shape``), so that maps of nearby sizes share one compiled loop; the
+        results are the map's own shape and the same bit for bit.
         JAX arrays (sharded ones included) are used where they are, without a copy to numpy.
       goal: (row, col), or (B, 2) for a batch (a single (row, col) is used for every map).
       method: "gs", "sor", "2-blsor", "4-blsor" (the paper's sweeps) or "direct" (sparse LU
@@ -134,6 +137,10 @@ def solve(
             _raise_on_failure(sol)
         return sol
 
+    # A small map is solved on its bucket grid (``core.bucket_shape``: maps of nearby sizes
+    # share one compiled loop, with the same results bit for bit) and its results cropped.
+    shape = tuple(occ.shape[-2:])
+    occ = core.on_bucket(occ, core.bucket_shape(shape))
     # A single map runs as a batch of one: one code path for a map alone and inside a batch,
     # whose results must be the same bit for bit (the tests check it). A pool of one slot
     # compiles its loop unbatched (``_compiled_one``: half the compile time).
@@ -168,6 +175,8 @@ def solve(
     out.update(goal=goals, omega_iterations=omega_iters)
     if plan is not None:
         out = plan.unpad(out)
+    for name in ("potential", "occupied", "reachable"):
+        out[name] = out[name][..., :shape[0], :shape[1]]
     if not batched:
         out = {k: v[0] for k, v in out.items()}
     sol = Solution(

@@ -88,6 +88,41 @@ def pad_shape(h, w):
     return -(-(h + 1) // lattice.T) * lattice.T, -(-(w + 1) // lattice.T) * lattice.T
 
 
+#: ``bucket_shape``: a map axis whose solver grid (``pad_shape``) is at most this long is
+#: solved on a grid of the next power of two (4, 8, 16, 32, 64), the map grown with walls at
+#: its high end. Why: a compiled loop serves one grid shape, its compile takes seconds
+#: (2-10 s for one method and formulation) and a small map's sweeps milliseconds, so maps of
+#: nearby sizes should share one compile. The walls change nothing: the map's cells keep
+#: their coordinates, their colours and groups (both fixed by the coordinates from the
+#: origin), their neighbours and so their arithmetic, so the field, the sweeps and the
+#: status are those of the exact grid bit for bit. Above the limit a map's sweeps cost more
+#: than the padding would save, and larger maps keep their exact grid.
+BUCKET_LIMIT = 64
+
+
+def bucket_shape(shape, padded=None, limit=None) -> tuple:
+    """The map shape a map of ``shape`` is solved on (``BUCKET_LIMIT``): each axis whose
+    solver grid ``padded(shape)`` (default ``pad_shape``, 2D) is at most ``limit`` long is
+    grown to one less than that grid's next power of two, so its solver grid is the power of
+    two (13 -> 15: grid 16; 16 -> 31: grid 32; 64 -> 64: grid 68, above the limit)."""
+    shape = tuple(int(n) for n in shape)
+    grid = pad_shape(*shape) if padded is None else padded(shape)
+    limit = BUCKET_LIMIT if limit is None else limit
+    return tuple((1 << (p - 1).bit_length()) - 1 if p <= limit else n for n, p in zip(shape, grid))
+
+
+def on_bucket(occupancy, shape):
+    """``occupancy`` (its last ``len(shape)`` axes a map or voxel grid, leading axes a batch)
+    padded with occupied cells at the high end of each axis to ``shape``; a JAX array stays
+    on its devices (and keeps a split of its leading axis)."""
+    now = occupancy.shape[-len(shape):]
+    if tuple(now) == tuple(shape):
+        return occupancy
+    pad = [(0, 0)] * (occupancy.ndim - len(shape)) + [(0, b - n) for n, b in zip(now, shape)]
+    xp = jnp if isinstance(occupancy, jax.Array) else np
+    return xp.pad(occupancy, pad, constant_values=True)
+
+
 def fixed_cells(occupancy, goal):
     """The occupied cells on the solver's padded grid, and the goal mask there.
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import jax
@@ -27,6 +28,11 @@ METHODS = tuple(_sweeps.METHODS) + ("direct",)
 #: omega 1.8 and above never brought the relative change down (``benchmarks/RESULTS.md``),
 #: 1.7 reached the rounding floor.
 DEFAULT_OMEGA_3D = 1.7
+#: The 3D ``core.BUCKET_LIMIT``: an axis whose solver grid is at most this long is solved on
+#: the grid of the next power of two (4, 8, 16, 32). Lower than in 2D: a voxel grid grows on
+#: three axes (up to 8 times the voxels), and a 32^3 grid's sweeps already cost more than a
+#: small map's.
+BUCKET_LIMIT_3D = 32
 
 
 def solve(occupancy, goal, *, method: str | None = None, formulation: str = "extended", omega=None,
@@ -75,6 +81,10 @@ def solve(occupancy, goal, *, method: str | None = None, formulation: str = "ext
         time (``hpf_jax._batch.default_width``), so that a batch costs what its grids cost
         alone.
 
+    A small grid is swept on a grid grown with occupied voxels to the next power of two per
+    axis (``BUCKET_LIMIT_3D``), so that grids of nearby sizes share one compiled loop; the
+    results are the grid's own shape and the same bit for bit.
+
     Returns a ``Solution`` whose arrays are (D, H, W) (with a leading B in a batch);
     ``stuck_cells`` counts free voxels with no strictly better face neighbour.
     """
@@ -101,6 +111,10 @@ def solve(occupancy, goal, *, method: str | None = None, formulation: str = "ext
                 raise ValueError("method 'gs' is SOR with omega = 1; pass method='sor' to use another omega")
             omega = 1.0
         spent = np.zeros(occ.shape[0], np.int32)
+        # A small grid is solved on its bucket grid (as in 2D, ``core.bucket_shape``: grids of
+        # nearby sizes share one compiled loop, the results the same bit for bit), cropped after.
+        shape = occ.shape[1:]
+        occ = core.on_bucket(occ, core.bucket_shape(shape, _sweeps.pad_shape, BUCKET_LIMIT_3D))
         if isinstance(omega, str):
             if omega.lower() != "auto":
                 raise ValueError(f"omega must be a number in [{MIN_OMEGA}, 2) or 'auto', got {omega!r}")
@@ -116,6 +130,9 @@ def solve(occupancy, goal, *, method: str | None = None, formulation: str = "ext
             omega = np.full(occ.shape[0], values)
         damp = check_flag(damp_walls, "damp_walls", form.relative_change)
         sol = _sweep(occ, g, form, method, omega, spent, tol, patience, max_iters, damp, every)
+        crop = (Ellipsis,) + tuple(slice(0, n) for n in shape)
+        sol = dataclasses.replace(sol, potential=sol.potential[crop], occupied=sol.occupied[crop],
+                                  reachable=sol.reachable[crop])
         if not batch:
             sol = sol[0]
     if throw:
