@@ -149,7 +149,9 @@ def solve(
     omega_used, omega_iters = _omega(settings, occ, goals, batched)
     plan = sharding.plan_for(occ, devices) if batched else None
     width = _batch.default_width(int(occ.shape[0]))
-    config = (settings.method, form.name, settings.history, settings.damp_walls, settings.check_every)
+    # "gs" is SOR at omega = 1, a traced argument: one compiled loop serves both
+    loop_method = "sor" if settings.method == "gs" else settings.method
+    config = (loop_method, form.name, settings.history, settings.damp_walls, settings.check_every)
     fns = _compiled(*config)
     if plan is None and width == 1:
         fns = dict(fns, **_compiled_one(*config))
