@@ -88,10 +88,13 @@ def test_maps_of_one_bucket_share_one_compiled_loop():
     config = (settings.method, settings.formulation, settings.history, settings.damp_walls, settings.check_every)
     run = _solve._compiled_one(*config)["run"]
     before = run._cache_size()
+    sizes = []
     for shape in ((13, 17), (12, 20), (15, 31)):
         grid, goal = random_map(rng, shape)
         hpf.solve(grid, goal, settings=settings, throw=False)
-    assert run._cache_size() == before + 1
+        sizes.append(run._cache_size())
+    # the first map compiles (unless an earlier test of this process did), the others reuse it
+    assert sizes[0] <= before + 1 and sizes[1] == sizes[2] == sizes[0]
 
 
 def test_bucket_grid_3d_gives_the_exact_grids_results_bit_for_bit(monkeypatch):
