@@ -198,7 +198,8 @@ def solve_problem(occupancy, goal, settings: SolverSettings | None = None) -> So
     """The solve of one (H, W) map as a pure JAX function: no input checks and no host work,
     so it runs inside a caller's ``jax.jit``, ``jax.vmap`` or ``shard_map``. ``hpf.solve`` is
     the same computation behind its checks (results equal to rounding: XLA compiles the fused
-    function differently).
+    function differently). It sweeps the map's own grid (no bucket grid: the caller's jit
+    compiles for the shapes it is given).
 
     Args:
       occupancy: (H, W) bool (True = occupied), already valid (``hpf.solve`` checks it).
