@@ -8,7 +8,11 @@ The figure is (t(N) - t(1)) / ((N - 1) * H * W): the fixed cost of a solve (set-
 stuck-cell count) cancels. It is set beside this machine's floor: a jitted ``lax.fori_loop``
 doing ``x = x * 1.0000001 + 0.0`` over a float64 array of the same shape for the same number
 of iterations (one read and one write per cell and iteration, the cheapest possible "sweep").
-The ratio method / floor is what stays comparable across machines.
+The ratio method / floor is what stays comparable across machines. H * W counts the map's
+cells; the solver sweeps its grid (``grid``: the map plus a frame, rounded up to a multiple of
+4, and for a map of at most 63 cells a side the next power of two,
+``hpf_jax.solvers.core.bucket_shape``), so below 64^2 the figure includes several times the
+map's cells (a 16 x 16 map is swept on a 32 x 32 grid, a 32 x 32 map on 64 x 64).
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ import numpy as np  # noqa: E402
 
 import hpf_jax as hpf  # noqa: E402
 from hpf_jax import mapgen  # noqa: E402
+from hpf_jax.solvers import core  # noqa: E402
 
 from . import common  # noqa: E402
 
@@ -108,10 +113,12 @@ def main(argv=None) -> dict:
         grid = grid_for(args.maps, n)
         goal = pick_goal(grid)
         cells = grid.size
+        swept = "x".join(map(str, core.pad_shape(*core.bucket_shape(grid.shape))))  # the solver's grid
         common.progress(f"{n}x{n}: floor")
         fl = measure_floor(grid.shape, target_s, repeats)
         floor_ns = 1e9 * fl["per_sweep_s"] / cells
-        rows.append(dict(size=n, method="floor", formulation="x*1.0000001+0", sweeps=fl["sweeps"], ns_per_cell=floor_ns,
+        rows.append(dict(size=n, method="floor", formulation="x*1.0000001+0", grid=f"{n}x{n}", sweeps=fl["sweeps"],
+                         ns_per_cell=floor_ns,
                          ms_per_sweep=1e3 * fl["per_sweep_s"], ratio_to_floor=1.0, compile_s=None, status="-"))
         here = [rows[-1]]
         for form in forms:
@@ -119,12 +126,12 @@ def main(argv=None) -> dict:
                 common.progress(f"{n}x{n}: {method} {form}")
                 r = measure_solve(grid, goal, method, form, target_s, repeats)
                 ns = 1e9 * r["per_sweep_s"] / cells if r["per_sweep_s"] is not None else None
-                here.append(dict(size=n, method=method, formulation=form, sweeps=r["sweeps"], ns_per_cell=ns,
+                here.append(dict(size=n, method=method, formulation=form, grid=swept, sweeps=r["sweeps"], ns_per_cell=ns,
                                  ms_per_sweep=1e3 * r["per_sweep_s"] if ns is not None else None,
                                  ratio_to_floor=ns / floor_ns if (floor_ns and ns is not None) else None,
                                  compile_s=r["compile_s"], status=r["status"]))
                 rows.append(here[-1])
-        common.print_table(here, ["method", "formulation", ("sweeps", "N"), ("ms_per_sweep", "ms/sweep"),
+        common.print_table(here, ["method", "formulation", "grid", ("sweeps", "N"), ("ms_per_sweep", "ms/sweep"),
                                   ("ns_per_cell", "ns/cell"), ("ratio_to_floor", "x floor"), ("compile_s", "compile s"),
                                   "status"],
                            f"{n}x{n} {args.maps} room ({cells} cells)")
