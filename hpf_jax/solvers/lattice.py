@@ -6,15 +6,17 @@ red / black points (a + b even / odd), the 2 x 2 groups of 4-BLSOR by the group 
 the horizontal pairs of 2-BLSOR by the pair checkerboard - so each pass is dense arithmetic
 on quarter-by-quarter arrays, with a mask only for cells that are fixed or ungrouped, and no
 scatter. A neighbour of a sub-lattice is another sub-lattice, shifted by one row or column
-when the offset leaves the 4 x 4 tile. The shift wraps (``jnp.roll``), and that is what frames
-the map: the grid is padded with occupied cells to a multiple of 4 with at least one padded row
-at the bottom and one padded column at the right (``core.pad_shape``), so the neighbour above
-row 0 (left of column 0) wraps to a padded, occupied row (column).
+when the offset leaves the 4 x 4 tile. The shift is what frames the map: the grid is padded
+with occupied cells to a multiple of 4 with at least one padded row at the bottom and one
+padded column at the right (``core.pad_shape``), so the cells above row 0 and left of column 0
+are that padding, as if the grid wrapped around (``stencil.shifted``).
 """
 
 from __future__ import annotations
 
 import jax.numpy as jnp
+
+from . import stencil
 
 T = 4  # tile size
 CELLS = tuple((a, b) for a in range(T) for b in range(T))
@@ -41,9 +43,9 @@ def at(subs, a, b, dr=0, dc=0):
     x = subs[(a2 % T) * T + (b2 % T)]
     si, sj = a2 // T, b2 // T  # -1, 0 or +1: which tile the neighbour lies in
     if si:
-        x = jnp.roll(x, -si, axis=-2)
+        x = stencil.shifted(x, si, -2, 2)
     if sj:
-        x = jnp.roll(x, -sj, axis=-1)
+        x = stencil.shifted(x, sj, -1, 2)
     return x
 
 

@@ -119,6 +119,33 @@ def larger(a, b):
     return jnp.maximum(a, b)
 
 
+def shifted(x, s, axis, ndim):
+    """``y[i] = x[i + s]`` along ``axis`` (negative: one of the last ``ndim`` axes) for s = -1
+    or +1, the one slice that falls outside filled with x's last element (the last one over
+    its last ``ndim`` axes): the shift of a sub-lattice to its neighbour in the next tile, in
+    2D (``lattice.at``) and 3D (``voxels/_sweeps.at``).
+
+    Why that fill is the value a wrapped shift (``jnp.roll``) would bring: the solver's grid
+    ends in at least one padded layer of walls on every axis (``core.pad_shape``,
+    ``voxels._sweeps.pad_shape``). A shift by -1 reads the sub-lattice of the tile's last
+    layer on that axis, whose last layer is that padding, and every wall holds the same fixed
+    value, the one at x's last element. A shift by +1 fills the layer of the cells of the
+    grid's last layer, walls whose updates every pass discards (a block formula never reads
+    a fixed cell's own terms), so any value serves. A pass gives the values of the wrapped
+    shift bit for bit, at less cost: measured, a paper-form SOR sweep at 1024^2 took about a
+    third less time (``benchmarks/RESULTS.md``)."""
+    n = x.shape[axis]
+    edge = list(x.shape)
+    edge[axis] = 1
+    corner = x[(Ellipsis,) + (slice(-1, None),) * ndim]
+    fill = jnp.broadcast_to(corner, tuple(edge))
+    if s == -1:
+        return jnp.concatenate([fill, jax.lax.slice_in_dim(x, 0, n - 1, axis=axis)], axis=axis)
+    if s == 1:
+        return jnp.concatenate([jax.lax.slice_in_dim(x, 1, n, axis=axis), fill], axis=axis)
+    raise ValueError(f"a sub-lattice shift is by -1 or +1, not {s}")
+
+
 def shift(x, off, fill):
     """``y[i] = x[i + off]``, ``fill`` outside the grid (offsets of -1, 0 or 1 per axis)."""
     shape = x.shape

@@ -3,9 +3,10 @@
 Layout: the grid is padded with occupied voxels to even sizes with at least one padded layer
 at the high end of each axis (``pad_shape``) and held as 8 interleaved sub-lattices, voxel
 (2 I + a, 2 J + b, 2 K + c) at [I, J, K] of sub-lattice (a, b, c) = ``x[..., a::2, b::2, c::2]``.
-A neighbour of a sub-lattice is another sub-lattice, rolled by one along an axis when the
-offset leaves the 2 x 2 x 2 tile; the roll wraps, and what it wraps to is the padded layer,
-occupied: that is the Dirichlet frame of all six sides, as ``solvers/lattice.py`` does in 2D.
+A neighbour of a sub-lattice is another sub-lattice, shifted by one along an axis when the
+offset leaves the 2 x 2 x 2 tile; what the shift brings in at the low end is the padded layer
+of the high end, occupied, as if the grid wrapped around (``stencil.shifted``): that is the
+Dirichlet frame of all six sides, as ``solvers/lattice.py`` does in 2D.
 A formulation's channels (the extended form's mantissa and exponent) lead and pass through.
 
 Passes, each from the current values (exact Gauss-Seidel order) and then written:
@@ -111,7 +112,7 @@ def at(subs, cell, off):
     for axis, m in enumerate(moved):
         tile = m // 2  # -1, 0 or +1: the tile the neighbour lies in
         if tile:
-            x = jnp.roll(x, -tile, axis=axis - 3)
+            x = stencil.shifted(x, tile, axis - 3, 3)
     return x
 
 
