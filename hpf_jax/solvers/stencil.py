@@ -129,11 +129,14 @@ def shifted(x, s, axis, ndim):
     ends in at least one padded layer of walls on every axis (``core.pad_shape``,
     ``voxels._sweeps.pad_shape``). A shift by -1 reads the sub-lattice of the tile's last
     layer on that axis, whose last layer is that padding, and every wall holds the same fixed
-    value, the one at x's last element. A shift by +1 fills the layer of the cells of the
-    grid's last layer, walls whose updates every pass discards (a block formula never reads
-    a fixed cell's own terms), so any value serves. A pass gives the values of the wrapped
-    shift bit for bit, at less cost: measured, a paper-form SOR sweep at 1024^2 took about a
-    third less time (``benchmarks/RESULTS.md``)."""
+    value, the one at x's last element. (In the held sweeps' exponent arrays a wall's
+    exponent may be its group's, ``methods.align``; it only scales the wall's mantissa, 0, and
+    ``formulations.held_factor`` is finite, so the term is 0 whichever exponent is read.)
+    A shift by +1 fills the layer of the cells of the grid's last layer, walls whose updates
+    every pass discards (a block formula never reads a fixed cell's own terms), so any value
+    serves. A pass gives the values of the wrapped shift bit for bit, at less cost:
+    measured, a paper-form SOR sweep at 1024^2 took about a third less time
+    (``benchmarks/RESULTS.md``)."""
     n = x.shape[axis]
     edge = list(x.shape)
     edge[axis] = 1
