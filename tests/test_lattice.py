@@ -57,8 +57,9 @@ def test_2d_neighbours_with_leading_channels():
     """A formulation's channels (the extended form's mantissa and exponent) lead: each channel
     is shifted with its own wall value."""
     rng = np.random.default_rng(3)
-    full = np.stack([padded_grid(rng, (8, 8)), padded_grid(rng, (8, 8)) * 0 + 2.0])
-    full[1, :-1, :-1] = rng.normal(size=(7, 7))
+    other = rng.normal(size=(8, 8))
+    other[-1, :] = other[:, -1] = 2.0  # the second channel's walls hold another value
+    full = np.stack([padded_grid(rng, (8, 8)), other])
     subs = lattice.split(jnp.asarray(full))
     got = np.asarray(lattice.merge([lattice.at(subs, a, b, -1, 0) for a, b in lattice.CELLS]))
     np.testing.assert_array_equal(got, np.roll(full, 1, axis=1))

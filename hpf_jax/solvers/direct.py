@@ -85,8 +85,8 @@ import numpy as np
 
 from ..formulations import Formulation
 from ..status import Status
-from . import stencil
-from .core import on_bucket as on_grid, stuck_mask
+from . import core, stencil
+from .core import stuck_mask
 
 #: phi outside [PHI_MIN, PHI_MAX] is not trusted (kept clear of float64's underflow and
 #: overflow, where the triangular solves lose their relative accuracy).
@@ -134,7 +134,7 @@ def on_bucket(occupancy, ndim: int) -> np.ndarray:
     """The host bool array ``occupancy`` (its last ``ndim`` axes a map or voxel grid, any
     leading axes a batch) padded with occupied cells to ``bucket_shape`` (note 5)."""
     occupancy = np.asarray(occupancy, bool)
-    return on_grid(occupancy, bucket_shape(occupancy.shape[-ndim:]))
+    return core.on_bucket(occupancy, bucket_shape(occupancy.shape[-ndim:]))
 
 
 # ---------------------------------------------------------------- the sparse backend

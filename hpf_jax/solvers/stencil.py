@@ -136,7 +136,9 @@ def shifted(x, s, axis, ndim):
     every pass discards (a block formula never reads a fixed cell's own terms), so any value
     serves. A pass gives the values of the wrapped shift bit for bit, at less cost:
     measured, a paper-form SOR sweep at 1024^2 took about a third less time
-    (``benchmarks/RESULTS.md``)."""
+    (``benchmarks/RESULTS.md``). Not ``shift``: that pads every axis with one constant, for a
+    whole grid, where a sub-lattice's fill is per channel and read from the array (and a
+    pad-and-slice shift measured slower than this concatenation)."""
     n = x.shape[axis]
     edge = list(x.shape)
     edge[axis] = 1
