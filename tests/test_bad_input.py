@@ -32,6 +32,8 @@ GRID = np.zeros((10, 12), bool)
         (dict(goal=(4, 3), max_iters=2.5), "max_iters"),
         (dict(goal=(4, 3), patience=2**31), "patience must be at most"),
         (dict(goal=(4, 3), check_every=0), "check_every must be an integer >= 1"),
+        (dict(goal=(4, 3), method="sor", history=-1), "history must be an integer >= 0"),
+        (dict(goal=(4, 3), method="sor", history=2**30), r"history must be at most 16777216 sweeps .*8.0 GiB"),
         (dict(goal=(4, 3), omega=1.5), "'direct' is the default on the CPU: pass a sweep method"),
         (dict(goal=(4, 3), throw="no"), "throw must be True or False, got 'no'"),
         (dict(goal=(4, 3), method="sor", damp_walls="no"), "damp_walls must be True, False or None"),

@@ -28,6 +28,9 @@ DEFAULT_MAX_ITERS = 200_000
 DEFAULT_PATIENCE = 64
 #: Sweeps per stopping test (``core.run``); 1 where a ``history`` of every sweep is asked for.
 DEFAULT_CHECK_EVERY = 8
+#: The longest ``history``: it is held in memory, 8 bytes a sweep per map (2^24 sweeps: 128 MiB
+#: a map), and a longer one would fail in the allocator, not here.
+MAX_HISTORY = 1 << 24
 #: The recommended formulation: complete ("log" is too, and slower per sweep); the paper's
 #: "paper" form goes flat far from the goal and strands paths there (``docs/paper-notes.md``).
 DEFAULT_FORMULATION = "extended"
@@ -59,7 +62,8 @@ class SolverSettings:
       change a quarter below the last record, ``core.RECORD_DROP``) after which the solve
       stops at the rounding floor (or reports stagnation).
     - ``formulation``: "paper", "flipped", "log" or "extended" (see ``hpf_jax.formulations``).
-    - ``history``: record the change of the first ``history`` sweeps (0: none).
+    - ``history``: record the change of the first ``history`` sweeps (0: none; at most
+      ``MAX_HISTORY``, 2^24: the record is held in memory, 8 bytes a sweep per map).
     - ``check_every``: run the stopping test every this many sweeps (the sweeps between are
       bare, so a solve ends up to ``check_every - 1`` sweeps after the per-sweep rule would
       have stopped it); None gives 8, or 1 with a ``history`` (every sweep recorded).
@@ -115,6 +119,9 @@ class SolverSettings:
         object.__setattr__(self, "damp_walls", check_flag(self.damp_walls, "damp_walls", form.relative_change))
         object.__setattr__(self, "omega", _check_omega(self.omega, method))
         history = check_integer(self.history, "history", 0)
+        if history > MAX_HISTORY:
+            raise ValueError(f"history must be at most {MAX_HISTORY} sweeps (it is held in memory, 8 bytes a "
+                             f"sweep per map: {8 * history / 2**30:.1f} GiB a map asked for), got {history}")
         numbers_ = check_loop(self.tol, self.max_iters, self.patience, self.check_every, history)
         for name, value in zip(("tol", "max_iters", "patience", "check_every"), numbers_):
             object.__setattr__(self, name, value)
