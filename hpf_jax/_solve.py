@@ -278,14 +278,14 @@ def direct_maps(form_name, rounds, maps, goals) -> list:
     """Each map (or voxel grid) of the host bool batch ``maps`` (B, ...) with its goal by the
     direct method, on the CPU device: a list of the per-map fields of their Solutions.
 
-    Solved on the maps padded with walls to their bucket shape (``direct.bucket_shape``:
+    Solved on the maps padded with walls to their bucket shape (``direct.lu_shape``:
     one compiled solve for the maps of nearby shapes) and cropped back; one sparsity pattern
     for the batch, the cells free in any of its maps."""
     from .solvers import direct
 
     cpu = jax.devices("cpu")[0]
     shape = maps.shape[1:]
-    grids = direct.on_bucket(maps, len(shape))
+    grids = direct.on_lu_grid(maps, len(shape))
     crop = tuple(slice(0, n) for n in shape)
     # One map at a time through the same compiled function: under vmap every map of a batch
     # runs as many rounds as the slowest (measured on room1's six goals: 30 factorizations in

@@ -64,8 +64,9 @@ field. Each round factorizes the rescaled matrix, solves, and corrects ``u <- u 
    the host (``system_for``) and reused by every round and every map and goal of the batch;
    the numeric factorization depends on ``u`` and so on the goal, one per round and map.
 5. The solve runs on the map padded with walls, at the high end of each axis, to a bucket
-   shape (``bucket_shape``): the compiled solve depends on the grid's shape, and its compile
-   (seconds) dwarfs a small map's solve (milliseconds), so maps of nearby shapes share one.
+   shape (``lu_shape``, its own ladder: the sweeps' is ``core.bucket_shape``): the compiled
+   solve depends on the grid's shape, and its compile (seconds) dwarfs a small map's solve
+   (milliseconds), so maps of nearby shapes share one.
    The padding adds wall cells only: the same unknowns in the same order (row-major order is
    kept), the same matrix beside more dummies (``_dummies``), the same values bit for bit.
 
@@ -110,14 +111,14 @@ FIRST_DEPTH = 4000.0
 #: units (PHI_MIN to PHI_MAX), so a guess this deep needs its slope right to about 10 %.
 MAX_DEPTH = 64000.0
 _LOG_MIN, _LOG_MAX = math.log(PHI_MIN), math.log(PHI_MAX)
-#: ``bucket_shape``: an axis up to this long is padded to the next power of two (1, 2, 4, ...,
+#: ``lu_shape``: an axis up to this long is padded to the next power of two (1, 2, 4, ...,
 #: 32: few buckets for small maps, whose compile is all their cost, and at most twice the
 #: cells per axis, so a thin map or a voxel grid of a few floors stays thin), a longer one to
 #: the next of eight sizes per octave (m 2^k, 8 <= m <= 16): at most 12.5 % more, in walls.
 BUCKET_MIN = 32
 
 
-def bucket_shape(shape) -> tuple:
+def lu_shape(shape) -> tuple:
     """The grid a map of ``shape`` is solved on (note 5): each axis rounded up to a power of
     two up to ``BUCKET_MIN`` (3 -> 4, 13 -> 16, 17 -> 32), above it to m 2^k with
     8 <= m <= 16 (33 -> 36, 100 -> 104, 270 -> 288, 513 -> 576)."""
@@ -130,11 +131,11 @@ def bucket_shape(shape) -> tuple:
     return tuple(up(int(n)) for n in shape)
 
 
-def on_bucket(occupancy, ndim: int) -> np.ndarray:
+def on_lu_grid(occupancy, ndim: int) -> np.ndarray:
     """The host bool array ``occupancy`` (its last ``ndim`` axes a map or voxel grid, any
-    leading axes a batch) padded with occupied cells to ``bucket_shape`` (note 5)."""
+    leading axes a batch) padded with occupied cells to ``lu_shape`` (note 5)."""
     occupancy = np.asarray(occupancy, bool)
-    return core.on_bucket(occupancy, bucket_shape(occupancy.shape[-ndim:]))
+    return core.on_bucket(occupancy, lu_shape(occupancy.shape[-ndim:]))
 
 
 # ---------------------------------------------------------------- the sparse backend
