@@ -178,7 +178,7 @@ def solve(
     if plan is not None:
         out = plan.unpad(out)
     for name in ("potential", "occupied", "reachable"):
-        out[name] = out[name][..., :shape[0], :shape[1]]
+        out[name] = core.off_bucket(out[name], shape)
     if not batched:
         out = {k: v[0] for k, v in out.items()}
     sol = Solution(
@@ -286,7 +286,6 @@ def direct_maps(form_name, rounds, maps, goals) -> list:
     cpu = jax.devices("cpu")[0]
     shape = maps.shape[1:]
     grids = direct.on_lu_grid(maps, len(shape))
-    crop = tuple(slice(0, n) for n in shape)
     # One map at a time through the same compiled function: under vmap every map of a batch
     # runs as many rounds as the slowest (measured on room1's six goals: 30 factorizations in
     # place of 19, 1.5x the time), klujax factorizes the maps of a vmapped call one after
@@ -296,8 +295,8 @@ def direct_maps(form_name, rounds, maps, goals) -> list:
         parts = []
         for grid, goal, own in zip(grids, goals, maps):
             out = direct_map(form_name, rounds, grid, goal, system, cpu)
-            parts.append(dict(out, potential=out["potential"][crop], reachable=out["reachable"][crop],
-                              occupied=jnp.asarray(own)))
+            parts.append(dict(out, potential=core.off_bucket(out["potential"], shape),
+                              reachable=core.off_bucket(out["reachable"], shape), occupied=jnp.asarray(own)))
     return parts
 
 

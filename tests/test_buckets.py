@@ -9,7 +9,7 @@ import pytest
 
 import hpf_jax as hpf
 from hpf_jax import _solve
-from hpf_jax.solvers import core, direct
+from hpf_jax.solvers import core
 from hpf_jax.voxels import _solve as voxel_solve
 from hpf_jax.voxels import _sweeps
 
@@ -45,16 +45,6 @@ def test_bucket_shape_3d():
     assert up((5, 7, 6)) == (7, 7, 7)        # grids 6, 8, 8 -> 8, 8, 8
     assert up((1, 30, 31)) == (1, 31, 31)    # grids 2, 32, 32
     assert up((2, 31, 40)) == (3, 31, 40)    # grids 4, 32, 42 (above the limit)
-
-
-def test_lu_shape():
-    # the direct method's ladder: powers of two up to 32, then eight sizes an octave
-    assert direct.lu_shape((3, 13, 17)) == (4, 16, 32)
-    assert direct.lu_shape((33, 100, 270, 513)) == (36, 104, 288, 576)
-    for n in range(1, 3000):
-        (b,) = direct.lu_shape((n,))
-        assert n <= b and direct.lu_shape((b,)) == (b,)   # a bucket is its own bucket
-        assert b & (b - 1) == 0 if n <= direct.BUCKET_MIN else b < 1.125 * n, (n, b)
 
 
 @pytest.mark.parametrize("shape, method, formulation", [

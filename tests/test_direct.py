@@ -222,16 +222,16 @@ def test_bucket_shapes():
     """A power of two up to ``BUCKET_MIN``, then the next of eight sizes per octave: never
     smaller than the map, never more than twice (up to 32) or 12.5 % (above) larger, and the
     sizes of a bucket share it."""
-    assert direct.bucket_shape((1, 3, 13, 17, 32)) == (1, 4, 16, 32, 32)
-    assert direct.bucket_shape((33, 100, 270, 330, 512, 513)) == (36, 104, 288, 352, 512, 576)
+    assert direct.lu_shape((1, 3, 13, 17, 32)) == (1, 4, 16, 32, 32)
+    assert direct.lu_shape((33, 100, 270, 330, 512, 513)) == (36, 104, 288, 352, 512, 576)
     for n in range(1, 5000):
-        (b,) = direct.bucket_shape((n,))
+        (b,) = direct.lu_shape((n,))
         assert b >= n and (b <= 2 * n if n <= direct.BUCKET_MIN else b <= 1.125 * n)
-        assert direct.bucket_shape((b,)) == (b,)
-    padded = direct.on_bucket(np.zeros((2, 13, 40), bool), 2)
+        assert direct.lu_shape((b,)) == (b,)
+    padded = direct.on_lu_grid(np.zeros((2, 13, 40), bool), 2)
     assert padded.shape == (2, 16, 40) and not padded[:, :13].any() and padded[:, 13:].all()
     # a voxel grid of a few floors stays a few floors deep
-    assert direct.bucket_shape((4, 300, 300)) == (4, 320, 320)
+    assert direct.lu_shape((4, 300, 300)) == (4, 320, 320)
 
 
 def test_superlu_values_do_not_depend_on_the_bucket():
@@ -246,7 +246,7 @@ def test_superlu_values_do_not_depend_on_the_bucket():
         free = np.argwhere(~grid)
         goal = jax.numpy.asarray(free[rng.integers(len(free))])
         own = compiled(jax.numpy.asarray(grid), goal, direct.system_for(~grid))
-        wide = direct.on_bucket(grid, 2)
+        wide = direct.on_lu_grid(grid, 2)
         padded = compiled(jax.numpy.asarray(wide), goal, direct.system_for(~wide))
         np.testing.assert_array_equal(np.asarray(padded["potential"])[:36, :37], np.asarray(own["potential"]))
         assert int(padded["stuck_cells"]) == int(own["stuck_cells"])
@@ -290,7 +290,7 @@ def test_the_bucket_changes_no_value_in_a_batch_or_in_3d():
     rng = np.random.default_rng(26)
     grid = rng.random((5, 7, 6)) < 0.3
     grid[0, 0, 0] = False
-    assert direct.bucket_shape(grid.shape) == (8, 8, 8)
+    assert direct.lu_shape(grid.shape) == (8, 8, 8)
     sol = voxels.solve(grid, (0, 0, 0), method="direct", formulation="extended", throw=False)
     own = solve_one(jax.numpy.asarray(grid), jax.numpy.asarray((0, 0, 0)), direct.system_for(~grid))
     np.testing.assert_array_equal(np.asarray(sol.potential), np.asarray(own["potential"]))
@@ -301,7 +301,7 @@ def test_the_bucket_changes_no_value_in_a_batch_or_in_3d():
 def test_maps_of_one_bucket_compile_once():
     """Maps of other shapes in one bucket run the program compiled for the first."""
     grids = [mapgen.structured_room(h, w, seed=1) for h, w in ((40, 48), (37, 45), (39, 46))]
-    assert {direct.bucket_shape(g.shape) for g in grids} == {(40, 48)}
+    assert {direct.lu_shape(g.shape) for g in grids} == {(40, 48)}
     compiled = _solve._compiled_direct("extended", "klu")
     size = None
     for grid in grids:

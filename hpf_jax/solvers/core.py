@@ -123,6 +123,12 @@ def on_bucket(occupancy, shape):
     return xp.pad(occupancy, pad, constant_values=True)
 
 
+def off_bucket(x, shape):
+    """The inverse of ``on_bucket`` for a result: ``x`` (its last ``len(shape)`` axes a
+    bucket grid, leading axes a batch or channels) cropped to the map's ``shape``."""
+    return x[(Ellipsis,) + tuple(slice(0, int(n)) for n in shape)]
+
+
 def fixed_cells(occupancy, goal):
     """The occupied cells on the solver's padded grid, and the goal mask there.
 

@@ -130,9 +130,8 @@ def solve(occupancy, goal, *, method: str | None = None, formulation: str = "ext
             omega = np.full(occ.shape[0], values)
         damp = check_flag(damp_walls, "damp_walls", form.relative_change)
         sol = _sweep(occ, g, form, method, omega, spent, tol, patience, max_iters, damp, every)
-        crop = (Ellipsis,) + tuple(slice(0, n) for n in shape)
-        sol = dataclasses.replace(sol, potential=sol.potential[crop], occupied=sol.occupied[crop],
-                                  reachable=sol.reachable[crop])
+        sol = dataclasses.replace(sol, **{name: core.off_bucket(getattr(sol, name), shape)
+                                          for name in ("potential", "occupied", "reachable")})
         if not batch:
             sol = sol[0]
     if throw:
