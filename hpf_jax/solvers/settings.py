@@ -29,7 +29,7 @@ DEFAULT_PATIENCE = 64
 #: Sweeps per stopping test (``core.run``); 1 where a ``history`` of every sweep is asked for.
 DEFAULT_CHECK_EVERY = 8
 #: The longest ``history``: it is held in memory, 8 bytes a sweep per map (2^24 sweeps: 128 MiB
-#: a map), and a longer one would fail in the allocator, not here.
+#: a map); a longer one is refused here rather than failing in XLA's allocator mid-solve.
 MAX_HISTORY = 1 << 24
 #: The recommended formulation: complete ("log" is too, and slower per sweep); the paper's
 #: "paper" form goes flat far from the goal and strands paths there (``docs/paper-notes.md``).
