@@ -269,7 +269,8 @@ def _solve_direct(settings, form, occ, goals, batched) -> Solution:
     out = {k: jnp.stack([p[k] for p in parts]) for k in parts[0]} if batched else parts[0]
     lead = occ_np.shape[:1] if batched else ()
     out.update(goal=goals, omega=jnp.full(lead, jnp.nan),
-               omega_iterations=jnp.zeros(lead, jnp.int32), history=jnp.full(lead + (settings.history,), jnp.nan))
+               omega_iterations=jnp.zeros(lead, jnp.int32), held_iterations=jnp.zeros(lead, jnp.int32),
+               history=jnp.full(lead + (settings.history,), jnp.nan))
     return Solution(method=settings.method, formulation=form.name, tol=settings.tol, max_iters=rounds,
                     patience=settings.patience, **out)
 

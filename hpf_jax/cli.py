@@ -610,6 +610,7 @@ def _add_solution(rec, sol, seconds, status):
         "omega": None if direct else _num(sol.omega),
         "tol": float(sol.tol),
         "iterations": int(sol.iterations),
+        "held_iterations": int(sol.held_iterations),
         "status": status.name,
         "change": _num(sol.change),
         "best_change": _num(sol.best_change),

@@ -38,6 +38,11 @@ class Solution:
       4-neighbour; 0 means gradient descent reaches the goal from every reachable start.
     - ``history``: the change of each of the first ``len(history)`` sweeps (NaN after the end).
     - ``omega_iterations``: power-iteration steps spent estimating omega (0 unless "auto").
+    - ``held_iterations``: of the ``iterations``, the sweeps run with the exponents held: the
+      "extended" formulation's cheap stretches once every reachable cell has a value (the
+      same values as its own update, at about the cost of a "flipped" sweep); 0 in the other
+      formulations and for the direct method. A test at every sweep (``check_every=1``)
+      never holds them.
 
     Static: ``method``, ``formulation`` (name), ``tol``, ``max_iters``, ``patience``.
     """
@@ -55,6 +60,7 @@ class Solution:
     omega: Any
     history: Any
     omega_iterations: Any
+    held_iterations: Any
     method: str = dataclasses.field(metadata=dict(static=True), default="4-blsor")
     formulation: str = dataclasses.field(metadata=dict(static=True), default="paper")
     tol: float = dataclasses.field(metadata=dict(static=True), default=1e-16)

@@ -8,7 +8,7 @@ import pytest
 import hpf_jax as hpf
 from hpf_jax import _batch, mapgen
 
-FIELDS = ("potential", "iterations", "status", "best_change", "best_iteration", "stuck_cells")
+FIELDS = ("potential", "iterations", "status", "best_change", "best_iteration", "stuck_cells", "held_iterations")
 
 
 @pytest.fixture(scope="module")

@@ -61,7 +61,7 @@ def test_bucket_grid_gives_the_exact_grids_results_bit_for_bit(monkeypatch, shap
     exact = hpf.solve(grid, goal, method=method, formulation=formulation, throw=False)
     assert bucketed.potential.shape == bucketed.occupied.shape == bucketed.reachable.shape == shape
     for name in ("potential", "occupied", "reachable", "iterations", "change", "best_change", "best_iteration",
-                 "status", "stuck_cells", "omega"):
+                 "status", "stuck_cells", "omega", "held_iterations"):
         np.testing.assert_array_equal(np.asarray(getattr(bucketed, name)), np.asarray(getattr(exact, name)),
                                       err_msg=name)
     assert hpf.Status(int(bucketed.status)).ok

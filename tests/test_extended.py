@@ -98,5 +98,9 @@ def test_held_exponents_give_the_extended_sweeps_beyond_float64(method):
     assert int(held.iterations) == int(plain.iterations) and int(held.status) == int(plain.status)
     assert np.all(np.isfinite(u[reach])) and np.min(u[reach]) < np.log(1e-308)  # the premise ...
     front = int(np.argmax(np.asarray(plain.history) < 1.0))  # changes are 1 while cells arrive
-    assert 0 < front < int(plain.iterations) - 32  # ... and stretches with held exponents ran
+    assert 0 < front < int(plain.iterations) - 32
+    # ... and stretches with held exponents ran, after the front, in whole stretches
+    n_held = int(held.held_iterations)
+    assert 0 < n_held <= int(held.iterations) - front and n_held % 8 == 0
+    assert int(plain.held_iterations) == 0
     np.testing.assert_array_equal(np.asarray(held.potential), u)

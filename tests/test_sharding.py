@@ -45,7 +45,8 @@ CODE = textwrap.dedent(
     goals = np.stack([m[1] for m in maps]).astype(np.int32)
     starts = np.stack([m[2] for m in maps]).astype(np.int32)
     FIELDS = ("potential", "occupied", "reachable", "goal", "iterations", "change", "best_change",
-              "best_iteration", "status", "stuck_cells", "omega", "omega_iterations")
+              "best_iteration", "status", "stuck_cells", "omega", "omega_iterations",
+              "held_iterations")
 
     def same(a, b):
         return all(np.array_equal(np.asarray(getattr(a, f)), np.asarray(getattr(b, f))) for f in FIELDS)

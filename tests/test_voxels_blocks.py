@@ -161,7 +161,7 @@ def test_held_exponents_give_the_extended_sweeps_beyond_float64(method):
     bit."""
     grid = worlds.maze(15, 15, 15, seed=1)
     goal = tuple(int(v) for v in np.argwhere(~grid)[0])
-    # the last arrival comes near sweep 262 (sor), convergence near 325: 56 held sweeps
+    # the last arrival comes near sweep 262 (sor), convergence near 325
     kw = dict(method=method, formulation="extended", tol=1e-300, patience=10**6, max_iters=320, throw=False)
     held = voxels.solve(grid, goal, check_every=8, **kw)
     plain = voxels.solve(grid, goal, check_every=1, **kw)
@@ -169,6 +169,8 @@ def test_held_exponents_give_the_extended_sweeps_beyond_float64(method):
     u = np.asarray(plain.potential)
     assert int(held.iterations) == int(plain.iterations) and int(held.status) == int(plain.status)
     assert np.all(np.isfinite(u[reach])) and np.min(u[reach]) < np.log(1e-308)  # the premise
+    n_held = int(held.held_iterations)  # stretches with held exponents ran, whole ones
+    assert 0 < n_held < int(held.iterations) and n_held % 8 == 0 and int(plain.held_iterations) == 0
     np.testing.assert_array_equal(np.asarray(held.potential), u)
 
 

@@ -195,6 +195,9 @@ class Carry(NamedTuple):
     #: ``omega_after(omega, backoffs)``. In the carry, so that a loop run in chunks goes on
     #: at the omega it had.
     backoffs: jax.Array
+    #: sweeps run with the exponents held (``loop``'s ``settled``: the extended formulation's
+    #: cheap stretches); 0 in every other formulation and where the loop never held them
+    held: jax.Array
 
 
 def start(phi, history: int) -> Carry:
@@ -202,7 +205,7 @@ def start(phi, history: int) -> Carry:
     inf = jnp.array(jnp.inf, jnp.float64)
     zero = jnp.int32(0)
     return Carry(phi, zero, inf, inf, zero, jnp.full((history,), jnp.nan, jnp.float64), jnp.array(True),
-                 inf, zero, zero)
+                 inf, zero, zero, zero)
 
 
 def advance(c: Carry, new, k, change, moving) -> Carry:
@@ -216,7 +219,7 @@ def advance(c: Carry, new, k, change, moving) -> Carry:
     if hist.shape[0]:
         hist = hist.at[k - 1].set(change, mode="drop")
     return Carry(new, k, change, jnp.where(low, change, c.best), jnp.where(low, k, c.best_k), hist, moving,
-                 jnp.where(rec, change, record), jnp.where(rec, k, record_k), c.backoffs)
+                 jnp.where(rec, change, record), jnp.where(rec, k, record_k), c.backoffs, c.held)
 
 
 #: ``stop_reason`` of a loop that has not stopped yet.
@@ -416,8 +419,8 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
             # the mantissas share their exponents: the flipped form's change and arrivals
             after, change = held(cc.phi, check_every)
             big = functools.reduce(jnp.maximum, [jnp.max(jnp.abs(x)) for x in after])
-            return advance(cc, after, cc.k + check_every, change, arrivals(FLIPPED, cc.phi, after)), i + 1, \
-                ~(big < HELD_RANGE)
+            nxt = advance(cc, after, cc.k + check_every, change, arrivals(FLIPPED, cc.phi, after))
+            return nxt._replace(held=cc.held + check_every), i + 1, ~(big < HELD_RANGE)
 
         def more(ic):
             cc, i, big = ic
@@ -593,4 +596,5 @@ def finish(state, problem: Problem, omega, tol, patience, form: Formulation):
         stuck_cells=jnp.sum(stuck).astype(jnp.int32),
         history=state.history,
         omega=omega_after(omega, state.backoffs),
+        held_iterations=state.held,
     )

@@ -186,7 +186,8 @@ def _finish(state, occ, goal, reach, omega, tol, patience, *, form):
     stuck = core.stuck_mask(potential, ~occ, reach, goal_mask, form)
     return dict(potential=potential, iterations=state.k, change=state.change, best_change=state.best,
                 best_iteration=state.best_k, status=core.status_of(state, tol, patience, form),
-                stuck_cells=jnp.sum(stuck).astype(jnp.int32), omega=core.omega_after(omega, state.backoffs))
+                stuck_cells=jnp.sum(stuck).astype(jnp.int32), omega=core.omega_after(omega, state.backoffs),
+                held_iterations=state.held)
 
 
 @functools.lru_cache(maxsize=None)
@@ -222,7 +223,7 @@ def _direct(occ, goal, form, max_iters, tol, patience):
     rounds = min(int(max_iters), direct.MAX_ROUNDS)
     out = direct_maps(form.name, rounds, np.asarray(occ)[None], jnp.asarray(goal, jnp.int32)[None])[0]
     return Solution(goal=jnp.asarray(goal, jnp.int32), omega=jnp.float64(jnp.nan), history=jnp.zeros((0,)),
-                    omega_iterations=jnp.int32(0), method="direct", formulation=form.name, tol=tol,
+                    omega_iterations=jnp.int32(0), held_iterations=jnp.int32(0), method="direct", formulation=form.name, tol=tol,
                     max_iters=rounds, patience=patience, **out)
 
 
