@@ -116,3 +116,26 @@ def test_streamline_limit_counts_steps_as_trace_does():
     n = len(full.points) - 2  # the steps, then the last hop to the goal
     assert streamline(sol, (2.0, 10.0), max_steps=n).status is PathStatus.REACHED
     assert streamline(sol, (2.0, 10.0), max_steps=n - 1).status is PathStatus.MAX_STEPS
+
+
+def test_streamline_runs_along_a_one_cell_corridor_without_zigzag():
+    """In corridors one cell wide the interpolated field has a crease along the middle (each
+    side falls to its wall's 0); the line must run along it, not cross it at every step: no
+    two consecutive steps turn by more than 60 degrees (corridor bends are rounded over
+    several steps), and the line is no longer than the 4-connected trace between cell
+    centres."""
+    from hpf_jax import mapgen
+
+    grid = mapgen.perfect_maze(21, 21, corridor=1, wall=1, seed=3)
+    free = np.argwhere(~grid)
+    sol = hpf.solve(grid, tuple(free[0]), method="direct")
+    start = tuple(free[-1])
+    line = streamline(sol, start, step=0.25)
+    assert line.reached
+    check_free(sol, line.points)
+    d = np.diff(line.points, axis=0)
+    heading = np.arctan2(d[:, 0], d[:, 1])
+    turn = np.abs(np.angle(np.exp(1j * np.diff(heading))))
+    assert np.max(turn) <= np.pi / 3, f"{int(np.sum(turn > np.pi / 3))} sharp turns"
+    (cells,) = hpf.trace(sol, starts=[start], connectivity=4)
+    assert cells.reached and line.length_cells <= cells.length_cells

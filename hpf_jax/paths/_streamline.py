@@ -9,7 +9,9 @@ is well scaled in every formulation. Around a point, the 2^n surrounding cell ce
 shifted by their largest value and exponentiated, psi_i = exp(L_i - max): walls become 0
 (their true boundary value) and nothing under- or overflows; the step follows the gradient
 of the multilinear interpolation of these psi_i, which points the same way as the gradient
-of the interpolated 1 - phi. The space outside the grid is a wall, as in the solve: the
+of the interpolated 1 - phi; each step's direction is the mean of the directions at its
+start and at the end of a plain step (Heun's rule: along a one-cell corridor's crease
+instead of a zigzag across it). The space outside the grid is a wall, as in the solve: the
 field is padded with one layer of -inf. Where all 2^n values are -inf (the paper
 formulation's flat, underflowed regions) or the gradient vanishes, the streamline is STUCK.
 
@@ -197,6 +199,17 @@ def follow(log_distance, occupied, goal, start, step: float, max_steps: int | No
         if d is None:
             status = PathStatus.STUCK
             break
+        # Heun's step: the mean of the directions here and at the end of a plain step. In a
+        # corridor one cell wide the interpolated field has a crease along its middle (each
+        # side falls linearly to its wall's 0), where the direction's cross component flips
+        # sign: plain steps zigzag across it, and the mean of two directions on either side
+        # cancels that component, so the line runs along the crease.
+        ahead = direction(p + step * d)
+        if ahead is not None:
+            both = d + ahead
+            norm = float(np.sqrt(both @ both))
+            if norm > 1e-6:
+                d = both / norm
         moved = None
         for length in (step, step / 2, step / 4):
             q = p + length * d
