@@ -8,7 +8,8 @@ evenly spread over the file (which is sorted by bucket, so over the buckets). Pr
 grouped by goal, each goal is solved once (batches of ``--batch`` goals on the same map), and
 every start of that goal is traced on the field with ``hpf.trace``, 8-connected (closest to
 the .scen optimum, which is octile: diagonal steps cost sqrt 2, no corner cutting) and
-4-connected. Moving AI maps have free cells on their edges; the solver treats those as
+4-connected, and followed by ``hpf.streamline`` ("stream" in ``--connectivity``: a line of
+any angle, which may be shorter than the octile optimum). Moving AI maps have free cells on their edges; the solver treats those as
 ordinary cells, so the map and the problems are used as they are.
 
 Reported per map, formulation and connectivity: the share of problems reached, the path
@@ -52,14 +53,16 @@ def main(argv=None) -> dict:
     p.add_argument("--omega", default="auto", help="default auto (1.85 if auto is not available)")
     p.add_argument("--max-iters", type=int, default=200_000)
     p.add_argument("--batch", type=int, default=16, help="goals solved together (default 16)")
-    p.add_argument("--connectivity", default="8,4")
+    p.add_argument("--connectivity", default="8,4,stream", help="comma list of 8, 4 and stream (default all)")
     p.add_argument("--dir", default=str(MOVINGAI), help="folder of .map + .scen files")
     args = p.parse_args(argv)
     m = common.machine()
     res = common.Results(NAME, args.out)
     forms = common.split_list(args.formulations) or (["paper"] if args.quick else list(hpf.FORMULATIONS))
     n_prob = args.problems or (8 if args.quick else 100)
-    conns = [int(c) for c in common.split_list(args.connectivity)]
+    conns = [c if c == "stream" else int(c) for c in common.split_list(args.connectivity)]
+    if any(c not in (4, 8, "stream") for c in conns):
+        p.error(f"--connectivity takes 8, 4 and stream, got {args.connectivity!r}")
     omega = common.omega_arg(args.omega)
     folder = common.Path(args.dir)
     names = common.split_list(args.maps) or (["den312d.map"] if args.quick else
@@ -67,7 +70,7 @@ def main(argv=None) -> dict:
     settings = dict(maps=names, problems=n_prob, formulations=forms, method=args.method, omega=omega,
                     max_iters=args.max_iters, batch=args.batch, connectivity=conns)
     common.print_header(NAME, m, settings)
-    from hpf_jax.paths import trace
+    from hpf_jax.paths import streamline, trace
     if not folder.is_dir():
         print(f"Moving AI maps not found at {folder}: nothing to do (they live in ../shared/maps/movingai/)")
         names = []
@@ -116,10 +119,17 @@ def main(argv=None) -> dict:
                     si = sol[i]
                     starts = np.asarray([list(s.start) for s in by_goal[g]], np.int64)
                     for c in conns:
-                        path = trace(si, starts=starts, connectivity=c)
-                        lengths = np.atleast_1d(path.length_cells)
-                        reached = np.atleast_1d(path.reached)
-                        for s, ln, ok, code in zip(by_goal[g], lengths, reached, np.atleast_1d(path.codes)):
+                        if c == "stream":
+                            lines = [streamline(si, tuple(st)) for st in starts]
+                            lengths = [ln.length_cells for ln in lines]
+                            reached = [ln.reached for ln in lines]
+                            codes = [int(ln.status) for ln in lines]
+                        else:
+                            path = trace(si, starts=starts, connectivity=c)
+                            lengths = np.atleast_1d(path.length_cells)
+                            reached = np.atleast_1d(path.reached)
+                            codes = np.atleast_1d(path.codes)
+                        for s, ln, ok, code in zip(by_goal[g], lengths, reached, codes):
                             r = dict(map=name, formulation=form, connectivity=c, bucket=s.bucket,
                                      start=list(s.start), goal=list(s.goal), optimal=s.optimal_length,
                                      reached=bool(ok), status=int(code), length=float(ln),
@@ -154,7 +164,7 @@ def main(argv=None) -> dict:
             for key in dict.fromkeys((r["formulation"], r["connectivity"]) for r in problems):
                 sel = [r for r in problems if (r["formulation"], r["connectivity"]) == key]
                 ax.plot([r["optimal"] for r in sel], [r["ratio"] if r["ratio"] is not None else np.nan for r in sel],
-                        ".", ms=3, label=f"{key[0]}, {key[1]}-conn")
+                        ".", ms=3, label=f"{key[0]}, " + ("streamline" if key[1] == "stream" else f"{key[1]}-conn"))
             ax.set_xscale("log")
             ax.set_xlabel("optimal length (octile)")
             ax.set_ylabel("traced length / optimal (reached only)")

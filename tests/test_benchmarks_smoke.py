@@ -95,11 +95,12 @@ def test_batches(tmp_path):
 def test_paths_movingai(tmp_path, shared_maps):
     from benchmarks import paths_movingai
 
-    payload = paths_movingai.main(["--quick", "--problems", "4", "--omega", "1.85", "--connectivity", "8",
+    payload = paths_movingai.main(["--quick", "--problems", "4", "--omega", "1.85", "--connectivity", "8,stream",
                                    "--dir", str(shared_maps / "movingai"), "--out", str(tmp_path)])
     data = _check(tmp_path, "paths_movingai", payload,
                   {"map", "formulation", "connectivity", "reached_pct", "ratio_median"})
     assert data["rows"][0]["problems"] == 4
+    assert [r["connectivity"] for r in data["rows"]] == [8, "stream"]
 
 
 def test_omega_cost(tmp_path):
