@@ -32,8 +32,9 @@ def plan(grid_or_map, start, goal, method: str | None = None, *, formulation: st
       grid_or_map: (H, W) occupancy (True = occupied), an ``OccupancyMap`` or a (B, H, W) batch.
       start: (row, col), or (K, 2) starts (batch: (B, 2) or (B, K, 2)).
       goal: (row, col) (batch: (B, 2) or one for all).
-      method: the solver ("gs", "sor", "2-blsor", "4-blsor", "direct"); default
-        ``default_method()``: "direct" on the CPU, "sor" on an accelerator.
+      method: the solver, any name of ``hpf.METHODS`` ("gs", "sor", "2-blsor", "4-blsor",
+        their full-block variants, "direct"); default ``default_method()``: "direct" on the
+        CPU, "sor" on an accelerator.
       formulation: default "extended" (``SolverSettings``' default, as in ``hpf.solve``).
       connectivity: 8 (default: diagonal steps too, never cutting a corner; on the Moving AI
         maps its paths are much nearer the optimal lengths than 4-connected ones,
