@@ -200,6 +200,9 @@ def build_parser():
     sp.add_argument("--connectivity", type=int, choices=[4, 8], default=8,
                     help="trace connectivity (default 8, as hpf.plan: diagonal steps that never cut "
                          "a wall's corner; 4 is the paper's descent)")
+    sp.add_argument("--streamline", action="store_true",
+                    help="also follow the smooth streamline of the field from the start (hpf.streamline: "
+                         "points of any angle in sub-cell steps), into the output and the picture")
     sp.add_argument("--out", metavar="PICTURE.png", help="write a picture of the field and the path")
     sp.add_argument("--json", action="store_true", help="print one JSON object to stdout")
     add_solver_options(sp)
@@ -716,7 +719,7 @@ def cmd_solve(args):
 def cmd_plan(args):
     import numpy as np
 
-    from .paths import PathStatus, trace
+    from .paths import PathStatus, streamline, trace
 
     m = _load(args.map)
     free = _check_map(m, args.map)
@@ -738,6 +741,8 @@ def cmd_plan(args):
     if start == goal:
         rec.update(solved=False, path_status="REACHED", path_reached=True, path_cells=[list(start)],
                    path_length=0.0, path_length_m=None if resolution is None else 0.0)
+        if args.streamline:
+            rec.update(_streamline_record("REACHED", [list(map(float, start))], 0.0, resolution))
         if args.out:
             from .plotting import plot_map
 
@@ -750,6 +755,8 @@ def cmd_plan(args):
             print(f"{args.map}: {grid.shape[0]}x{grid.shape[1]}, start {start} is the goal: "
                   "nothing to solve")
             print("path: REACHED, 1 cells, length 0 cells")
+            if args.streamline:
+                print("streamline: REACHED, 1 points, length 0 cells")
             if args.out:
                 print(f"picture written to {args.out}")
         return 0
@@ -757,11 +764,15 @@ def cmd_plan(args):
         st = PathStatus.UNREACHABLE
         rec.update(solved=False, path_status=st.name, path_reached=False, path_cells=[list(start)],
                    path_length=0.0, path_length_m=None)
+        if args.streamline:
+            rec.update(_streamline_record(st.name, [list(map(float, start))], 0.0, None))
         if args.json:
             _print_json(rec)
         else:
             print(f"{args.map}: {grid.shape[0]}x{grid.shape[1]}, start {start}, goal {goal}")
             print(f"path: {st.name} (no solve: no free path joins them)")
+            if args.streamline:
+                print(f"streamline: {st.name}")
         raise Failure(f"path {st.name}: start {start} and goal {goal} lie in separate regions of "
                       "free cells, so no path exists (checked before solving)")
 
@@ -770,6 +781,10 @@ def cmd_plan(args):
         sol, seconds, status = _solve(args, m, goal, progress, f"solving {args.map} ({args.method})")
         progress.start("tracing")
         path = trace(sol, start, connectivity=args.connectivity, resolution=resolution)
+        line = None
+        if args.streamline:
+            progress.start("following the streamline")
+            line = streamline(sol, start, resolution=resolution)
     rec = _add_solution(rec, sol, seconds, status)
     rec.update({
         "solved": True,
@@ -779,10 +794,16 @@ def cmd_plan(args):
         "path_length": path.length_cells,
         "path_length_m": path.length_m,
     })
+    if line is not None:
+        rec.update(_streamline_record(line.status.name, line.points.tolist(), line.length_cells, resolution))
     if args.out:
         from .plotting import plot_potential
 
-        _save_figure(plot_potential(sol, paths=path), args.out)
+        if line is None:
+            fig = plot_potential(sol, paths=path)
+        else:
+            fig = plot_potential(sol, paths=[path, line], labels=[f"{args.connectivity}-connected path", "streamline"])
+        _save_figure(fig, args.out)
         rec["picture"] = args.out
     if args.json:
         _print_json(rec)
@@ -793,13 +814,25 @@ def cmd_plan(args):
               f"{seconds:.2f} s, stuck cells {rec['stuck_cells']}")
         metres = "" if path.length_m is None else f" = {path.length_m:.3g} m"
         print(f"path: {path.status.name}, {len(path.cells)} cells, length {path.length_cells:.4g} cells{metres}")
+        if line is not None:
+            metres = "" if line.length_m is None else f" = {line.length_m:.3g} m"
+            print(f"streamline: {line.status.name}, {len(line.points)} points, "
+                  f"length {line.length_cells:.4g} cells{metres}")
         if args.out:
             print(f"picture written to {args.out}")
     if not status.ok:
         raise Failure(f"solve ended {status.name}: {status.message}")
     if not path.reached:
         raise Failure(f"path {path.status.name}: {path.status.message}")
+    if line is not None and not line.reached:
+        raise Failure(f"streamline {line.status.name}: {line.status.message}")
     return 0
+
+
+def _streamline_record(status_name, points, length, resolution):
+    return {"streamline_status": status_name, "streamline_reached": status_name == "REACHED",
+            "streamline_points": points, "streamline_length": length,
+            "streamline_length_m": None if resolution is None else length * resolution}
 
 
 # ---------------------------------------------------------------- scen

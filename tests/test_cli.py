@@ -117,6 +117,29 @@ def test_plan_json_and_picture(map_file, tmp_path, capsys):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_plan_streamline(map_file, tmp_path, capsys):
+    """--streamline: the smooth line beside the cell path, in the JSON record, the text and
+    the picture; it starts at the start, ends at the goal and keeps to free cells."""
+    png = tmp_path / "plan.png"
+    rc = main(["plan", map_file, "--start", "2,2", "--goal", "20,35", "--streamline", "--json", "--quiet",
+               "--out", str(png)])
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    rec = json.loads(out)
+    assert rec["path_status"] == "REACHED" and rec["streamline_status"] == "REACHED" and rec["streamline_reached"]
+    pts = np.asarray(rec["streamline_points"])
+    assert pts.shape[1] == 2 and pts[0].tolist() == [2.0, 2.0] and pts[-1].tolist() == [20.0, 35.0]
+    cells = np.floor(pts + 0.5).astype(int)
+    assert not room()[cells[:, 0], cells[:, 1]].any()
+    seg = np.sqrt(np.sum(np.diff(pts, axis=0) ** 2, axis=1))
+    assert rec["streamline_length"] == pytest.approx(seg.sum()) and rec["streamline_length_m"] is None
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    rc = main(["plan", map_file, "--start", "2,2", "--goal", "20,35", "--streamline", "--quiet"])
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    assert "path: REACHED" in out and "streamline: REACHED" in out
+
+
 @pytest.mark.parametrize("cmd", ["plan", "solve"])
 def test_default_method_text_output(map_file, capsys, cmd):
     """The default method (direct on the CPU) has no omega and counts factorizations."""
@@ -334,6 +357,9 @@ def test_start_is_goal_answered_at_once(map_file, capsys, no_solve):
     rec = json.loads(out)
     assert rec["solved"] is False and rec["path_status"] == "REACHED"
     assert rec["path_cells"] == [[20, 35]] and rec["path_length"] == 0
+    rc = main(["plan", map_file, "--start", "20,35", "--goal", "20,35", "--json", "--quiet", "--streamline"])
+    rec = json.loads(capsys.readouterr()[0])
+    assert rc == 0 and rec["streamline_status"] == "REACHED" and rec["streamline_points"] == [[20.0, 35.0]]
 
 
 def test_start_is_goal_text(map_file, tmp_path, capsys, no_solve):
@@ -409,6 +435,9 @@ def test_unreachable_json(pocket_file, capsys, no_solve):
     assert rc == 1
     rec = json.loads(out)
     assert rec["path_status"] == "UNREACHABLE" and rec["solved"] is False and rec["path_reached"] is False
+    rc = main(["plan", pocket_file, "--start", "4,34", "--goal", "20,5", "--quiet", "--json", "--streamline"])
+    rec = json.loads(capsys.readouterr()[0])
+    assert rc == 1 and rec["streamline_status"] == "UNREACHABLE" and rec["streamline_reached"] is False
 
 
 @pytest.mark.parametrize("cmd, option, target", [
