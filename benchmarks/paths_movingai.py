@@ -9,8 +9,9 @@ grouped by goal, each goal is solved once (batches of ``--batch`` goals on the s
 every start of that goal is traced on the field with ``hpf.trace``, 8-connected (closest to
 the .scen optimum, which is octile: diagonal steps cost sqrt 2, no corner cutting) and
 4-connected, and followed by ``hpf.streamline`` ("stream" in ``--connectivity``: a line of
-any angle, which may be shorter than the octile optimum). Moving AI maps have free cells on their edges; the solver treats those as
-ordinary cells, so the map and the problems are used as they are.
+any angle, which may be shorter than the octile optimum). Moving AI maps have free cells on
+their edges; the solver treats those as ordinary cells, so the map and the problems are
+used as they are.
 
 Reported per map, formulation and connectivity: the share of problems reached, the path
 length over the optimal length (median, 90th percentile, max over the reached ones), the

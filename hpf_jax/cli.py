@@ -802,7 +802,8 @@ def cmd_plan(args):
         if line is None:
             fig = plot_potential(sol, paths=path)
         else:
-            fig = plot_potential(sol, paths=[path, line], labels=[f"{args.connectivity}-connected path", "streamline"])
+            fig = plot_potential(sol, paths=[path, line],
+                                 labels=[f"{args.connectivity}-connected path", "streamline"])
         _save_figure(fig, args.out)
         rec["picture"] = args.out
     if args.json:

@@ -40,7 +40,7 @@ class Solution:
     - ``omega_iterations``: power-iteration steps spent estimating omega (0 unless "auto").
     - ``held_iterations``: of the ``iterations``, the sweeps run with the exponents held: the
       "extended" formulation's cheap stretches once every reachable cell has a value (the
-      same values as its own update, at about the cost of a "flipped" sweep); 0 in the other
+      same values as its own update, with the flipped form's arithmetic); 0 in the other
       formulations and for the direct method. A test at every sweep (``check_every=1``)
       never holds them.
 

@@ -223,8 +223,8 @@ def _direct(occ, goal, form, max_iters, tol, patience):
     rounds = min(int(max_iters), direct.MAX_ROUNDS)
     out = direct_maps(form.name, rounds, np.asarray(occ)[None], jnp.asarray(goal, jnp.int32)[None])[0]
     return Solution(goal=jnp.asarray(goal, jnp.int32), omega=jnp.float64(jnp.nan), history=jnp.zeros((0,)),
-                    omega_iterations=jnp.int32(0), held_iterations=jnp.int32(0), method="direct", formulation=form.name, tol=tol,
-                    max_iters=rounds, patience=patience, **out)
+                    omega_iterations=jnp.int32(0), held_iterations=jnp.int32(0), method="direct",
+                    formulation=form.name, tol=tol, max_iters=rounds, patience=patience, **out)
 
 
 def _as_grids(occupancy, batch) -> np.ndarray:
