@@ -1,7 +1,7 @@
 """What one sweep of the complete ("extended") form costs beside a flipped sweep: the extended
 update itself (it aligns every value it reads to their largest exponent and renormalises), and
 the sweeps the 2D loop runs once the front has passed, with the exponents held
-(``methods.scales``, renormalised every ``core.HELD_STRETCHES`` stretches).
+(``methods.tile_scales``, renormalised every ``core.HELD_STRETCHES`` stretches).
 
     python -m benchmarks.held_sweeps [--quick] [--sizes 256,1024] [--methods sor,4-blsor-full]
                                      [--sweeps 400] [--repeats 5]
@@ -9,9 +9,9 @@ the sweeps the 2D loop runs once the front has passed, with the exponents held
 Each row is a jitted ``lax.fori_loop`` of N sweeps on the same field, blocked until ready, the
 median of ``--repeats`` warm runs (compiled apart), all variants of a map side by side in this
 process: "flipped" (``methods.sweep`` with the flipped form), "extended" (with the extended
-form), "held" (the loop's stretches: renormalise, recompute the factors, then
-``check_every * HELD_STRETCHES`` sweeps with them held, as ``core.loop`` runs them, without the
-stopping test). Every variant runs its sweep as the solver does (``core.run``): omega a run-time
+form), "held" (the loop's stretches: renormalise, one exponent per 4 x 4 tile, the factors
+between tiles, then ``check_every * HELD_STRETCHES`` sweeps with them held, as ``core.loop``
+runs them where the tiles' values fit, without the stopping test). Every variant runs its sweep as the solver does (``core.run``): omega a run-time
 value and the block formulas' shared terms computed once (``stencil.computed_once``).
 Maps: n x n open rooms with one long wall (goal near a corner) and the project's room1. The
 field is the starting one with every free cell set to 0.5 (all cells "reached"), so every
@@ -59,12 +59,15 @@ def measure(grid, goal, method, sweeps, repeats, omega=1.85):
     every = settings.DEFAULT_CHECK_EVERY * core.HELD_STRETCHES
 
     def held_block(phi, w, unit):  # as ``core.loop`` runs a renormalisation's stretches, tests aside
-        settled = core.held_sweeps(lambda e: methods.scales(e, masks, meth),
-                                   lambda x, fs, probe: methods.sweep(x, masks, meth, flip, w, fs, unit, probe),
-                                   lambda m, e: methods.align(m, e, meth, masks))
-        m, e = zip(*(ext.settle(p) for p in phi))
-        m, e, held = settled(m, e)
+        settled = core.held_sweeps(lambda m, e: methods.tile_align(m, e, core.TILE_RANGE, unit),
+                                   lambda e: methods.tile_scales(e[0], meth),
+                                   lambda e: methods.scales(e, masks, meth),
+                                   lambda m, e: methods.align(m, e, meth, masks),
+                                   lambda x, fs, probe: methods.sweep(x, masks, meth, flip, w, fs, unit, probe))
+        m0, e0 = zip(*(ext.settle(p) for p in phi))
+        m, e, fits, held = settled.tiles(m0, e0)
         m, _ = held(m, every)
+        m = tuple(jnp.where(fits, x, x0) for x, x0 in zip(m, m0))  # the loop's test, which picks the hold
         return tuple(jnp.stack([x, y]) for x, y in zip(m, e))
 
     def bare(form):

@@ -242,6 +242,25 @@ def share_exponent(mantissas, exponents, idx, ok):
         mantissas[i], exponents[i] = jnp.where(u, scaled, mantissas[i]), jnp.where(u, ref, exponents[i])
 
 
+def share_tile_exponent(mantissas, exponents, smallest, once=None):
+    """A held state (sequences of mantissa and exponent arrays, one per cell of a tile) with
+    every cell at one exponent, the tile's largest among its nonzero cells: m' = m 2 ** (e - E).
+    Returns (mantissas, E, fits), ``fits`` whether every nonzero value keeps
+    |m'| >= ``smallest`` (so it stays exact, far inside float64's normal range, through the
+    sweeps after; ``solvers/core.py``). A cell at 0 takes E too: 0 at any scale. A tile with
+    no nonzero cell has E = ``ZERO_EXPONENT``, whose factors to and from real exponents are 0.
+    ``once``: None, or a function through which E is computed once into memory
+    (``solvers/stencil.computed_once``)."""
+    ref = functools.reduce(jnp.maximum, [jnp.where(m != 0, e, ZERO_EXPONENT) for m, e in zip(mantissas, exponents)])
+    if once is not None:
+        ref = once(ref)
+    scaled = tuple(m * held_factor(e, ref) for m, e in zip(mantissas, exponents))
+    # NaN fails the test too, so a NaN goes on in the sweeps that keep each cell's exponent
+    fits = functools.reduce(jnp.logical_and, [jnp.all((m == 0) | (jnp.abs(s) >= smallest))
+                                              for m, s in zip(mantissas, scaled)])
+    return scaled, ref, fits
+
+
 def _normalise(r, e):
     """(m, E) with m * 2 ** E = r * 2 ** e exactly and |m| in [1, 2); (0, ZERO_EXPONENT) for
     0 and subnormal r (see ``update``), r itself for inf and NaN, so they are still seen."""

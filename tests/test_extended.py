@@ -104,3 +104,101 @@ def test_held_exponents_give_the_extended_sweeps_beyond_float64(method):
     assert 0 < n_held <= int(held.iterations) - front and n_held % 8 == 0
     assert int(plain.held_iterations) == 0
     np.testing.assert_array_equal(np.asarray(held.potential), u)
+
+
+def _return_corridor(n=64):
+    """A one-cell corridor that winds from the goal at (1, 3) down the grid in rows six apart
+    (thick walls: no 4 x 4 tile holds two rows) and comes back up column 1, ending at (3, 1),
+    two cells from the goal across a wall: the goal's tile holds values about 2 ** -1300
+    apart."""
+    g = np.ones((n, n), bool)
+    rows = list(range(1, n - 8, 6))
+    for i, r in enumerate(rows):
+        g[r, 3:n - 1] = False
+        if i + 1 < len(rows):
+            c = n - 2 if i % 2 == 0 else 3
+            g[r:rows[i + 1] + 1, c] = False
+    assert len(rows) % 2 == 0  # the last row runs right to left, to column 3
+    g[rows[-1], 1:4] = False
+    g[3:rows[-1] + 1, 1] = False
+    return g, (1, 3)
+
+
+def _tiles_fit(potential):
+    """Whether a field's held state fits one exponent per tile (``methods.tile_align``)."""
+    from hpf_jax.solvers import core, lattice, methods
+
+    u = np.asarray(potential)
+    h, w = u.shape
+    full = np.full(core.pad_shape(h, w), -np.inf)
+    full[:h, :w] = u
+    psi = np.where(np.isfinite(full), 1.0, 0.0)  # psi = 2 ** e exactly, e = u / log 2 rounded
+    e = np.where(np.isfinite(full), np.round(full / np.log(2.0)), formulations.ZERO_EXPONENT)
+    m, e = lattice.split(jnp.asarray(psi)), lattice.split(jnp.asarray(e))
+    return bool(methods.tile_align(m, e, core.TILE_RANGE)[2])
+
+
+def test_tile_exponent_is_exact_and_tells_when_a_tile_does_not_fit():
+    rng = np.random.default_rng(3)
+    n, tiles = 16, 500
+    m = rng.uniform(1.0, 2.0, (n, tiles)) * rng.choice([-1.0, 1.0], (n, tiles))
+    spread = rng.integers(0, 1100, tiles).astype(float)  # each tile's exponents lie in [top - spread, top]
+    top = rng.integers(-3000, 3000, tiles).astype(float)
+    e = top - np.round(rng.uniform(0, 1, (n, tiles)) * spread)
+    e[0] = top - spread  # the smallest and the largest are there
+    e[1] = top
+    m[2, ::7], e[2, ::7] = 0.0, 50_000.0  # zeros keep no say in the tile's exponent
+    m[:, 5], e[:, 5] = 0.0, formulations.ZERO_EXPONENT  # a tile of walls
+    scaled, ref, fits = formulations.share_tile_exponent(tuple(jnp.asarray(m)), tuple(jnp.asarray(e)), 2.0 ** -896)
+    scaled, ref = np.asarray(jnp.stack(scaled)), np.asarray(ref)
+    live = np.arange(tiles) != 5
+    np.testing.assert_array_equal(ref[live], top[live])
+    assert ref[5] == formulations.ZERO_EXPONENT and np.all(scaled[:, 5] == 0.0)
+    # the same values, exactly, where the tile's spread keeps them in float64's normal range
+    ok = live & (spread <= 1021)
+    back = np.ldexp(scaled[:, ok], (ref[ok] - e[:, ok]).astype(int))
+    np.testing.assert_array_equal(back, m[:, ok])
+    assert bool(fits) == bool(np.all(spread[live] <= 896))
+    sub = (spread > 896) | ~live
+    _, _, fits_without = formulations.share_tile_exponent(tuple(jnp.asarray(m[:, ~sub])), tuple(jnp.asarray(e[:, ~sub])),
+                                                          2.0 ** -896)
+    assert bool(fits_without) and not bool(fits)
+
+
+@pytest.mark.parametrize("method, sweeps", [("sor", 440), ("4-blsor-full", 240)])
+def test_held_exponents_are_each_cells_own_where_a_tile_does_not_fit(method, sweeps):
+    """A thin wall between the goal and the far end of a long corridor: one tile holds values
+    about 2 ** -1300 apart, beyond float64's range, so the loop cannot hold one exponent per
+    tile and holds each cell's own. The field is the direct solve's, and N sweeps (past the
+    front, short of convergence) equal N extended sweeps with the test every sweep, bit for
+    bit."""
+    grid, goal = _return_corridor()
+    sol = hpf.solve(grid, goal, method, formulation="extended")
+    direct = hpf.solve(grid, goal, "direct", formulation="extended")
+    reach = np.asarray(sol.reachable)
+    u = np.asarray(sol.potential)
+    assert np.min(u[reach]) < -1200 * np.log(2.0) and not _tiles_fit(u)  # the premise
+    assert int(sol.held_iterations) > 0 and int(sol.stuck_cells) == 0
+    np.testing.assert_allclose(u[reach], np.asarray(direct.potential)[reach], rtol=1e-12, atol=1e-12)
+    kw = dict(formulation="extended", tol=1e-300, patience=10**6, max_iters=sweeps, throw=False)
+    held = hpf.solve(grid, goal, method, check_every=8, **kw)
+    plain = hpf.solve(grid, goal, method, history=sweeps, **kw)  # a history tests every sweep
+    assert int(held.iterations) == int(plain.iterations) == sweeps and int(held.held_iterations) > 0
+    np.testing.assert_array_equal(np.asarray(held.potential), np.asarray(plain.potential))
+
+
+def test_held_exponents_share_one_per_tile_where_the_tiles_fit():
+    """The same corridor without its way back: every tile holds one stretch of it, so the held
+    sweeps share one exponent per tile, and N of them (after the front) give N extended sweeps'
+    field bit for bit, where it falls far below float64's range."""
+    grid, goal = _return_corridor()
+    grid[:, :3] = True  # no way back up column 1
+    kw = dict(formulation="extended", tol=1e-300, patience=10**6, max_iters=440, throw=False)
+    held = hpf.solve(grid, goal, "sor", check_every=8, **kw)
+    plain = hpf.solve(grid, goal, "sor", history=440, **kw)
+    reach = np.asarray(plain.reachable)
+    u = np.asarray(plain.potential)
+    assert np.min(u[reach]) < -1100 * np.log(2.0) and _tiles_fit(u)  # the premise
+    assert int(held.iterations) == int(plain.iterations) == 440
+    assert int(held.held_iterations) >= 64 and int(plain.held_iterations) == 0
+    np.testing.assert_array_equal(np.asarray(held.potential), u)

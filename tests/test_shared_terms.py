@@ -38,10 +38,12 @@ def _run_2d(phi, free, goal_mask, omega, *, method, form, unit, held):
     om = methods.wall_damped_omega(masks.free, omega)
     u = stencil.unit_of(omega) if unit else None
     if held:  # the extended form's sweeps with held exponents, as ``core.loop`` runs them
-        settled = core.held_sweeps(lambda e: methods.scales(e, masks, meth),
-                                   lambda x, fs, probe: methods.sweep(x, masks, meth, FLIPPED, om, fs, u, probe),
-                                   lambda m, e: methods.align(m, e, meth, masks))
-        m, e, held = settled(*zip(*(form.settle(p) for p in phi)))
+        settled = core.held_sweeps(lambda m, e: methods.tile_align(m, e, core.TILE_RANGE, u),
+                                   lambda e: methods.tile_scales(e[0], meth),
+                                   lambda e: methods.scales(e, masks, meth),
+                                   lambda m, e: methods.align(m, e, meth, masks),
+                                   lambda x, fs, probe: methods.sweep(x, masks, meth, FLIPPED, om, fs, u, probe))
+        m, e, _, held = settled.tiles(*zip(*(form.settle(p) for p in phi)))
         return held(m, SWEEPS)[0]
     return jax.lax.fori_loop(0, SWEEPS, lambda i, p: methods.sweep(p, masks, meth, form, om, unit=u), phi)
 

@@ -19,7 +19,7 @@ called STAGNATED (``backed_off``).
 from __future__ import annotations
 
 import functools
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -62,6 +62,18 @@ STAGNATION_PATIENCE = 4
 #: every 40 sweeps 2.7.
 HELD_STRETCHES = 8
 HELD_RANGE = 2.0 ** 512
+#: ... or until a nonzero mantissa falls below ``HELD_FLOOR``: the held arithmetic is exact
+#: (the flipped form's, scaled by powers of two) while every value stays in float64's normal
+#: range, above 2 ** -1022.
+HELD_FLOOR = 2.0 ** -960
+#: The hold with one exponent per 4 x 4 tile (``methods.tile_align``) is taken where every
+#: nonzero mantissa, brought to its tile's largest exponent, is at least ``TILE_RANGE``; else
+#: each cell keeps its own exponent for that renormalisation's stretches. 2 ** 64 above
+#: ``HELD_FLOOR``, so a value would have to fall by that much in one renormalisation's
+#: sweeps to end it early. Measured, on real maps the spread of binary exponents inside a
+#: tile of a complete field reached 1,111 (a 512 x 512 Moving AI maze) and was at most 6-600
+#: on the others (``benchmarks/RESULTS.md``).
+TILE_RANGE = HELD_FLOOR * 2.0 ** 64
 
 
 #: ``backed_off``: a solve that stalls goes on from its last field with omega brought
@@ -259,9 +271,11 @@ def run(state: Carry, problem: Problem, omega, tol, patience, limit, *, method: 
         cells = methods.damped_omega(open_, om) if damp_walls else (om,) * len(lattice.CELLS)
         settled = None
         if hasattr(form, "settle"):
-            settled = held_sweeps(lambda e: methods.scales(e, masks, meth),
-                                  lambda x, fs, probe: methods.sweep(x, masks, meth, FLIPPED, cells, fs, unit, probe),
-                                  lambda m, e: methods.align(m, e, meth, masks))
+            settled = held_sweeps(lambda m, e: methods.tile_align(m, e, TILE_RANGE, unit),
+                                  lambda e: methods.tile_scales(e[0], meth),
+                                  lambda e: methods.scales(e, masks, meth),
+                                  lambda m, e: methods.align(m, e, meth, masks),
+                                  lambda x, fs, probe: methods.sweep(x, masks, meth, FLIPPED, cells, fs, unit, probe))
         return loop(c, lambda phi, probe: methods.sweep(phi, masks, meth, form, cells, unit=unit, probe=probe),
                     tol, patience, limit, form=form, check_every=check_every, settled=settled, give_up=give_up,
                     tail=tail)
@@ -372,13 +386,14 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
     section 20). Arrivals (``Carry.moving``) are counted over all the sweeps since the last
     test, so a front that moves is never missed between tests.
 
-    ``settled(e)``, where given (the extended formulation, ``held_sweeps``), takes over the
+    ``settled``, where given (the extended formulation, ``held_sweeps``), takes over the
     stretches of ``check_every`` > 1 sweeps once the front of nonzero values has reached
     every cell it can (the first test without arrivals; until then, and in the last sweeps
     before ``limit``, ``sweep`` runs): the state is renormalised into mantissas and exponents
-    e (``form.settle``), and ``settled(e)`` is a function running sweeps with e held (the
-    same values at a fraction of the cost). Up to ``HELD_STRETCHES`` stretches share one
-    renormalisation; a cell that arrives (or leaves 0) ends the share.
+    (``form.settle``), and ``settled(m, e)`` gives the held state and a function running
+    sweeps with its exponents held (the same values at a fraction of the cost), or says
+    that the values do not fit (then ``sweep`` runs a stretch). Up to ``HELD_STRETCHES``
+    stretches share one renormalisation; a cell that arrives (or leaves 0) ends the share.
 
     ``give_up(c)``, where given, ends the loop early as well (``backed_off``).
 
@@ -408,41 +423,68 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
     # for the stretches and the last sweeps) made a 32^3 flipped SOR sweep 3.4x slower.
     main = lambda c: running(c) & (c.k <= limit - check_every)  # noqa: E731
 
-    def rescaled(c):
-        """Stretches with the exponents held, then the state is renormalised: its mantissas
-        stay far inside float64's range in between (``HELD_RANGE``)."""
-        m, e0 = zip(*(form.settle(p) for p in c.phi))
-        m, e, held = settled(m, e0)
+    def held_share(hold):
+        """Up to ``HELD_STRETCHES`` stretches with the exponents held (``hold(m, e)`` -> the
+        held state and its stretch function), then the state is renormalised: its mantissas
+        stay far inside float64's range in between (``HELD_RANGE``, ``HELD_FLOOR``)."""
 
-        def body(ic):
-            cc, i, _ = ic
-            # the mantissas share their exponents: the flipped form's change and arrivals
-            after, change = held(cc.phi, check_every)
-            big = functools.reduce(jnp.maximum, [jnp.max(jnp.abs(x)) for x in after])
-            nxt = advance(cc, after, cc.k + check_every, change, arrivals(FLIPPED, cc.phi, after))
-            return nxt._replace(held=cc.held + check_every), i + 1, ~(big < HELD_RANGE)
+        def run_share(c):
+            m0, e0 = zip(*(form.settle(p) for p in c.phi))
+            m, e, held = hold(m0, e0)
 
-        def more(ic):
-            cc, i, big = ic
-            return main(cc) & (i < HELD_STRETCHES) & ~big & ((i == 0) | ~cc.moving)
+            def body(ic):
+                cc, i, _ = ic
+                # the mantissas share their exponents: the flipped form's change and arrivals
+                after, change = held(cc.phi, check_every)
+                big = functools.reduce(jnp.maximum, [jnp.max(jnp.abs(x)) for x in after])
+                small = functools.reduce(jnp.minimum, [jnp.min(jnp.where(x == 0, 1.0, jnp.abs(x))) for x in after])
+                nxt = advance(cc, after, cc.k + check_every, change, arrivals(FLIPPED, cc.phi, after))
+                return nxt._replace(held=cc.held + check_every), i + 1, ~((big < HELD_RANGE) & (small >= HELD_FLOOR))
 
-        cc, _, _ = jax.lax.while_loop(more, body, (c._replace(phi=m), jnp.int32(0), jnp.array(False)))
-        if e is e0:
-            return cc._replace(phi=tuple(jnp.stack([x, y]) for x, y in zip(cc.phi, e)))
-        # rescaled (``align``): each cell's own exponent again, and 0 with the one it had, so
-        # that the state is the one the unaligned sweeps leave, bit for bit
-        phi = []
-        for x, y, y0 in zip(cc.phi, e, e0):
-            mm, ee = form.settle(jnp.stack([x, y]))
-            phi.append(jnp.stack([mm, jnp.where(mm == 0, y0, ee)]))
-        return cc._replace(phi=tuple(phi))
+            def more(ic):
+                cc, i, out = ic
+                return main(cc) & (i < HELD_STRETCHES) & ~out & ((i == 0) | ~cc.moving)
+
+            cc, _, _ = jax.lax.while_loop(more, body, (c._replace(phi=m), jnp.int32(0), jnp.array(False)))
+            if e is e0:
+                return cc._replace(phi=tuple(jnp.stack([x, y]) for x, y in zip(cc.phi, e)))
+            # each cell's own exponent again, and 0 with the one it had, so that the state is
+            # the one the sweeps without held exponents leave, bit for bit
+            phi = []
+            for x, y, y0 in zip(cc.phi, e, e0):
+                mm, ee = form.settle(jnp.stack([x, y]))
+                phi.append(jnp.stack([mm, jnp.where(mm == 0, y0, ee)]))
+            return cc._replace(phi=tuple(phi))
+
+        return lambda c, _: run_share(c)
+
+    def fits(c, _):
+        return settled.tiles(*zip(*(form.settle(p) for p in c.phi)))[2]
+
+    def tiled(m, e):
+        m, e, _, held = settled.tiles(m, e)
+        return m, e, held
+
+    def step(cp):
+        """Before the front has passed, one stretch of ``sweep``; after it (``passed``), a
+        share of held stretches, with one exponent per tile where the values fit
+        (``held_sweeps``) and each cell's own elsewhere. Each is a loop that runs at most
+        once, not a ``lax.cond``: under ``vmap`` a cond with a batched test runs both
+        branches for every map, where this loop runs only if some map of the batch takes
+        it. The test is computed only after the front, and the share computes the held
+        state again (one cheap elementwise pass a share)."""
+        c, passed = cp
+        passed = passed | ~c.moving
+        tile = _at_most_once(passed, fits, c, jnp.array(False))
+        c = _at_most_once(~passed, lambda c, _: tested(check_every)(c), c, c)
+        c = _at_most_once(tile, held_share(tiled), c, c)
+        return _at_most_once(passed & ~tile, held_share(settled.cells), c, c), passed
 
     if check_every > 1:
         if settled is None:
             state = jax.lax.while_loop(main, tested(check_every), state)
         else:
-            state = jax.lax.while_loop(lambda c: main(c) & c.moving, tested(check_every), state)
-            state = jax.lax.while_loop(main, rescaled, state)
+            state, _ = jax.lax.while_loop(lambda cp: main(cp[0]), step, (state, jnp.array(False)))
         if not tail:
             return state
     return jax.lax.while_loop(running, tested(1), state)
@@ -454,35 +496,64 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
 # every value an update reads to their largest exponent and renormalises the result: about
 # forty integer and float operations per cell where the flipped update needs eight. The
 # exponents need not move every update: ``loop`` holds them fixed for a stretch of sweeps
-# and renormalises between stretches (``held_sweeps``). Then each value an update reads is
-# m_j * 2 ** (E_j - E_ref), with the factors 2 ** (E_j - E_ref) (``formulations.held_factor``)
-# computed once per stretch by the sweeps' ``scales`` (``solvers/methods.py`` in 2D,
-# ``voxels/_sweeps.py`` in 3D), and the update is the flipped formula on those values. Every
-# factor is a power of two, so each product is exact and rounds nothing: the sweep gives the
-# flipped form's values bit for bit, as the extended update does, wherever both stay in
-# float64's normal range. The reference exponent E_ref is the cell's own for a point update
-# and the group's largest for a block (whose formula mixes its cells' values, so they must
-# share one scale): the held state itself gives the cells of every group a pass updates
-# the group's exponent (``methods.align``; the other cells keep their own for the point
-# passes), and each cell gets its own back after the stretches. The loop starts holding
-# once the front of nonzero values has passed: a cell still at 0 has no exponent of its own
-# to hold (the extended update gives it its neighbours').
+# and renormalises between stretches (``held_sweeps``). While they are held, the 16 cells of
+# each 4 x 4 tile (the 8 voxels of a 2 x 2 x 2 tile in 3D) share one exponent E_t, their
+# largest (``methods.tile_align``): each holds m * 2 ** (E - E_t). A neighbour in the same
+# tile is then at the update's scale already, and one in the next tile, u, is brought to it
+# by the factor 2 ** (E_u - E_t) (``formulations.held_factor``), one array per direction
+# computed once per renormalisation (``methods.tile_scales``, ``voxels/_sweeps.tile_scales``).
+# The update is the flipped formula on those values; a block's cells lie in one tile, so
+# its formula mixes values of one scale. Every factor is a power of two, so each product
+# is exact and rounds nothing: the sweep gives the flipped form's values bit for bit, as
+# the extended update does, wherever both stay in float64's normal range, and each cell
+# gets its own exponent back after the stretches. That range is the limit: a tile whose
+# values lie more than about 2 ** 896 apart (``TILE_RANGE``: beside a thin wall whose other
+# side is reached a long way round) cannot share one exponent exactly, and where one does
+# not fit, the loop runs the extended sweeps instead until the next renormalisation.
+# (Holding each cell's own exponent instead needs four factor arrays a cell, six in 3D,
+# whose memory traffic made a held point sweep cost 2-4x a flipped one: measured in
+# ``benchmarks/RESULTS.md``.) The loop starts holding once the front of nonzero values has
+# passed: a tile with no value yet has no exponent to hold (the extended update gives its
+# cells their neighbours').
 
 
-def held_sweeps(scales, sweep, align=None):
-    """``loop``'s ``settled`` for a sweep with held exponents: ``scales(e)`` the factors of
-    exponents e, ``sweep(m, factors, probe)`` one flipped sweep of mantissas m (measured
-    where ``probe`` holds, as ``stretch`` asks), ``align(m, e)`` (or None) the state
-    rescaled to the exponents the sweep holds (``methods.align``). ``settled(m, e)`` returns
-    (m, e) so rescaled and the stretch function."""
+def _at_most_once(take, fn, x, default):
+    """``fn(x, default)`` where ``take`` holds, else ``default``: a ``lax.while_loop`` that
+    runs its body at most once (``loop``'s ``step`` says why not ``lax.cond``)."""
+    out, _ = jax.lax.while_loop(lambda dt: dt[1], lambda dt: (fn(x, dt[0]), jnp.array(False)), (default, take))
+    return out
 
-    def settled(mantissas, exponents):
-        if align is not None:
-            mantissas, exponents = align(mantissas, exponents)
-        fs = scales(tuple(exponents))
-        return mantissas, exponents, lambda x, n: stretch(lambda y, probe: sweep(y, fs, probe), x, n, FLIPPED)
 
-    return settled
+class Held(NamedTuple):
+    """``loop``'s ``settled``: the sweeps with held exponents (``held_sweeps``)."""
+
+    #: (m, e) -> (m, e, fits, held): the state at one exponent per tile, whether its values fit
+    tiles: Callable
+    #: (m, e) -> (m, e, held): the state with each cell's own exponent (each group's)
+    cells: Callable
+
+
+def held_sweeps(tile_align, tile_scales, scales, align, sweep) -> Held:
+    """``loop``'s ``settled`` for a sweep with held exponents. ``tile_align(m, e)``: the state
+    at one exponent per tile, (m, e, fits) (``methods.tile_align``); ``tile_scales(e)``: the
+    factors between the tiles of exponents e (``methods.tile_scales``); ``scales(e)``: the
+    factors of each cell's own exponents (``methods.scales``); ``align(m, e)``: the state
+    with the cells of each group at the group's exponent (``methods.align``); ``sweep(m,
+    factors, probe)``: one flipped sweep of mantissas m (measured where ``probe`` holds, as
+    ``stretch`` asks). ``held(m, n)``, the stretch function: n sweeps from mantissas m."""
+
+    def run_with(fs):
+        return lambda x, n: stretch(lambda y, probe: sweep(y, fs, probe), x, n, FLIPPED)
+
+    def tiles(mantissas, exponents):
+        m, e, fits = tile_align(mantissas, exponents)
+        return m, e, fits, run_with(tile_scales(e))
+
+    def cells(mantissas, exponents):
+        m, e = align(mantissas, exponents)
+        return m, e, run_with(scales(tuple(e)))
+
+    return Held(tiles, cells)
 
 
 def done(state: Carry, omega, tol, patience, max_iters, *, form: Formulation):

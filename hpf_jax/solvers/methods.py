@@ -35,7 +35,7 @@ import itertools
 
 import jax.numpy as jnp
 
-from ..formulations import held_factor, share_exponent
+from ..formulations import held_factor, share_exponent, share_tile_exponent
 from . import blocks, lattice, stencil
 from .lattice import CELLS, T, at, replace
 from .table import Method
@@ -143,7 +143,7 @@ def _point_pass(phi, mask, cells, form, omega, scale=None, probe=None, unit=None
     updates = {}
     for a, b in cells:
         near = [at(phi, a, b, dr, dc) for dr, dc in _STEPS]
-        if scale is not None:  # the neighbours in the cell's own scale (``scales``)
+        if scale is not None:  # the neighbours at the cell's tile's scale (``tile_scales``)
             near = stencil.held_terms(near, scale[(a, b)], unit)
         (new,) = form.update((phi[a * T + b],), [near], blocks.point, (omega[a * T + b],))
         updates[(a, b)] = jnp.where(mask[a * T + b], new, phi[a * T + b])
@@ -164,8 +164,8 @@ def _group_pass(phi, masks, method: Method, colour, form, omega, scale=None, uni
         olds = tuple(phi[ca * T + cb] for ca, cb in cells)
         omegas = tuple(omega[ca * T + cb] for ca, cb in cells)
         if scale is not None:  # the outside neighbours brought to the group's scale
-            # (``scales``); the group's own cells are at it already (``align``)
-            outside = [[x * f for x, f in zip(xs, fs)] for xs, fs in zip(outside, scale[corner])]
+            # (``tile_scales``); the group's own cells share its tile's exponent already
+            outside = [[stencil.scaled(x, f) for x, f in zip(xs, fs)] for xs, fs in zip(outside, scale[corner])]
         block = method.block
         if method.full:
             block = functools.partial(block, masks.patterns[corner])
@@ -192,7 +192,7 @@ def _group_pass(phi, masks, method: Method, colour, form, omega, scale=None, uni
 def sweep(phi, masks, method: Method, form, omega, scales=None, unit=None, probe=None):
     """One full sweep of ``method`` (a ``table.Method``); phi and omega are tuples of 16
     sub-lattices (omega's entries may be scalars). ``scales``: the factors of a sweep with
-    held exponents (``scales``), or None. ``unit``: a run-time 1.0 for the group passes
+    held exponents (``tile_scales``), or None. ``unit``: a run-time 1.0 for the group passes
     (``_group_pass``) and the held point passes (``stencil.held_terms``). ``probe``: None,
     the new phi; a bool, traced or not: (the new phi, the sweep's max-norm change
     ``form.change``, or 0 where ``probe`` is False), measured pass by pass
@@ -211,7 +211,7 @@ def sweep(phi, masks, method: Method, form, omega, scales=None, unit=None, probe
 
 
 # ------------------------------------------------------------------ held exponents
-# (the extended formulation's cheap sweeps, ``core.held_sweeps``)
+# (the extended formulation's cheap sweeps: ``core.held_sweeps``, whose comment derives them)
 
 
 def scales(exponents, masks, method: Method):
@@ -268,6 +268,57 @@ def align(mantissas, exponents, method: Method, masks: Masks):
             ok = [masks.group[corner]] * len(idx)
         share_exponent(m, e, idx, ok)
     return tuple(m), tuple(e)
+
+
+def tile_align(mantissas, exponents, smallest, unit=None):
+    """A held state rescaled so that the 16 cells of each 4 x 4 tile share one exponent, the
+    largest of its nonzero cells (``formulations.share_tile_exponent``), for
+    ``tile_scales``: (mantissas, the tile exponents as 16 sub-lattices, whether every nonzero
+    mantissa is at least ``smallest`` after, ``core.TILE_RANGE``). Where one is not, a cell
+    lies too far below its tile's largest value to share its scale exactly (beside a thin
+    wall whose other side is reached a long way round), and the loop does not hold.
+
+    ``unit``: a run-time 1.0 (``stencil.unit_of``) with which the tile exponents are computed
+    once (``stencil.computed_once``). Without it XLA evaluated their 16-way maximum again in
+    every consumer; measured at 1024^2 (SOR), a renormalisation's 64 held sweeps then took
+    2.6x the time of 64 flipped ones, and 1.25x with it, and the compile took 2.4x as long
+    (``benchmarks/RESULTS.md``)."""
+    once = None if unit is None else functools.partial(stencil.computed_once, unit=unit)
+    m, ref, fits = share_tile_exponent(mantissas, exponents, smallest, once)
+    return m, (ref,) * len(CELLS), fits
+
+
+def tile_scales(ref, method: Method):
+    """The factors of a held sweep whose 16 cells of each 4 x 4 tile share one exponent,
+    ``ref`` (one (H/4, W/4) array: ``tile_align``): (group, point), with ``group``
+    {corner: outside factors per cell} for a block method's group passes and ``point``
+    {cell: its 4 neighbours' factors} for the point passes (None where the method has
+    none). A factor is None (none needed) for a neighbour in the cell's own tile, and for one
+    in the next tile the factor between the two tiles' exponents: one array per direction,
+    shared by all the cells on that edge of their tiles. Each array is a sixteenth of the
+    field's size."""
+    across = {}
+    for d in _STEPS:
+        x = ref
+        for axis, s in zip((-2, -1), d):
+            if s:
+                x = stencil.shifted(x, s, axis, 2)
+        across[d] = held_factor(x, ref)
+
+    def factor(a, b, dr, dc):
+        return None if 0 <= a + dr < T and 0 <= b + dc < T else across[(dr, dc)]
+
+    group = None
+    if method.blocks:
+        group = {}
+        for corner in group_corners(method.group):
+            cells = group_cells(corner, method.group)
+            group[corner] = [[factor(ca, cb, dr, dc) for dr, dc in outside_neighbours((ca, cb), cells)]
+                             for ca, cb in cells]
+    point = None
+    if not method.full:
+        point = {(a, b): [factor(a, b, dr, dc) for dr, dc in _STEPS] for a, b in CELLS}
+    return group, point
 
 
 #: Cells within this many cells (in rows and columns) of a wall or the goal relax with omega = 1.

@@ -68,10 +68,16 @@ def held_terms(near, factors, unit):
     array where it read four (six in 3D) values and four (six) factors: measured, a held
     point SOR sweep took 10-25 % less time for the same bits (``benchmarks/RESULTS.md``,
     section 20)."""
-    scaled = [x * f for x, f in zip(near, factors)]
+    terms = [scaled(x, f) for x, f in zip(near, factors)]
     if unit is None:
-        return scaled
-    return [computed_once(functools.reduce(operator.add, scaled), unit)]  # left to right
+        return terms
+    return [computed_once(functools.reduce(operator.add, terms), unit)]  # left to right
+
+
+def scaled(x, factor):
+    """A held sweep's term: ``x * factor``, or x itself where ``factor`` is None (the value is
+    at the update's scale already: ``methods.tile_scales``)."""
+    return x if factor is None else x * factor
 
 
 def once_each(once, *xs):
@@ -129,9 +135,9 @@ def shifted(x, s, axis, ndim):
     ends in at least one padded layer of walls on every axis (``core.pad_shape``,
     ``voxels._sweeps.pad_shape``). A shift by -1 reads the sub-lattice of the tile's last
     layer on that axis, whose last layer is that padding, and every wall holds the same fixed
-    value, the one at x's last element. (In the held sweeps' exponent arrays a wall's
-    exponent may be its group's, ``methods.align``; it only scales the wall's mantissa, 0, and
-    ``formulations.held_factor`` is finite, so the term is 0 whichever exponent is read.)
+    value, the one at x's last element. (The held sweeps shift the tile exponents too,
+    ``methods.tile_scales``: there the fill is some tile's exponent, but the factor it gives,
+    ``formulations.held_factor``, is finite, and it scales only the frame's walls, 0.)
     A shift by +1 fills the layer of the cells of the grid's last layer, walls whose updates
     every pass discards (a block formula never reads a fixed cell's own terms), so any value
     serves. A pass gives the values of the wrapped shift bit for bit, at less cost:

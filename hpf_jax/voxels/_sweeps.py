@@ -40,7 +40,7 @@ from typing import Callable
 import jax
 import jax.numpy as jnp
 
-from ..formulations import FLIPPED, Formulation, held_factor, share_exponent
+from ..formulations import FLIPPED, Formulation, held_factor, share_exponent, share_tile_exponent
 from ..solvers import core, stencil
 from . import _blocks
 
@@ -185,7 +185,7 @@ def _point_pass(phi, mask, cells, form, omega, scale=None, probe=None, unit=None
     for cell in cells:
         i = index(cell)
         near = [at(phi, cell, off) for off in STEPS]
-        if scale is not None:  # the neighbours in the voxel's own scale (``scales``)
+        if scale is not None:  # the neighbours at the voxel's tile's scale (``tile_scales``)
             near = stencil.held_terms(near, scale[cell], unit)
         (new,) = form.update((phi[i],), [near], _blocks.point, (omega[i],))
         updates[cell] = jnp.where(mask[i], new, phi[i])
@@ -200,8 +200,8 @@ def _group_pass(phi, masks, method: Method3D, colour, form, omega, scale=None, u
         outside = [[at(phi, c, off) for off in STEPS if not inside(c, off, method.group)] for c in cells]
         olds = tuple(phi[index(c)] for c in cells)
         if scale is not None:  # the outside neighbours brought to the group's scale
-            # (``scales``); the group's own voxels are at it already (``align``)
-            outside = [[x * f for x, f in zip(xs, fs)] for xs, fs in zip(outside, scale[base])]
+            # (``tile_scales``); the group's own voxels share its tile's exponent already
+            outside = [[stencil.scaled(x, f) for x, f in zip(xs, fs)] for xs, fs in zip(outside, scale[base])]
         new = form.update(olds, outside, block, tuple(omega[index(c)] for c in cells))
         ok = masks.group[base][colour]
         for c, n in zip(cells, new):
@@ -211,7 +211,7 @@ def _group_pass(phi, masks, method: Method3D, colour, form, omega, scale=None, u
 
 def sweep(phi, masks, method: Method3D, form, omega, scales=None, unit=None, probe=None):
     """One sweep of ``method``; phi and omega are tuples of 8 sub-lattices. ``scales``: the
-    factors of a sweep with held exponents (``scales``), or None. ``unit``: a run-time 1.0
+    factors of a sweep with held exponents (``tile_scales``), or None. ``unit``: a run-time 1.0
     for the group passes and the held point passes (``stencil.computed_once``), or None.
     ``probe``: None, the new phi; a bool, traced or not: (the new phi, the sweep's max-norm
     change, 0 where ``probe`` is False), as the 2D ``solvers.methods.sweep``."""
@@ -268,6 +268,42 @@ def scales(exponents, method: Method3D):
     return group, point
 
 
+TILE = (True, True, True)  # ``inside`` with every axis grouped: the same 2 x 2 x 2 tile
+
+
+def tile_align(mantissas, exponents, smallest, unit=None):
+    """The held state with the 8 voxels of each 2 x 2 x 2 tile at one exponent, for
+    ``tile_scales``, and whether every tile fits, as in 2D (``solvers/methods.tile_align``)."""
+    once = None if unit is None else functools.partial(stencil.computed_once, unit=unit)
+    m, ref, fits = share_tile_exponent(mantissas, exponents, smallest, once)
+    return m, (ref,) * len(CELLS), fits
+
+
+def tile_scales(ref, method: Method3D):
+    """The factors of a held sweep with one exponent per tile, ``ref``, as in
+    2D (``solvers/methods.tile_scales``): (group, point), ``group`` {base: outside factors
+    per voxel}, ``point`` {cell: its 6 neighbours' factors}, each None for a neighbour in the
+    voxel's own tile, and one of six arrays (one per direction, an eighth of the grid's size)
+    for one in the next tile."""
+    across = {}
+    for off in STEPS:
+        x = ref
+        for axis, d in enumerate(off):
+            if d:
+                x = stencil.shifted(x, d, axis - 3, 3)
+        across[off] = held_factor(x, ref)
+
+    def factor(cell, off):
+        return None if inside(cell, off, TILE) else across[off]
+
+    group = None
+    if method.blocks:
+        group = {base: [[factor(c, off) for off in STEPS if not inside(c, off, method.group)]
+                        for c in group_cells(base, method.group)]
+                 for base in group_bases(method.group)}
+    return group, {cell: [factor(cell, off) for off in STEPS] for cell in CELLS}
+
+
 def problem(occupancy, goal):
     """The padded occupied voxels and the goal mask of a (D, H, W) grid and its (3,) goal."""
     shape = pad_shape(occupancy.shape)
@@ -297,9 +333,11 @@ def _prepared(occupancy, goal, method: str, form: Formulation, damp_walls: bool)
         unit = stencil.unit_of(jnp.asarray(omega, jnp.float64))
         settled = None
         if hasattr(form, "settle"):
-            settled = core.held_sweeps(lambda e: scales(e, meth),
-                                       lambda x, fs, probe: sweep(x, masks, meth, FLIPPED, om, fs, unit, probe),
-                                       lambda m, e: align(m, e, meth, masks))
+            settled = core.held_sweeps(lambda m, e: tile_align(m, e, core.TILE_RANGE, unit),
+                                       lambda e: tile_scales(e[0], meth),
+                                       lambda e: scales(e, meth),
+                                       lambda m, e: align(m, e, meth, masks),
+                                       lambda x, fs, probe: sweep(x, masks, meth, FLIPPED, om, fs, unit, probe))
         return core.loop(state, lambda phi, probe: sweep(phi, masks, meth, form, om, unit=unit, probe=probe),
                          tol, patience, max_iters,
                          form=form, check_every=check_every, settled=settled, give_up=give_up, tail=tail)
