@@ -242,23 +242,45 @@ def share_exponent(mantissas, exponents, idx, ok):
         mantissas[i], exponents[i] = jnp.where(u, scaled, mantissas[i]), jnp.where(u, ref, exponents[i])
 
 
-def share_tile_exponent(mantissas, exponents, smallest, once=None):
+def share_tile_exponent(mantissas, exponents, smallest, once=None, waiting=None, around=None, front=None):
     """A held state (sequences of mantissa and exponent arrays, one per cell of a tile) with
-    every cell at one exponent, the tile's largest among its nonzero cells: m' = m 2 ** (e - E).
+    every cell at one exponent E, the tile's largest among its nonzero cells: m' = m 2 ** (e - E).
     Returns (mantissas, E, fits), ``fits`` whether every nonzero value keeps
     |m'| >= ``smallest`` (so it stays exact, far inside float64's normal range, through the
-    sweeps after; ``solvers/core.py``). A cell at 0 takes E too: 0 at any scale. A tile with
-    no nonzero cell has E = ``ZERO_EXPONENT``, whose factors to and from real exponents are 0.
-    ``once``: None, or a function through which E is computed once into memory
-    (``solvers/stencil.computed_once``)."""
-    ref = functools.reduce(jnp.maximum, [jnp.where(m != 0, e, ZERO_EXPONENT) for m, e in zip(mantissas, exponents)])
+    sweeps after; ``solvers/core.py``). A cell at 0 takes E too: 0 at any scale. ``once``:
+    None, or a function through which E is computed once into memory
+    (``solvers/stencil.computed_once``).
+
+    ``waiting`` (one bool array per cell, or None): the cells still at 0 that values may
+    reach (free cells), with ``around(x, op, fill)`` the reduction ``op`` of tile arrays over
+    the tiles that values can come from in the sweeps to come (``stencil.around``), and
+    ``front`` = (below, above). What arrives in a waiting cell is a share of its
+    neighbours' values, at least 2 ** -200 of the smallest exponent around its tile, ``lo``
+    (the weights of a few dozen updates), and at most 2 ** 200 above the largest, ``hi``.
+    A tile with no nonzero cell takes E = max(lo, hi - above); and ``fits`` also asks of
+    each tile with a waiting cell that E - lo <= below and hi - E <= above, so that what
+    arrives is neither flushed nor out of range at its tile's exponent (and neighbouring
+    tiles' exponents lie well within 2 ** 1022 of each other). A waiting tile with nothing
+    around it keeps E = ``ZERO_EXPONENT``: nothing can arrive there in those sweeps. Without
+    ``waiting``, a tile with no nonzero cell has E = ``ZERO_EXPONENT``, whose factors to and
+    from real exponents are 0."""
+    live = [m != 0 for m in mantissas]
+    ref = functools.reduce(jnp.maximum, [jnp.where(u, e, ZERO_EXPONENT) for u, e in zip(live, exponents)])
+    near = jnp.array(True)
+    if waiting is not None:
+        below, above = front
+        low = functools.reduce(jnp.minimum, [jnp.where(u, e, jnp.inf) for u, e in zip(live, exponents)])
+        lo, hi = around(low, jnp.minimum, jnp.inf), around(ref, jnp.maximum, ZERO_EXPONENT)
+        wait = functools.reduce(jnp.logical_or, waiting) & (lo < jnp.inf)
+        ref = jnp.where((ref == ZERO_EXPONENT) & wait, jnp.maximum(lo, hi - above), ref)
+        near = jnp.all(~wait | ((ref - lo <= below) & (hi - ref <= above)))
     if once is not None:
         ref = once(ref)
     scaled = tuple(m * held_factor(e, ref) for m, e in zip(mantissas, exponents))
     # NaN fails the test too, so a NaN goes on in the sweeps that keep each cell's exponent
     fits = functools.reduce(jnp.logical_and, [jnp.all((m == 0) | (jnp.abs(s) >= smallest))
                                               for m, s in zip(mantissas, scaled)])
-    return scaled, ref, fits
+    return scaled, ref, fits & near
 
 
 def _normalise(r, e):

@@ -84,10 +84,11 @@ def test_settle_keeps_values_and_the_scale_of_zeros():
 # the point, group and full-block passes (sor's point passes are 4-blsor's)
 @pytest.mark.parametrize("method", ["4-blsor", "4-blsor-full"])
 def test_held_exponents_give_the_extended_sweeps_beyond_float64(method):
-    """Once the front has passed, the loop holds the exponents for stretches of sweeps
-    (``methods.scales``). On a maze whose field falls far below float64's range, N sweeps that
-    way (the test every 8 sweeps) equal N extended sweeps with the test every sweep (which
-    never holds them), bit for bit: both are the flipped arithmetic, scaled exactly."""
+    """The loop holds the exponents for stretches of sweeps, one per tile (``methods.tile_align``),
+    while the front moves and after it. On a maze whose field falls far below float64's range,
+    N sweeps that way (the test every 8 sweeps) equal N extended sweeps with the test every
+    sweep (which never holds them), bit for bit: both are the flipped arithmetic, scaled
+    exactly."""
     grid = mapgen.perfect_maze(64, 64, corridor=1, wall=1, seed=4)
     goal = tuple(int(v) for v in np.argwhere(~grid)[0])
     kw = dict(formulation="extended", tol=1e-300, patience=10**6, max_iters=400, throw=False)
@@ -99,9 +100,9 @@ def test_held_exponents_give_the_extended_sweeps_beyond_float64(method):
     assert np.all(np.isfinite(u[reach])) and np.min(u[reach]) < np.log(1e-308)  # the premise ...
     front = int(np.argmax(np.asarray(plain.history) < 1.0))  # changes are 1 while cells arrive
     assert 0 < front < int(plain.iterations) - 32
-    # ... and stretches with held exponents ran, after the front, in whole stretches
+    # ... and stretches with held exponents ran, in whole stretches, while the front moved too
     n_held = int(held.held_iterations)
-    assert 0 < n_held <= int(held.iterations) - front and n_held % 8 == 0
+    assert int(held.iterations) - front < n_held <= int(held.iterations) and n_held % 8 == 0
     assert int(plain.held_iterations) == 0
     np.testing.assert_array_equal(np.asarray(held.potential), u)
 

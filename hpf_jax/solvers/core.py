@@ -74,6 +74,27 @@ HELD_FLOOR = 2.0 ** -960
 #: tile of a complete field reached 1,111 (a 512 x 512 Moving AI maze) and was at most 6-600
 #: on the others (``benchmarks/RESULTS.md``).
 TILE_RANGE = HELD_FLOOR * 2.0 ** 64
+#: ... and, around a tile with free cells still at 0 (``formulations.share_tile_exponent``),
+#: where its exponent lies at most ``FRONT_RANGE[0]`` above the smallest of the tiles that
+#: values can come from in one stretch (``front_reach``) and at most ``FRONT_RANGE[1]`` below
+#: the largest: what arrives, at least 2 ** -200 of the smallest (the weights of a few dozen
+#: updates) and at most 2 ** 200 above the largest, is then above ``TILE_RANGE`` and below
+#: 2 ** 1000 at its tile's exponent.
+FRONT_RANGE = (696.0, 800.0)
+
+
+def front_speed(points: bool, extent: int) -> int:
+    """How far values can travel in one sweep, in cells along an axis: one for each point
+    pass (red, black; ``points``: the method has them) and a group's largest extent along
+    an axis (0 for a point method) for each group pass (colour 0, 1)."""
+    return (2 if points else 0) + 2 * extent
+
+
+def front_reach(speed: int, check_every: int, tile: int) -> int:
+    """The tiles of side ``tile`` that values travelling ``speed`` cells a sweep
+    (``front_speed``) can cross in a stretch of ``check_every`` sweeps, and one more for
+    where they start within their tile."""
+    return -(-speed * check_every // tile) + 1
 
 
 #: ``backed_off``: a solve that stalls goes on from its last field with omega brought
@@ -271,11 +292,13 @@ def run(state: Carry, problem: Problem, omega, tol, patience, limit, *, method: 
         cells = methods.damped_omega(open_, om) if damp_walls else (om,) * len(lattice.CELLS)
         settled = None
         if hasattr(form, "settle"):
-            settled = held_sweeps(lambda m, e: methods.tile_align(m, e, TILE_RANGE, unit),
+            reach = front_reach(front_speed(not meth.full, max(meth.group) if meth.blocks else 0), check_every, lattice.T)
+            settled = held_sweeps(lambda m, e: methods.tile_align(m, e, TILE_RANGE, unit, masks.free, reach, FRONT_RANGE),
                                   lambda e: methods.tile_scales(e[0], meth),
                                   lambda e: methods.scales(e, masks, meth),
                                   lambda m, e: methods.align(m, e, meth, masks),
-                                  lambda x, fs, probe: methods.sweep(x, masks, meth, FLIPPED, cells, fs, unit, probe))
+                                  lambda x, fs, probe: methods.sweep(x, masks, meth, FLIPPED, cells, fs, unit, probe),
+                                  functools.partial(stencil.computed_once, unit=unit))
         return loop(c, lambda phi, probe: methods.sweep(phi, masks, meth, form, cells, unit=unit, probe=probe),
                     tol, patience, limit, form=form, check_every=check_every, settled=settled, give_up=give_up,
                     tail=tail)
@@ -387,13 +410,14 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
     test, so a front that moves is never missed between tests.
 
     ``settled``, where given (the extended formulation, ``held_sweeps``), takes over the
-    stretches of ``check_every`` > 1 sweeps once the front of nonzero values has reached
-    every cell it can (the first test without arrivals; until then, and in the last sweeps
-    before ``limit``, ``sweep`` runs): the state is renormalised into mantissas and exponents
-    (``form.settle``), and ``settled(m, e)`` gives the held state and a function running
-    sweeps with its exponents held (the same values at a fraction of the cost), or says
-    that the values do not fit (then ``sweep`` runs a stretch). Up to ``HELD_STRETCHES``
-    stretches share one renormalisation; a cell that arrives (or leaves 0) ends the share.
+    stretches of ``check_every`` > 1 sweeps (but the last sweeps before ``limit``): the
+    state is renormalised into mantissas and exponents (``form.settle``), and ``settled``
+    gives the state held at one exponent per tile, whether its values fit that, and a
+    function running sweeps with the exponents held (the same values at a fraction of the
+    cost). Where they do not fit, each cell's own exponent is held once the front of nonzero
+    values has reached every cell it can (the first test without arrivals), and ``sweep``
+    runs a stretch before that. Up to ``HELD_STRETCHES`` stretches share one
+    renormalisation; a cell that arrives (or leaves 0) ends the share.
 
     ``give_up(c)``, where given, ends the loop early as well (``backed_off``).
 
@@ -423,15 +447,12 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
     # for the stretches and the last sweeps) made a 32^3 flipped SOR sweep 3.4x slower.
     main = lambda c: running(c) & (c.k <= limit - check_every)  # noqa: E731
 
-    def held_share(hold):
-        """Up to ``HELD_STRETCHES`` stretches with the exponents held (``hold(m, e)`` -> the
-        held state and its stretch function), then the state is renormalised: its mantissas
-        stay far inside float64's range in between (``HELD_RANGE``, ``HELD_FLOOR``)."""
+    def held_share(e0, m, e, held):
+        """Up to ``HELD_STRETCHES`` stretches from the held state (m, e) (``settled``; e0 the
+        exponents before it), then the state is renormalised: its mantissas stay far inside
+        float64's range in between (``HELD_RANGE``, ``HELD_FLOOR``)."""
 
         def run_share(c):
-            m0, e0 = zip(*(form.settle(p) for p in c.phi))
-            m, e, held = hold(m0, e0)
-
             def body(ic):
                 cc, i, _ = ic
                 # the mantissas share their exponents: the flipped form's change and arrivals
@@ -456,29 +477,30 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
                 phi.append(jnp.stack([mm, jnp.where(mm == 0, y0, ee)]))
             return cc._replace(phi=tuple(phi))
 
-        return lambda c, _: run_share(c)
+        return run_share
 
-    def fits(c, _):
-        return settled.tiles(*zip(*(form.settle(p) for p in c.phi)))[2]
-
-    def tiled(m, e):
-        m, e, _, held = settled.tiles(m, e)
-        return m, e, held
+    def per_cell(c):
+        m0, e0 = zip(*(form.settle(p) for p in c.phi))
+        m, e, held = settled.cells(m0, e0)
+        return held_share(e0, m, e, held)(c)
 
     def step(cp):
-        """Before the front has passed, one stretch of ``sweep``; after it (``passed``), a
-        share of held stretches, with one exponent per tile where the values fit
-        (``held_sweeps``) and each cell's own elsewhere. Each is a loop that runs at most
-        once, not a ``lax.cond``: under ``vmap`` a cond with a batched test runs both
-        branches for every map, where this loop runs only if some map of the batch takes
-        it. The test is computed only after the front, and the share computes the held
-        state again (one cheap elementwise pass a share)."""
+        """A share of held stretches with one exponent per tile where the values fit
+        (``held_sweeps``), from the first sweep on: the tiles the front has not reached yet
+        take exponents from those around them. Where they do not fit: after the front has
+        passed (``passed``), a share with each cell's own exponent, and before it one
+        stretch of ``sweep``. Each is a loop that runs at most once, not a ``lax.cond``:
+        under ``vmap`` a cond with a batched test runs both branches for every map, where
+        this loop runs only if some map of the batch takes it."""
         c, passed = cp
         passed = passed | ~c.moving
-        tile = _at_most_once(passed, fits, c, jnp.array(False))
-        c = _at_most_once(~passed, lambda c, _: tested(check_every)(c), c, c)
-        c = _at_most_once(tile, held_share(tiled), c, c)
-        return _at_most_once(passed & ~tile, held_share(settled.cells), c, c), passed
+        m0, e0 = zip(*(form.settle(p) for p in c.phi))
+        if settled.once is not None:  # read by the test, the hold and the way back
+            m0, e0 = tuple(map(settled.once, m0)), tuple(map(settled.once, e0))
+        m, e, tile, held = settled.tiles(m0, e0)
+        c = _at_most_once(tile, held_share(e0, m, e, held), c)
+        c = _at_most_once(~tile & passed, per_cell, c)
+        return _at_most_once(~tile & ~passed, tested(check_every), c), passed
 
     if check_every > 1:
         if settled is None:
@@ -506,21 +528,27 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
 # its formula mixes values of one scale. Every factor is a power of two, so each product
 # is exact and rounds nothing: the sweep gives the flipped form's values bit for bit, as
 # the extended update does, wherever both stay in float64's normal range, and each cell
-# gets its own exponent back after the stretches. That range is the limit: a tile whose
-# values lie more than about 2 ** 896 apart (``TILE_RANGE``: beside a thin wall whose other
-# side is reached a long way round) cannot share one exponent exactly, and where one does
-# not fit, the loop runs the extended sweeps instead until the next renormalisation.
-# (Holding each cell's own exponent instead needs four factor arrays a cell, six in 3D,
-# whose memory traffic made a held point sweep cost 2-4x a flipped one: measured in
-# ``benchmarks/RESULTS.md``.) The loop starts holding once the front of nonzero values has
-# passed: a tile with no value yet has no exponent to hold (the extended update gives its
-# cells their neighbours').
+# gets its own exponent back after the stretches.
+#
+# The front of nonzero values moves under held exponents too: a tile it has not reached
+# takes the smallest exponent of the tiles around it that values can come from in one
+# stretch (``front_reach``), so what arrives is far inside the range (``FRONT_RANGE``).
+#
+# That range is the limit: a tile whose values lie more than about 2 ** 896 apart
+# (``TILE_RANGE``: beside a thin wall whose other side is reached a long way round) cannot
+# share one exponent exactly. There the loop holds each cell's own exponent, and the
+# factors are four arrays a cell (six in 3D) whose memory traffic made that sweep cost 2-4x
+# a flipped one where the tiled one costs 1.0-1.5x (``benchmarks/RESULTS.md``); that way
+# needs every cell reached (a cell at 0 has no exponent of its own), so before the front
+# has passed the extended sweeps run instead.
 
 
-def _at_most_once(take, fn, x, default):
-    """``fn(x, default)`` where ``take`` holds, else ``default``: a ``lax.while_loop`` that
-    runs its body at most once (``loop``'s ``step`` says why not ``lax.cond``)."""
-    out, _ = jax.lax.while_loop(lambda dt: dt[1], lambda dt: (fn(x, dt[0]), jnp.array(False)), (default, take))
+def _at_most_once(take, fn, x):
+    """``fn(x)`` where ``take`` holds, else ``x``: a ``lax.while_loop`` that runs its body at
+    most once (``loop``'s ``step`` says why not ``lax.cond``). ``fn`` reads x from the loop's
+    state only, so that XLA can keep it in place (a body that read a copy of x from outside
+    the loop made XLA copy the whole state into the loop, three times a step)."""
+    out, _ = jax.lax.while_loop(lambda st: st[1], lambda st: (fn(st[0]), jnp.array(False)), (x, take))
     return out
 
 
@@ -531,9 +559,11 @@ class Held(NamedTuple):
     tiles: Callable
     #: (m, e) -> (m, e, held): the state with each cell's own exponent (each group's)
     cells: Callable
+    #: x -> x computed once into memory (``stencil.computed_once``), or None
+    once: Callable | None = None
 
 
-def held_sweeps(tile_align, tile_scales, scales, align, sweep) -> Held:
+def held_sweeps(tile_align, tile_scales, scales, align, sweep, once=None) -> Held:
     """``loop``'s ``settled`` for a sweep with held exponents. ``tile_align(m, e)``: the state
     at one exponent per tile, (m, e, fits) (``methods.tile_align``); ``tile_scales(e)``: the
     factors between the tiles of exponents e (``methods.tile_scales``); ``scales(e)``: the
@@ -553,7 +583,7 @@ def held_sweeps(tile_align, tile_scales, scales, align, sweep) -> Held:
         m, e = align(mantissas, exponents)
         return m, e, run_with(scales(tuple(e)))
 
-    return Held(tiles, cells)
+    return Held(tiles, cells, once)
 
 
 def done(state: Carry, omega, tol, patience, max_iters, *, form: Formulation):

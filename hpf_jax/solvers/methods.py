@@ -270,7 +270,7 @@ def align(mantissas, exponents, method: Method, masks: Masks):
     return tuple(m), tuple(e)
 
 
-def tile_align(mantissas, exponents, smallest, unit=None):
+def tile_align(mantissas, exponents, smallest, unit=None, free=None, reach=0, front=None):
     """A held state rescaled so that the 16 cells of each 4 x 4 tile share one exponent, the
     largest of its nonzero cells (``formulations.share_tile_exponent``), for
     ``tile_scales``: (mantissas, the tile exponents as 16 sub-lattices, whether every nonzero
@@ -282,9 +282,18 @@ def tile_align(mantissas, exponents, smallest, unit=None):
     once (``stencil.computed_once``). Without it XLA evaluated their 16-way maximum again in
     every consumer; measured at 1024^2 (SOR), a renormalisation's 64 held sweeps then took
     2.6x the time of 64 flipped ones, and 1.25x with it, and the compile took 2.4x as long
-    (``benchmarks/RESULTS.md``)."""
+    (``benchmarks/RESULTS.md``).
+
+    ``free`` (16 sub-lattices, or None): the cells values may still reach, with ``reach``
+    the tiles they can travel in the sweeps to come and ``front`` the spread of exponents
+    allowed around a tile they have not all reached (``formulations.share_tile_exponent``).
+    """
     once = None if unit is None else functools.partial(stencil.computed_once, unit=unit)
-    m, ref, fits = share_tile_exponent(mantissas, exponents, smallest, once)
+    waiting = around = None
+    if free is not None:
+        waiting = [f & (m == 0) for f, m in zip(free, mantissas)]
+        around = functools.partial(stencil.around, reach=reach, ndim=2)
+    m, ref, fits = share_tile_exponent(mantissas, exponents, smallest, once, waiting, around, front)
     return m, (ref,) * len(CELLS), fits
 
 

@@ -214,3 +214,19 @@ def bfs_host(free, goal):
     start = int(np.ravel_multi_index(tuple(int(v) for v in np.asarray(goal)), free.shape))
     dist = csgraph.shortest_path(graph(free), method="D", directed=False, unweighted=True, indices=start)
     return np.where(np.isfinite(dist), dist, -1).astype(np.int32).reshape(free.shape)
+
+
+def around(x, op, fill, *, reach, ndim):
+    """The reduction ``op`` (``jnp.maximum``, ``jnp.minimum``) of x over the box of ``reach``
+    elements each way around each element of its last ``ndim`` axes, ``fill`` outside: one
+    ``lax.reduce_window`` an axis. (Measured on a tile array of a 270 x 330 room: by shifts of
+    1, 2, 4, ... it cost as much as five flipped sweeps of the room, each shift a kernel of
+    its own.)"""
+    lax_op = jax.lax.max if op is jnp.maximum else jax.lax.min
+    for axis in range(x.ndim - ndim, x.ndim):
+        window = [1] * x.ndim
+        window[axis] = 2 * reach + 1
+        pad = [(0, 0)] * x.ndim
+        pad[axis] = (reach, reach)
+        x = jax.lax.reduce_window(x, jnp.asarray(fill, x.dtype), lax_op, window, (1,) * x.ndim, pad)
+    return x

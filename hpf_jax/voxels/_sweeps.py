@@ -271,11 +271,15 @@ def scales(exponents, method: Method3D):
 TILE = (True, True, True)  # ``inside`` with every axis grouped: the same 2 x 2 x 2 tile
 
 
-def tile_align(mantissas, exponents, smallest, unit=None):
+def tile_align(mantissas, exponents, smallest, unit=None, free=None, reach=0, front=None):
     """The held state with the 8 voxels of each 2 x 2 x 2 tile at one exponent, for
     ``tile_scales``, and whether every tile fits, as in 2D (``solvers/methods.tile_align``)."""
     once = None if unit is None else functools.partial(stencil.computed_once, unit=unit)
-    m, ref, fits = share_tile_exponent(mantissas, exponents, smallest, once)
+    waiting = around = None
+    if free is not None:
+        waiting = [f & (m == 0) for f, m in zip(free, mantissas)]
+        around = functools.partial(stencil.around, reach=reach, ndim=3)
+    m, ref, fits = share_tile_exponent(mantissas, exponents, smallest, once, waiting, around, front)
     return m, (ref,) * len(CELLS), fits
 
 
@@ -333,7 +337,9 @@ def _prepared(occupancy, goal, method: str, form: Formulation, damp_walls: bool)
         unit = stencil.unit_of(jnp.asarray(omega, jnp.float64))
         settled = None
         if hasattr(form, "settle"):
-            settled = core.held_sweeps(lambda m, e: tile_align(m, e, core.TILE_RANGE, unit),
+            reach = core.front_reach(core.front_speed(True, 2 if meth.blocks else 0), check_every, 2)
+            settled = core.held_sweeps(lambda m, e: tile_align(m, e, core.TILE_RANGE, unit, masks.free, reach,
+                                                               core.FRONT_RANGE),
                                        lambda e: tile_scales(e[0], meth),
                                        lambda e: scales(e, meth),
                                        lambda m, e: align(m, e, meth, masks),
