@@ -11,7 +11,8 @@ median of ``--repeats`` warm runs (compiled apart), all variants of a map side b
 process: "flipped" (``methods.sweep`` with the flipped form), "extended" (with the extended
 form), "held" (the loop's stretches: renormalise, one exponent per 4 x 4 tile, the factors
 between tiles, then ``check_every * HELD_STRETCHES`` sweeps with them held, as ``core.loop``
-runs them where the tiles' values fit, without the stopping test). Every variant runs its sweep as the solver does (``core.run``): omega a run-time
+runs them where the tiles' values fit, without the stopping test), "held, per cell" (the same
+with each cell's own exponent, ``methods.scales``: what the loop runs where they do not). Every variant runs its sweep as the solver does (``core.run``): omega a run-time
 value and the block formulas' shared terms computed once (``stencil.computed_once``).
 Maps: n x n open rooms with one long wall (goal near a corner) and the project's room1. The
 field is the starting one with every free cell set to 0.5 (all cells "reached"), so every
@@ -58,13 +59,16 @@ def measure(grid, goal, method, sweeps, repeats, omega=1.85):
     state = lattice.split(ext.encode(values))
     every = settings.DEFAULT_CHECK_EVERY * core.HELD_STRETCHES
 
-    def held_block(phi, w, unit):  # as ``core.loop`` runs a renormalisation's stretches, tests aside
+    def held_block(phi, w, unit, tiled=True):  # as ``core.loop`` runs a renormalisation's stretches, tests aside
         settled = core.held_sweeps(lambda m, e: methods.tile_align(m, e, core.TILE_RANGE, unit),
                                    lambda e: methods.tile_scales(e[0], meth),
                                    lambda e: methods.scales(e, masks, meth),
                                    lambda m, e: methods.align(m, e, meth, masks),
                                    lambda x, fs, probe: methods.sweep(x, masks, meth, flip, w, fs, unit, probe))
         m0, e0 = zip(*(ext.settle(p) for p in phi))
+        if not tiled:
+            m, e, held = settled.cells(m0, e0)
+            return tuple(jnp.stack([x, y]) for x, y in zip(held(m, every)[0], e))
         m, e, fits, held = settled.tiles(m0, e0)
         m, _ = held(m, every)
         m = tuple(jnp.where(fits, x, x0) for x, x0 in zip(m, m0))  # the loop's test, which picks the hold
@@ -76,20 +80,22 @@ def measure(grid, goal, method, sweeps, repeats, omega=1.85):
             return jax.lax.fori_loop(0, sweeps, lambda i, p: methods.sweep(p, masks, meth, form, w, unit=unit), x)
         return jax.jit(run)
 
-    @jax.jit
-    def held(x, om):
-        w, unit = methods.wall_damped_omega(masks.free, om), stencil.unit_of(om)
-        return jax.lax.fori_loop(0, max(1, sweeps // every), lambda i, p: held_block(p, w, unit), x)
+    def held(tiled):
+        def run(x, om):
+            w, unit = methods.wall_damped_omega(masks.free, om), stencil.unit_of(om)
+            return jax.lax.fori_loop(0, max(1, sweeps // every), lambda i, p: held_block(p, w, unit, tiled), x)
+        return jax.jit(run)
 
     runs = {
         "flipped": (bare(flip), linear),
         "extended": (bare(ext), state),
-        "held": (held, state),
+        "held": (held(True), state),
+        "held, per cell": (held(False), state),
     }
     om = jnp.float64(omega)  # an argument, as in a solve: a constant omega would fold the unit away
     out = {}
     for name, (fn, x) in runs.items():
-        n = sweeps if name != "held" else max(1, sweeps // every) * every
+        n = sweeps if not name.startswith("held") else max(1, sweeps // every) * every
         t = common.time_call(lambda: fn(x, om), repeats=repeats)
         out[name] = dict(ms_per_sweep=1e3 * t["median_s"] / n, compile_s=t["compile_s"], sweeps=n)
     return out

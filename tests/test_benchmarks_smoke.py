@@ -161,5 +161,5 @@ def test_held_sweeps(tmp_path):
 
     payload = held_sweeps.main(["--quick", "--sweeps", "64", "--repeats", "1", "--out", str(tmp_path)])
     data = _check(tmp_path, "held_sweeps", payload, {"map", "method", "variant", "ms_per_sweep", "ratio_to_flipped"})
-    assert {r["variant"] for r in data["rows"]} == {"flipped", "extended", "held"}
+    assert {r["variant"] for r in data["rows"]} == {"flipped", "extended", "held", "held, per cell"}
     assert all(r["ms_per_sweep"] > 0 for r in data["rows"])
