@@ -60,7 +60,7 @@ def measure(grid, goal, method, sweeps, repeats, omega=1.85):
     every = settings.DEFAULT_CHECK_EVERY * core.HELD_STRETCHES
 
     def held_block(phi, w, unit, tiled=True):  # as ``core.loop`` runs a renormalisation's stretches, tests aside
-        settled = core.held_sweeps(lambda m, e: methods.tile_align(m, e, core.TILE_RANGE, unit),
+        settled = core.held_sweeps(lambda m, e: core.tile_align(m, e, unit),
                                    lambda e: methods.tile_scales(e[0], meth),
                                    lambda e: methods.scales(e, masks, meth),
                                    lambda m, e: methods.align(m, e, meth, masks),

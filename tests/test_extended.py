@@ -84,7 +84,7 @@ def test_settle_keeps_values_and_the_scale_of_zeros():
 # the point, group and full-block passes (sor's point passes are 4-blsor's)
 @pytest.mark.parametrize("method", ["4-blsor", "4-blsor-full"])
 def test_held_exponents_give_the_extended_sweeps_beyond_float64(method):
-    """The loop holds the exponents for stretches of sweeps, one per tile (``methods.tile_align``),
+    """The loop holds the exponents for stretches of sweeps, one per tile (``core.tile_align``),
     while the front moves and after it. On a maze whose field falls far below float64's range,
     N sweeps that way (the test every 8 sweeps) equal N extended sweeps with the test every
     sweep (which never holds them), bit for bit: both are the flipped arithmetic, scaled
@@ -126,8 +126,8 @@ def _return_corridor(n=64):
 
 
 def _tiles_fit(potential):
-    """Whether a field's held state fits one exponent per tile (``methods.tile_align``)."""
-    from hpf_jax.solvers import core, lattice, methods
+    """Whether a field's held state fits one exponent per tile (``core.tile_align``)."""
+    from hpf_jax.solvers import core, lattice
 
     u = np.asarray(potential)
     h, w = u.shape
@@ -136,7 +136,7 @@ def _tiles_fit(potential):
     psi = np.where(np.isfinite(full), 1.0, 0.0)  # psi = 2 ** e exactly, e = u / log 2 rounded
     e = np.where(np.isfinite(full), np.round(full / np.log(2.0)), formulations.ZERO_EXPONENT)
     m, e = lattice.split(jnp.asarray(psi)), lattice.split(jnp.asarray(e))
-    return bool(methods.tile_align(m, e, core.TILE_RANGE)[2])
+    return bool(core.tile_align(m, e)[2])
 
 
 def test_tile_exponent_is_exact_and_tells_when_a_tile_does_not_fit():

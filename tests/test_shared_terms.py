@@ -38,7 +38,7 @@ def _run_2d(phi, free, goal_mask, omega, *, method, form, unit, held):
     om = methods.wall_damped_omega(masks.free, omega)
     u = stencil.unit_of(omega) if unit else None
     if held:  # the extended form's sweeps with held exponents, as ``core.loop`` runs them
-        settled = core.held_sweeps(lambda m, e: methods.tile_align(m, e, core.TILE_RANGE, u),
+        settled = core.held_sweeps(lambda m, e: core.tile_align(m, e, u),
                                    lambda e: methods.tile_scales(e[0], meth),
                                    lambda e: methods.scales(e, masks, meth),
                                    lambda m, e: methods.align(m, e, meth, masks),

@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..formulations import FLIPPED, Formulation
+from ..formulations import FLIPPED, Formulation, share_tile_exponent
 from ..status import Status
 from . import lattice, methods, stencil
 from .table import get_method
@@ -66,13 +66,13 @@ HELD_RANGE = 2.0 ** 512
 #: (the flipped form's, scaled by powers of two) while every value stays in float64's normal
 #: range, above 2 ** -1022.
 HELD_FLOOR = 2.0 ** -960
-#: The hold with one exponent per 4 x 4 tile (``methods.tile_align``) is taken where every
+#: The hold with one exponent per 4 x 4 tile (``tile_align``) is taken where every
 #: nonzero mantissa, brought to its tile's largest exponent, is at least ``TILE_RANGE``; else
 #: each cell keeps its own exponent for that renormalisation's stretches. 2 ** 64 above
 #: ``HELD_FLOOR``, so a value would have to fall by that much in one renormalisation's
 #: sweeps to end it early. Measured, on real maps the spread of binary exponents inside a
-#: tile of a complete field reached 1,111 (a 512 x 512 Moving AI maze) and was at most 6-600
-#: on the others (``benchmarks/RESULTS.md``).
+#: tile of a complete field reached 1,111 (a 512 x 512 Moving AI maze, at four goals of eight)
+#: and was 4 to 578 on the others (``benchmarks/RESULTS.md``).
 TILE_RANGE = HELD_FLOOR * 2.0 ** 64
 #: ... and, around a tile with free cells still at 0 (``formulations.share_tile_exponent``),
 #: where its exponent lies at most ``FRONT_RANGE[0]`` above the smallest of the tiles that
@@ -293,12 +293,11 @@ def run(state: Carry, problem: Problem, omega, tol, patience, limit, *, method: 
         settled = None
         if hasattr(form, "settle"):
             reach = front_reach(front_speed(not meth.full, max(meth.group) if meth.blocks else 0), check_every, lattice.T)
-            settled = held_sweeps(lambda m, e: methods.tile_align(m, e, TILE_RANGE, unit, masks.free, reach, FRONT_RANGE),
+            settled = held_sweeps(lambda m, e: tile_align(m, e, unit, masks.free, reach, 2),
                                   lambda e: methods.tile_scales(e[0], meth),
                                   lambda e: methods.scales(e, masks, meth),
                                   lambda m, e: methods.align(m, e, meth, masks),
-                                  lambda x, fs, probe: methods.sweep(x, masks, meth, FLIPPED, cells, fs, unit, probe),
-                                  functools.partial(stencil.computed_once, unit=unit))
+                                  lambda x, fs, probe: methods.sweep(x, masks, meth, FLIPPED, cells, fs, unit, probe))
         return loop(c, lambda phi, probe: methods.sweep(phi, masks, meth, form, cells, unit=unit, probe=probe),
                     tol, patience, limit, form=form, check_every=check_every, settled=settled, give_up=give_up,
                     tail=tail)
@@ -495,8 +494,6 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
         c, passed = cp
         passed = passed | ~c.moving
         m0, e0 = zip(*(form.settle(p) for p in c.phi))
-        if settled.once is not None:  # read by the test, the hold and the way back
-            m0, e0 = tuple(map(settled.once, m0)), tuple(map(settled.once, e0))
         m, e, tile, held = settled.tiles(m0, e0)
         c = _at_most_once(tile, held_share(e0, m, e, held), c)
         c = _at_most_once(~tile & passed, per_cell, c)
@@ -520,7 +517,7 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
 # exponents need not move every update: ``loop`` holds them fixed for a stretch of sweeps
 # and renormalises between stretches (``held_sweeps``). While they are held, the 16 cells of
 # each 4 x 4 tile (the 8 voxels of a 2 x 2 x 2 tile in 3D) share one exponent E_t, their
-# largest (``methods.tile_align``): each holds m * 2 ** (E - E_t). A neighbour in the same
+# largest (``tile_align``): each holds m * 2 ** (E - E_t). A neighbour in the same
 # tile is then at the update's scale already, and one in the next tile, u, is brought to it
 # by the factor 2 ** (E_u - E_t) (``formulations.held_factor``), one array per direction
 # computed once per renormalisation (``methods.tile_scales``, ``voxels/_sweeps.tile_scales``).
@@ -543,6 +540,34 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
 # has passed the extended sweeps run instead.
 
 
+def tile_align(mantissas, exponents, unit=None, free=None, reach=0, ndim=2):
+    """A held state (the mantissas and exponents of the sub-lattices, 2D or 3D) rescaled so
+    that the cells of each tile share one exponent, the largest of its nonzero cells
+    (``formulations.share_tile_exponent``), for ``methods.tile_scales`` and
+    ``voxels/_sweeps.tile_scales``: (mantissas, the tile exponents once per sub-lattice,
+    whether the values fit: every nonzero mantissa at least ``TILE_RANGE`` after). Where they
+    do not, a cell lies too far below its tile's largest value to share its scale exactly
+    (beside a thin wall whose other side is reached a long way round), and ``loop`` holds
+    each cell's own exponent instead, or runs the plain sweeps before the front has passed.
+
+    ``unit``: a run-time 1.0 (``stencil.unit_of``) with which the tile exponents are computed
+    once (``stencil.computed_once``). Without it XLA evaluated their maximum over the tile
+    again in every consumer; measured at 1024^2 (SOR), a renormalisation's 64 held sweeps
+    then took 2.6x the time of 64 flipped ones, and 1.25x with it, and the compile took 2.4x
+    as long (``benchmarks/RESULTS.md``).
+
+    ``free`` (the sub-lattices of the free cells, or None): where values may still arrive,
+    with ``reach`` the tiles they can travel in one stretch (``front_reach``): the tiles
+    they have not all reached take exponents from those around them (``FRONT_RANGE``)."""
+    once = None if unit is None else functools.partial(stencil.computed_once, unit=unit)
+    waiting = around = None
+    if free is not None:
+        waiting = [f & (m == 0) for f, m in zip(free, mantissas)]
+        around = functools.partial(stencil.around, reach=reach, ndim=ndim)
+    m, ref, fits = share_tile_exponent(mantissas, exponents, TILE_RANGE, once, waiting, around, FRONT_RANGE)
+    return m, (ref,) * len(mantissas), fits
+
+
 def _at_most_once(take, fn, x):
     """``fn(x)`` where ``take`` holds, else ``x``: a ``lax.while_loop`` that runs its body at
     most once (``loop``'s ``step`` says why not ``lax.cond``). ``fn`` reads x from the loop's
@@ -559,13 +584,11 @@ class Held(NamedTuple):
     tiles: Callable
     #: (m, e) -> (m, e, held): the state with each cell's own exponent (each group's)
     cells: Callable
-    #: x -> x computed once into memory (``stencil.computed_once``), or None
-    once: Callable | None = None
 
 
-def held_sweeps(tile_align, tile_scales, scales, align, sweep, once=None) -> Held:
+def held_sweeps(tile_align, tile_scales, scales, align, sweep) -> Held:
     """``loop``'s ``settled`` for a sweep with held exponents. ``tile_align(m, e)``: the state
-    at one exponent per tile, (m, e, fits) (``methods.tile_align``); ``tile_scales(e)``: the
+    at one exponent per tile, (m, e, fits) (``tile_align``); ``tile_scales(e)``: the
     factors between the tiles of exponents e (``methods.tile_scales``); ``scales(e)``: the
     factors of each cell's own exponents (``methods.scales``); ``align(m, e)``: the state
     with the cells of each group at the group's exponent (``methods.align``); ``sweep(m,
@@ -583,7 +606,7 @@ def held_sweeps(tile_align, tile_scales, scales, align, sweep, once=None) -> Hel
         m, e = align(mantissas, exponents)
         return m, e, run_with(scales(tuple(e)))
 
-    return Held(tiles, cells, once)
+    return Held(tiles, cells)
 
 
 def done(state: Carry, omega, tol, patience, max_iters, *, form: Formulation):

@@ -35,7 +35,7 @@ import itertools
 
 import jax.numpy as jnp
 
-from ..formulations import held_factor, share_exponent, share_tile_exponent
+from ..formulations import held_factor, share_exponent
 from . import blocks, lattice, stencil
 from .lattice import CELLS, T, at, replace
 from .table import Method
@@ -270,36 +270,9 @@ def align(mantissas, exponents, method: Method, masks: Masks):
     return tuple(m), tuple(e)
 
 
-def tile_align(mantissas, exponents, smallest, unit=None, free=None, reach=0, front=None):
-    """A held state rescaled so that the 16 cells of each 4 x 4 tile share one exponent, the
-    largest of its nonzero cells (``formulations.share_tile_exponent``), for
-    ``tile_scales``: (mantissas, the tile exponents as 16 sub-lattices, whether every nonzero
-    mantissa is at least ``smallest`` after, ``core.TILE_RANGE``). Where one is not, a cell
-    lies too far below its tile's largest value to share its scale exactly (beside a thin
-    wall whose other side is reached a long way round), and the loop does not hold.
-
-    ``unit``: a run-time 1.0 (``stencil.unit_of``) with which the tile exponents are computed
-    once (``stencil.computed_once``). Without it XLA evaluated their 16-way maximum again in
-    every consumer; measured at 1024^2 (SOR), a renormalisation's 64 held sweeps then took
-    2.6x the time of 64 flipped ones, and 1.25x with it, and the compile took 2.4x as long
-    (``benchmarks/RESULTS.md``).
-
-    ``free`` (16 sub-lattices, or None): the cells values may still reach, with ``reach``
-    the tiles they can travel in the sweeps to come and ``front`` the spread of exponents
-    allowed around a tile they have not all reached (``formulations.share_tile_exponent``).
-    """
-    once = None if unit is None else functools.partial(stencil.computed_once, unit=unit)
-    waiting = around = None
-    if free is not None:
-        waiting = [f & (m == 0) for f, m in zip(free, mantissas)]
-        around = functools.partial(stencil.around, reach=reach, ndim=2)
-    m, ref, fits = share_tile_exponent(mantissas, exponents, smallest, once, waiting, around, front)
-    return m, (ref,) * len(CELLS), fits
-
-
 def tile_scales(ref, method: Method):
     """The factors of a held sweep whose 16 cells of each 4 x 4 tile share one exponent,
-    ``ref`` (one (H/4, W/4) array: ``tile_align``): (group, point), with ``group``
+    ``ref`` (one (H/4, W/4) array: ``core.tile_align``): (group, point), with ``group``
     {corner: outside factors per cell} for a block method's group passes and ``point``
     {cell: its 4 neighbours' factors} for the point passes (None where the method has
     none). A factor is None (none needed) for a neighbour in the cell's own tile, and for one

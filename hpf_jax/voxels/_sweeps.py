@@ -40,7 +40,7 @@ from typing import Callable
 import jax
 import jax.numpy as jnp
 
-from ..formulations import FLIPPED, Formulation, held_factor, share_exponent, share_tile_exponent
+from ..formulations import FLIPPED, Formulation, held_factor, share_exponent
 from ..solvers import core, stencil
 from . import _blocks
 
@@ -271,18 +271,6 @@ def scales(exponents, method: Method3D):
 TILE = (True, True, True)  # ``inside`` with every axis grouped: the same 2 x 2 x 2 tile
 
 
-def tile_align(mantissas, exponents, smallest, unit=None, free=None, reach=0, front=None):
-    """The held state with the 8 voxels of each 2 x 2 x 2 tile at one exponent, for
-    ``tile_scales``, and whether every tile fits, as in 2D (``solvers/methods.tile_align``)."""
-    once = None if unit is None else functools.partial(stencil.computed_once, unit=unit)
-    waiting = around = None
-    if free is not None:
-        waiting = [f & (m == 0) for f, m in zip(free, mantissas)]
-        around = functools.partial(stencil.around, reach=reach, ndim=3)
-    m, ref, fits = share_tile_exponent(mantissas, exponents, smallest, once, waiting, around, front)
-    return m, (ref,) * len(CELLS), fits
-
-
 def tile_scales(ref, method: Method3D):
     """The factors of a held sweep with one exponent per tile, ``ref``, as in
     2D (``solvers/methods.tile_scales``): (group, point), ``group`` {base: outside factors
@@ -338,8 +326,7 @@ def _prepared(occupancy, goal, method: str, form: Formulation, damp_walls: bool)
         settled = None
         if hasattr(form, "settle"):
             reach = core.front_reach(core.front_speed(True, 2 if meth.blocks else 0), check_every, 2)
-            settled = core.held_sweeps(lambda m, e: tile_align(m, e, core.TILE_RANGE, unit, masks.free, reach,
-                                                               core.FRONT_RANGE),
+            settled = core.held_sweeps(lambda m, e: core.tile_align(m, e, unit, masks.free, reach, 3),
                                        lambda e: tile_scales(e[0], meth),
                                        lambda e: scales(e, meth),
                                        lambda m, e: align(m, e, meth, masks),
