@@ -135,9 +135,10 @@ def shifted(x, s, axis, ndim):
     ends in at least one padded layer of walls on every axis (``core.pad_shape``,
     ``voxels._sweeps.pad_shape``). A shift by -1 reads the sub-lattice of the tile's last
     layer on that axis, whose last layer is that padding, and every wall holds the same fixed
-    value, the one at x's last element. (The held sweeps shift the tile exponents too,
-    ``methods.tile_scales``: there the fill is some tile's exponent, but the factor it gives,
-    ``formulations.held_factor``, is finite, and it scales only the frame's walls, 0.)
+    value, the one at x's last element. (The held sweeps shift exponents too, per cell or
+    per tile, ``methods.scales`` and ``methods.tile_scales``: whatever exponent the fill
+    brings, the factor it gives, ``formulations.held_factor``, is finite, and it scales only
+    terms that are 0 (the frame's walls) or that no update keeps.)
     A shift by +1 fills the layer of the cells of the grid's last layer, walls whose updates
     every pass discards (a block formula never reads a fixed cell's own terms), so any value
     serves. A pass gives the values of the wrapped shift bit for bit, at less cost:
