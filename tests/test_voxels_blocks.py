@@ -155,10 +155,10 @@ def test_extended_is_flipped_bit_for_bit():
 
 @pytest.mark.parametrize("method", ["sor", "8-blsor"])
 def test_held_exponents_give_the_extended_sweeps_beyond_float64(method):
-    """Once the front has passed, the loop holds the extended form's exponents for stretches of
-    sweeps (as in 2D): on a maze whose field falls far below float64's range, N sweeps that
-    way equal N extended sweeps with the test every sweep (which never holds them), bit for
-    bit."""
+    """The loop holds the extended form's exponents for stretches of sweeps, one per tile where
+    the values fit and each voxel's own after the front elsewhere (as in 2D): on a maze whose
+    field falls far below float64's range, N sweeps that way equal N extended sweeps with the
+    test every sweep (which never holds them), bit for bit."""
     grid = worlds.maze(15, 15, 15, seed=1)
     goal = tuple(int(v) for v in np.argwhere(~grid)[0])
     # the last arrival comes near sweep 262 (sor), convergence near 325
