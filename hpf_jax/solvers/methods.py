@@ -220,22 +220,10 @@ def scales(exponents, masks, method: Method):
     block method's group passes (the group's exponent is its scale, shared by the cells of
     every group its pass updates: ``align``), and ``point`` {cell: its 4 neighbours'
     factors} for the point passes (None where the method has none)."""
-    group = None
-    if method.blocks:
-        group = {}
-        for corner in group_corners(method.group):
-            cells = group_cells(corner, method.group)
-            # each free cell's scale is its exponent, which the cells of a group its pass
-            # updates share (``align``; the two cells of an ``alone`` group keep their own)
-            near = [[held_factor(at(exponents, ca, cb, dr, dc), exponents[ca * T + cb])
-                     for dr, dc in outside_neighbours((ca, cb), cells)]
-                    for ca, cb in cells]
-            group[corner] = near
-    point = None
-    if not method.full:
-        point = {(a, b): [held_factor(at(exponents, a, b, dr, dc), exponents[a * T + b]) for dr, dc in _STEPS]
-                 for a, b in CELLS}
-    return group, point
+    # each free cell's scale is its exponent, which the cells of a group its pass updates
+    # share (``align``; the two cells of an ``alone`` group keep their own)
+    return _factor_lists(lambda a, b, dr, dc: held_factor(at(exponents, a, b, dr, dc), exponents[a * T + b]),
+                         method)
 
 
 def align(mantissas, exponents, method: Method, masks: Masks):
@@ -290,6 +278,13 @@ def tile_scales(ref, method: Method):
     def factor(a, b, dr, dc):
         return None if 0 <= a + dr < T and 0 <= b + dc < T else across[(dr, dc)]
 
+    return _factor_lists(factor, method)
+
+
+def _factor_lists(factor, method: Method):
+    """(group, point) of ``scales`` and ``tile_scales``, from ``factor(a, b, dr, dc)``: the
+    factor (or None) that brings the neighbour at (dr, dc) of sub-lattice (a, b) to the
+    scale of the update of (a, b)."""
     group = None
     if method.blocks:
         group = {}

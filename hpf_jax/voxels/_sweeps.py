@@ -256,16 +256,7 @@ def scales(exponents, method: Method3D):
     (``solvers/methods.scales``): (group, point), ``group`` {base: outside factors per voxel}
     with the group's exponent as its scale (shared by the voxels of the groups its pass
     updates: ``align``), ``point`` {cell: its 6 neighbours' factors}."""
-    group = None
-    if method.blocks:
-        group = {}
-        for base in group_bases(method.group):
-            cells = group_cells(base, method.group)
-            ref = exponents[index(cells[0])]
-            group[base] = [[held_factor(at(exponents, c, off), ref) for off in STEPS if not inside(c, off, method.group)]
-                           for c in cells]
-    point = {cell: [held_factor(at(exponents, cell, off), exponents[index(cell)]) for off in STEPS] for cell in CELLS}
-    return group, point
+    return _factor_lists(lambda cell, off, own: held_factor(at(exponents, cell, off), exponents[index(own)]), method)
 
 
 TILE = (True, True, True)  # ``inside`` with every axis grouped: the same 2 x 2 x 2 tile
@@ -285,15 +276,21 @@ def tile_scales(ref, method: Method3D):
                 x = stencil.shifted(x, d, axis - 3, 3)
         across[off] = held_factor(x, ref)
 
-    def factor(cell, off):
-        return None if inside(cell, off, TILE) else across[off]
+    return _factor_lists(lambda cell, off, own: None if inside(cell, off, TILE) else across[off], method)
 
+
+def _factor_lists(factor, method: Method3D):
+    """(group, point) of ``scales`` and ``tile_scales``, from ``factor(cell, off, own)``: the
+    factor (or None) that brings the neighbour at ``off`` of sub-lattice ``cell`` to the
+    scale of voxel ``own`` (a group's first voxel in a group pass, the voxel in a point pass)."""
     group = None
     if method.blocks:
-        group = {base: [[factor(c, off) for off in STEPS if not inside(c, off, method.group)]
-                        for c in group_cells(base, method.group)]
-                 for base in group_bases(method.group)}
-    return group, {cell: [factor(cell, off) for off in STEPS] for cell in CELLS}
+        group = {}
+        for base in group_bases(method.group):
+            cells = group_cells(base, method.group)
+            group[base] = [[factor(c, off, cells[0]) for off in STEPS if not inside(c, off, method.group)]
+                           for c in cells]
+    return group, {cell: [factor(cell, off, cell) for off in STEPS] for cell in CELLS}
 
 
 def problem(occupancy, goal):
