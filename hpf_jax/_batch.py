@@ -70,15 +70,18 @@ def _store(result, slots, idx, mask):
 
 
 def run_to(fns, state, problem, omega, tol, patience, limit, max_iters: int):
-    """``fns["run"]`` to ``limit`` (per map), then ``fns["tail"]`` for the fewer than
-    ``check_every`` sweeps it leaves before a limit that is not a whole number of stretches
-    away (``core.loop``'s ``tail``): called, and so compiled, only when some map is still
-    running short of its limit. Returns (the state, per map whether it is finished: stopped
-    by the rule or at ``max_iters``)."""
+    """``fns["run"]`` to ``limit`` (per map); then ``fns["cells"]``, the loop that holds each
+    cell's own exponent, from where ``run`` handed a map over to it (``core.loop``'s
+    ``hold``); then ``fns["tail"]`` for the fewer than ``check_every`` sweeps left before a
+    limit that is not a whole number of stretches away (its ``tail``). The last two are
+    called, and so compiled, only when some map needs them. Returns (the state, per map
+    whether it is finished: stopped by the rule or at ``max_iters``)."""
     def stopped(s):  # by the rule, not by a sweep limit
         return np.asarray(fns["done"](s, omega, tol, patience, jnp.int32(np.iinfo(np.int32).max)))
 
     state = fns["run"](state, problem, omega, tol, patience, limit)
+    if np.any(np.asarray(state.handover)):
+        state = fns["cells"](state, problem, omega, tol, patience, limit)
     done = stopped(state)
     if np.any(~done & (np.asarray(state.k) < np.asarray(limit))):
         state = fns["tail"](state, problem, omega, tol, patience, limit)

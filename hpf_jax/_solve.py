@@ -343,7 +343,8 @@ def _omega(settings, occ, goals, batched):
 
 #: Per compiled piece, which arguments are per map (1) and which are shared (0): the vmap axes
 #: here, and which arguments a batch over devices splits (``sharding.BatchPlan.wrap_solver``).
-BATCHED_ARGS = dict(problem=(1, 1, 1), init=(1,), run=(1, 1, 1, 0, 0, 1), tail=(1, 1, 1, 0, 0, 1), finish=(1, 1, 1, 0, 0),
+BATCHED_ARGS = dict(problem=(1, 1, 1), init=(1,), run=(1, 1, 1, 0, 0, 1), cells=(1, 1, 1, 0, 0, 1),
+                    tail=(1, 1, 1, 0, 0, 1), finish=(1, 1, 1, 0, 0),
                     done=(1, 1, 0, 0, 0))
 
 
@@ -356,16 +357,20 @@ def _compiled(method, form_name, history, damp_walls, check_every):
 
 
 def _pieces(method, form, history, damp_walls, check_every):
-    """The per-map pieces of a solve: the problem, the start, the loop (``run``, and ``tail``
-    for the last sweeps before max_iters), the result and the stopping test."""
+    """The per-map pieces of a solve: the problem, the start, the loop (``run``; ``cells``,
+    the loop that holds each cell's own exponent, from where ``run`` handed a solve over;
+    ``tail`` for the last sweeps before max_iters), the result and the stopping test."""
+    loop = functools.partial(core.run, method=method, form=form, damp_walls=damp_walls)
     return dict(
         problem=core.make_problem,
         init=functools.partial(core.init, form=form, history=history),
-        # the loop to its last whole stretch of check_every sweeps, and the sweeps left after
-        # it before max_iters (``core.loop``'s ``tail``; compiled only if a solve needs them)
-        run=functools.partial(core.run, method=method, form=form, damp_walls=damp_walls, check_every=check_every,
-                              tail=check_every == 1),
-        tail=functools.partial(core.run, method=method, form=form, damp_walls=damp_walls, check_every=1),
+        # the loop to its last whole stretch of check_every sweeps, or to where a solve needs
+        # each cell's own held exponent (``core.loop``'s ``hold``), the loop with those from
+        # there, and the sweeps left after them before max_iters (its ``tail``); the last
+        # two compiled only if a solve needs them
+        run=functools.partial(loop, check_every=check_every, tail=check_every == 1, hold="tiles"),
+        cells=functools.partial(loop, check_every=check_every, tail=check_every == 1, hold="cells"),
+        tail=functools.partial(loop, check_every=1),
         finish=functools.partial(core.finish, form=form),
         done=functools.partial(core.done, form=form),
     )
@@ -373,13 +378,13 @@ def _pieces(method, form, history, damp_walls, check_every):
 
 @functools.lru_cache(maxsize=None)
 def _compiled_one(method, form_name, history, damp_walls, check_every):
-    """``_compiled``'s pieces of a pool slot (``run``, ``tail``, ``done``) for a pool of one
+    """``_compiled``'s pieces of a pool slot (``run``, ``cells``, ``tail``, ``done``) for a pool of one
     slot (a map alone, or a batch of large maps on the CPU), compiled unbatched on the map in
     the slot (``_batch.unbatched``): half the compile time, the same results bit for bit (as
     they must be for a map alone to equal itself in a batch: the tests check it)."""
     pieces = _pieces(method, get_formulation(form_name), history, damp_walls, check_every)
     return {name: jax.jit(_batch.unbatched(pieces[name], tuple(0 if b else None for b in BATCHED_ARGS[name])))
-            for name in ("run", "tail", "done")}
+            for name in ("run", "cells", "tail", "done")}
 
 
 def _run_in_chunks(fns, state, problem, omega, tol, patience, settings, report):

@@ -174,6 +174,67 @@ def test_held_exponents_give_the_extended_sweeps_beyond_float64(method):
     np.testing.assert_array_equal(np.asarray(held.potential), u)
 
 
+def _return_corridor_3d(n=68):
+    """A one-voxel corridor in one layer, winding from the goal at (0, 3, 3) down the layer in
+    rows six apart and back up column 1 to (0, 2, 2): the goal and the corridor's far end lie
+    diagonally in one 2 x 2 x 2 tile, their values about 2 ** -1500 apart."""
+    g = np.ones((1, n, n), bool)
+    rows = list(range(3, n - 8, 6))
+    for i, r in enumerate(rows):
+        g[0, r, 3:n - 1] = False
+        if i + 1 < len(rows):
+            c = n - 2 if i % 2 == 0 else 3
+            g[0, r:rows[i + 1] + 1, c] = False
+    assert len(rows) % 2 == 0  # the last row runs right to left, to column 3
+    g[0, rows[-1], 1:4] = False
+    g[0, 2:rows[-1] + 1, 1] = False
+    g[0, 2, 2] = False
+    return g, (0, 3, 3)
+
+
+def test_the_per_voxel_hold_is_a_loop_of_its_own_handed_over_to(monkeypatch):
+    """As in 2D: the first loop hands the solve over where the tiles stop fitting after the
+    front, and the loop with each voxel's own held exponent goes on. N sweeps that way, past
+    the handover, equal N extended sweeps with the test every sweep, bit for bit; the field
+    is the direct solve's."""
+    from hpf_jax.voxels import _solve
+
+    grid, goal = _return_corridor_3d()
+    real = _solve._compiled_sweeps
+    calls = []
+
+    def compiled(*config):
+        fns = real(*config)
+
+        def recorded(name):
+            def call(*args):
+                out = fns[name](*args)
+                calls.append((name, int(np.asarray(out.k)[0]), bool(np.asarray(out.handover)[0])))
+                return out
+            return call
+
+        return dict(fns, run=recorded("run"), cells=recorded("cells"))
+
+    monkeypatch.setattr(_solve, "_compiled_sweeps", compiled)
+    sol = voxels.solve(grid, goal, method="sor", formulation="extended")
+    (run, k, handed), (cells, k_end, again) = calls
+    assert (run, cells) == ("run", "cells") and handed and not again and 0 < k < k_end == int(sol.iterations)
+    direct = voxels.solve(grid, goal, method="direct", formulation="extended")
+    reach = np.asarray(sol.reachable)
+    u = np.asarray(sol.potential)
+    assert np.min(u[reach]) < -1200 * np.log(2.0) and int(sol.stuck_cells) == 0
+    np.testing.assert_allclose(u[reach], np.asarray(direct.potential)[reach], rtol=1e-12, atol=1e-12)
+    n = k_end - 8  # past the handover
+    assert k < n
+    kw = dict(method="sor", formulation="extended", tol=1e-300, patience=10**6, max_iters=n, throw=False)
+    calls.clear()
+    held = voxels.solve(grid, goal, check_every=8, **kw)
+    assert [name for name, _, _ in calls] == ["run", "cells"] and int(held.held_iterations) > 0
+    plain = voxels.solve(grid, goal, check_every=1, **kw)
+    assert int(held.iterations) == int(plain.iterations) == n and int(plain.held_iterations) == 0
+    np.testing.assert_array_equal(np.asarray(held.potential), np.asarray(plain.potential))
+
+
 @pytest.mark.parametrize("width", [None, 2])
 def test_batch_equals_each_grid_alone(width, monkeypatch):
     """A batch against each grid alone (a grid alone is a batch of one): bit for bit, the same

@@ -231,6 +231,12 @@ class Carry(NamedTuple):
     #: sweeps run with the exponents held (``loop``'s ``settled``: the extended formulation's
     #: cheap stretches); 0 in every other formulation and where the loop never held them
     held: jax.Array
+    #: a test has found no arrivals: the front of nonzero values has reached every cell it
+    #: can (``loop``; in the carry, so that a solve run in chunks or handed over keeps it)
+    passed: jax.Array
+    #: the loop stopped to hand the solve over to another compiled loop (``loop``'s ``hold``):
+    #: its values need each cell's own held exponent (or, in that loop, its tiles' again)
+    handover: jax.Array
 
 
 def start(phi, history: int) -> Carry:
@@ -238,7 +244,7 @@ def start(phi, history: int) -> Carry:
     inf = jnp.array(jnp.inf, jnp.float64)
     zero = jnp.int32(0)
     return Carry(phi, zero, inf, inf, zero, jnp.full((history,), jnp.nan, jnp.float64), jnp.array(True),
-                 inf, zero, zero, zero)
+                 inf, zero, zero, zero, jnp.array(False), jnp.array(False))
 
 
 def advance(c: Carry, new, k, change, moving) -> Carry:
@@ -252,7 +258,8 @@ def advance(c: Carry, new, k, change, moving) -> Carry:
     if hist.shape[0]:
         hist = hist.at[k - 1].set(change, mode="drop")
     return Carry(new, k, change, jnp.where(low, change, c.best), jnp.where(low, k, c.best_k), hist, moving,
-                 jnp.where(rec, change, record), jnp.where(rec, k, record_k), c.backoffs, c.held)
+                 jnp.where(rec, change, record), jnp.where(rec, k, record_k), c.backoffs, c.held, c.passed,
+                 c.handover)
 
 
 #: ``stop_reason`` of a loop that has not stopped yet.
@@ -278,18 +285,19 @@ def stop_reason(c: Carry, tol, patience, max_iters, form: Formulation):
 
 
 def run(state: Carry, problem: Problem, omega, tol, patience, limit, *, method: str, form: Formulation,
-        damp_walls: bool, check_every: int = 1, tail: bool = True) -> Carry:
+        damp_walls: bool, check_every: int = 1, tail: bool = True, hold: str = "any") -> Carry:
     """Sweep until a stop condition holds or ``limit`` sweeps are done in all (``loop``;
-    ``tail=False``: to the last whole stretch of ``check_every`` sweeps before ``limit``), with
-    omega brought nearer 1 where the solve stalls (``backed_off``). ``omega``: the omega the
-    solve started with; the carry's ``backoffs`` says how far it has been brought down."""
+    ``tail=False``: to the last whole stretch of ``check_every`` sweeps before ``limit``;
+    ``hold``: the held sweeps compiled, and a handover where others are needed), with omega
+    brought nearer 1 where the solve stalls (``backed_off``). ``omega``: the omega the solve
+    started with; the carry's ``backoffs`` says how far it has been brought down."""
     meth = get_method(method)
     masks = methods.make_masks(lattice.split(problem.free), meth, lattice.split(problem.goal_mask))
     open_ = methods.open_cells(problem.free) if damp_walls else None
 
     def run_at(c, om, give_up):
         unit = stencil.unit_of(om)
-        cells = methods.damped_omega(open_, om) if damp_walls else (om,) * len(lattice.CELLS)
+        omegas = methods.damped_omega(open_, om) if damp_walls else (om,) * len(lattice.CELLS)
         settled = None
         if hasattr(form, "settle"):
             reach = front_reach(front_speed(not meth.full, max(meth.group) if meth.blocks else 0), check_every, lattice.T)
@@ -297,10 +305,10 @@ def run(state: Carry, problem: Problem, omega, tol, patience, limit, *, method: 
                                   lambda e: methods.tile_scales(e[0], meth),
                                   lambda e: methods.scales(e, masks, meth),
                                   lambda m, e: methods.align(m, e, meth, masks),
-                                  lambda x, fs, probe: methods.sweep(x, masks, meth, FLIPPED, cells, fs, unit, probe))
-        return loop(c, lambda phi, probe: methods.sweep(phi, masks, meth, form, cells, unit=unit, probe=probe),
+                                  lambda x, fs, probe: methods.sweep(x, masks, meth, FLIPPED, omegas, fs, unit, probe))
+        return loop(c, lambda phi, probe: methods.sweep(phi, masks, meth, form, omegas, unit=unit, probe=probe),
                     tol, patience, limit, form=form, check_every=check_every, settled=settled, give_up=give_up,
-                    tail=tail)
+                    tail=tail, hold=hold)
 
     return backed_off(state, run_at, omega, tol, patience, limit, form=form)
 
@@ -327,7 +335,10 @@ def backed_off(state: Carry, run_at, omega, tol, patience, limit, *, form: Formu
     does the same sweeps as one call: the first run of a call goes on at the carry's omega,
     and a stall found at a chunk's end (``limit``) backs off at the start of the next call,
     before its first sweep (``done`` calls such a solve unfinished). At the solve's own
-    sweep limit nothing is left to back off for: a solve that stagnates there is STAGNATED."""
+    sweep limit nothing is left to back off for: a solve that stagnates there is STAGNATED.
+    A run that stopped to hand the solve over (``Carry.handover``) is not backed off: the
+    loop it is handed to (this function again, whose first run clears the flag) goes on
+    from the same state, and backs off there if it must."""
 
     left = lambda c: backoff_left(c, omega)  # noqa: E731
 
@@ -336,7 +347,7 @@ def backed_off(state: Carry, run_at, omega, tol, patience, limit, *, form: Formu
         reason = stop_reason(c, tol, patience, limit, form)
         # stopped STAGNATED short of the limit, or given up (still running by the rule) at a stall
         stuck = ((reason == Status.STAGNATED) & (c.k < limit)) | ((reason == RUNNING) & stalling(c, patience, form))
-        return first | (stuck & left(c))
+        return first | (stuck & left(c) & ~c.handover)
 
     def body(s):
         c, first = s
@@ -350,7 +361,7 @@ def backed_off(state: Carry, run_at, omega, tol, patience, limit, *, form: Formu
             jnp.array(False)
 
     omega = jnp.asarray(omega, jnp.float64)
-    c, _ = jax.lax.while_loop(again, body, (state, jnp.array(True)))
+    c, _ = jax.lax.while_loop(again, body, (state._replace(handover=jnp.array(False)), jnp.array(True)))
     return c
 
 
@@ -393,7 +404,7 @@ def stretch(sweep, phi, n: int, form: Formulation):
 
 
 def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_every: int = 1,
-         settled=None, give_up=None, tail: bool = True) -> Carry:
+         settled=None, give_up=None, tail: bool = True, hold: str = "any") -> Carry:
     """The ``lax.while_loop`` of ``sweep`` to its stop, shared by the 2D and the 3D solvers.
     ``sweep(phi, probe)``: one sweep of ``Carry.phi`` (a tuple of arrays in any dimension),
     returning (the new phi, its max-norm change where ``probe`` holds), as ``stretch`` asks.
@@ -420,6 +431,17 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
 
     ``give_up(c)``, where given, ends the loop early as well (``backed_off``).
 
+    ``hold`` (with ``settled``): which held sweeps the loop holds. "any": all of them, one
+    compiled loop. "tiles": the tiled ones and the stretches of ``sweep`` before the front
+    has passed; where the tiles do not fit after it, the loop stops with the solve handed
+    over (``Carry.handover``). "cells": each cell's own exponent, for a solve handed over
+    (the front has passed; a map that was not handed over is handed back). A solve runs
+    "tiles", and "cells" from where that stops, until its next chunk (``hpf_jax._batch.run_to``),
+    so "cells" is compiled only when some solve needs it, and is out of the compile of
+    every solve whose tiles fit once the front has passed: most maps
+    (``benchmarks/RESULTS.md``). Every way's values are the extended sweeps' bit for bit,
+    so the fields, the stopping tests and the sweeps are the same as in one loop.
+
     ``tail=False`` (with ``check_every`` > 1): the loop ends at the last whole stretch before
     ``limit``, still running if fewer than ``check_every`` sweeps are left; the same loop with
     ``check_every=1`` runs those last sweeps, the same sweeps as ``tail=True`` would. That
@@ -430,7 +452,7 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
     """
 
     def running(c):
-        going = stop_reason(c, tol, patience, limit, form) == RUNNING
+        going = (stop_reason(c, tol, patience, limit, form) == RUNNING) & ~c.handover
         return going if give_up is None else going & ~give_up(c)
 
     def tested(n):
@@ -483,27 +505,33 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
         m, e, held = settled.cells(m0, e0)
         return held_share(e0, m, e, held)(c)
 
-    def step(cp):
+    def step(c):
         """A share of held stretches with one exponent per tile where the values fit
         (``held_sweeps``), from the first sweep on: the tiles the front has not reached yet
         take exponents from those around them. Where they do not fit: after the front has
-        passed (``passed``), a share with each cell's own exponent, and before it one
-        stretch of ``sweep``. Each is a loop that runs at most once, not a ``lax.cond``:
+        passed (``Carry.passed``), a share with each cell's own exponent (or, in a loop
+        that holds "tiles", the handover), and before it one stretch of ``sweep``. Each is a
+        loop that runs at most once, not a ``lax.cond``:
         under ``vmap`` a cond with a batched test runs both branches for every map, where
         this loop runs only if some map of the batch takes it."""
-        c, passed = cp
-        passed = passed | ~c.moving
+        c = c._replace(passed=c.passed | ~c.moving)
+        passed = c.passed
+        if hold == "cells":
+            return _at_most_once(passed, per_cell, c)._replace(handover=~passed)
         m0, e0 = zip(*(form.settle(p) for p in c.phi))
         m, e, tile, held = settled.tiles(m0, e0)
         c = _at_most_once(tile, held_share(e0, m, e, held), c)
-        c = _at_most_once(~tile & passed, per_cell, c)
-        return _at_most_once(~tile & ~passed, tested(check_every), c), passed
+        if hold == "any":
+            c = _at_most_once(~tile & passed, per_cell, c)
+        else:
+            c = c._replace(handover=~tile & passed)
+        return _at_most_once(~tile & ~passed, tested(check_every), c)
 
     if check_every > 1:
         if settled is None:
             state = jax.lax.while_loop(main, tested(check_every), state)
         else:
-            state, _ = jax.lax.while_loop(lambda cp: main(cp[0]), step, (state, jnp.array(False)))
+            state = jax.lax.while_loop(main, step, state)
         if not tail:
             return state
     return jax.lax.while_loop(running, tested(1), state)

@@ -165,6 +165,9 @@ def _sweep(occ, goals, form, method, omega, spent, tol, patience, max_iters, dam
         take = np.concatenate([np.arange(i, i + n), np.full(width - n, i)])
         grids, gs, rs = occ_j[take], goals_j[take], jnp.asarray(reach[take])
         state = fns["run"](grids, gs, omega[take], *scalars)
+        if np.any(np.asarray(state.handover)):
+            # a grid needs each voxel's own held exponent (``core.loop``'s ``hold``)
+            state = fns["cells"](state, grids, gs, omega[take], *scalars)
         stopped = np.asarray(fns["done"](state, omega[take], *scalars[:2]))
         if check_every > 1 and np.any(~stopped & (np.asarray(state.k) < max_iters)):
             # the sweeps left before max_iters, fewer than check_every (``core.loop``'s tail)
@@ -193,17 +196,20 @@ def _finish(state, occ, goal, reach, omega, tol, patience, *, form):
 @functools.lru_cache(maxsize=None)
 def _compiled_sweeps(method, form_name, damp, check_every, one: bool = False):
     """The vmapped pieces of a batch's solve: ``run`` (to the last whole stretch of
-    ``check_every`` sweeps before max_iters, backing off omega on a stall),
-    ``tail`` (the sweeps left, compiled only when a solve reaches them), ``done`` (stopped by
+    ``check_every`` sweeps before max_iters, backing off omega on a stall, or to where a grid
+    needs each voxel's own held exponent), ``cells`` (the loop that holds those, from
+    there), ``tail`` (the sweeps left; these two compiled only when a solve needs them), ``done`` (stopped by
     the rule) and ``finish``. ``one``: for groups of one grid, the same (1, ...) arguments and
     results, each piece compiled unbatched on the grid inside: the vmapped loop at batch size
     one compiled about twice as long, for the same results bit for bit (``benchmarks/RESULTS.md``;
     the batch tests check that a batch equals its grids alone)."""
     form = get_formulation(form_name)
     kw = dict(method=method, form=form, damp_walls=damp)
-    run = functools.partial(_sweeps.run, check_every=check_every, tail=check_every == 1, **kw)
+    run = functools.partial(_sweeps.run, check_every=check_every, tail=check_every == 1, hold="tiles", **kw)
+    cells = functools.partial(_sweeps.run_on, check_every=check_every, tail=check_every == 1, hold="cells", **kw)
     pieces = dict(
         run=(run, (0, 0, 0, None, None, None)),
+        cells=(cells, (0, 0, 0, 0, None, None, None)),
         tail=(functools.partial(_sweeps.run_tail, **kw), (0, 0, 0, 0, None, None, None)),
         # stopped by the rule (not by a sweep limit)
         done=(lambda state, omega, tol, patience: core.done(state, omega, tol, patience, np.iinfo(np.int32).max,

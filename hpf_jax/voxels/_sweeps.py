@@ -302,7 +302,7 @@ def problem(occupancy, goal):
 
 def _prepared(occupancy, goal, method: str, form: Formulation, damp_walls: bool):
     """(occupied voxels, goal mask, ``run_at(state, omega, give_up, tol, patience, max_iters,
-    check_every, tail)``: the loop of one grid at one omega, ``core.loop``)."""
+    check_every, tail, hold)``: the loop of one grid at one omega, ``core.loop``)."""
     meth = METHODS[method]
     occupied, goal_mask = problem(occupancy, goal)
     fixed = occupied | goal_mask
@@ -317,7 +317,7 @@ def _prepared(occupancy, goal, method: str, form: Formulation, damp_walls: bool)
             return tuple(jnp.where(n, 1.0, omega) for n in near_fixed)
         return (omega,) * len(CELLS)
 
-    def run_at(state, omega, give_up, tol, patience, max_iters, check_every, tail=True):
+    def run_at(state, omega, give_up, tol, patience, max_iters, check_every, tail=True, hold="any"):
         om = per_voxel(omega)
         unit = stencil.unit_of(jnp.asarray(omega, jnp.float64))
         settled = None
@@ -330,24 +330,37 @@ def _prepared(occupancy, goal, method: str, form: Formulation, damp_walls: bool)
                                        lambda x, fs, probe: sweep(x, masks, meth, FLIPPED, om, fs, unit, probe))
         return core.loop(state, lambda phi, probe: sweep(phi, masks, meth, form, om, unit=unit, probe=probe),
                          tol, patience, max_iters,
-                         form=form, check_every=check_every, settled=settled, give_up=give_up, tail=tail)
+                         form=form, check_every=check_every, settled=settled, give_up=give_up, tail=tail,
+                         hold=hold)
 
     return occupied, goal_mask, run_at
 
 
 def run(occupancy, goal, omega, tol, patience, max_iters, *, method: str, form: Formulation, damp_walls: bool,
-        check_every: int = 1, history: int = 0, tail: bool = True):
+        check_every: int = 1, history: int = 0, tail: bool = True, hold: str = "any"):
     """The loop of one grid: ``core.Carry`` at the stop (its ``backoffs`` say which omega the
     last sweeps ran at, ``core.omega_after``). The loop and its stopping test (every
     ``check_every`` sweeps) are the 2D solver's (``core.loop``); a solve that stalls goes on
     with a smaller omega (``core.backed_off``).
     ``tail=False``: each loop ends at its last whole stretch of ``check_every`` sweeps before
-    ``max_iters``, and ``run_tail`` runs the sweeps left (``core.loop``'s ``tail``)."""
+    ``max_iters``, and ``run_tail`` runs the sweeps left (``core.loop``'s ``tail``).
+    ``hold="tiles"``: or to where the grid needs each voxel's own held exponent, and
+    ``run_on`` goes on from there (``core.loop``'s ``hold``)."""
     occupied, goal_mask, run_at = _prepared(occupancy, goal, method, form, damp_walls)
     values = jnp.where(occupied, form.wall, jnp.where(goal_mask, form.goal, form.init)).astype(jnp.float64)
     start = core.start(split(form.encode(values)), history)
     return core.backed_off(start, lambda c, om, give_up: run_at(c, om, give_up, tol, patience, max_iters,
-                                                                check_every, tail),
+                                                                check_every, tail, hold),
+                           omega, tol, patience, max_iters, form=form)
+
+
+def run_on(state, occupancy, goal, omega, tol, patience, max_iters, *, method: str, form: Formulation,
+           damp_walls: bool, check_every: int, tail: bool, hold: str):
+    """A loop of ``run`` gone on with from ``state`` (handed over, ``core.Carry.handover``:
+    ``hold="cells"`` holds each voxel's own exponent, ``"tiles"`` the tiles' again)."""
+    _, _, run_at = _prepared(occupancy, goal, method, form, damp_walls)
+    return core.backed_off(state, lambda c, om, give_up: run_at(c, om, give_up, tol, patience, max_iters,
+                                                                check_every, tail, hold),
                            omega, tol, patience, max_iters, form=form)
 
 
