@@ -15,6 +15,7 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 
+import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -58,3 +59,31 @@ def shared_maps():
     if not path.is_dir():
         pytest.skip(f"the shared real maps are not present at {path} (a user's fresh clone has none)")
     return path
+
+
+@pytest.fixture
+def record_loops(monkeypatch):
+    """``record_loops(module, name)``: wraps the solver's cache of compiled pieces
+    ``module.name`` (a function of the configuration returning a dict of pieces) so that each
+    call of its loop pieces ``run`` and ``cells`` appends (piece, sweeps done, handed over)
+    of the map (the batch's first) to the list it returns (``core.loop``'s ``hold``)."""
+
+    def record(module, name):
+        real, calls = getattr(module, name), []
+
+        def compiled(*config):
+            fns = real(*config)
+
+            def recorded(piece):
+                def call(*args):
+                    out = fns[piece](*args)
+                    calls.append((piece, int(np.asarray(out.k)[0]), bool(np.asarray(out.handover)[0])))
+                    return out
+                return call
+
+            return dict(fns, run=recorded("run"), cells=recorded("cells"))
+
+        monkeypatch.setattr(module, name, compiled)
+        return calls
+
+    return record

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import hpf_jax as hpf
-from hpf_jax import formulations, mapgen
+from hpf_jax import _solve, formulations, mapgen
 
 
 def test_pow2_is_exact_and_flushes_below_the_normal_range():
@@ -139,29 +139,6 @@ def _tiles_fit(potential):
     return bool(core.tile_align(m, e)[2])
 
 
-def _recording(monkeypatch):
-    """A list to which ``hpf.solve``'s loop pieces for one map append (piece, sweeps done,
-    handed over) per call (``core.loop``'s ``hold``)."""
-    from hpf_jax import _solve
-
-    real, calls = _solve._compiled_one, []
-
-    def compiled(*config):
-        fns = real(*config)
-
-        def recorded(name):
-            def call(*args):
-                out = fns[name](*args)
-                calls.append((name, int(np.asarray(out.k)[0]), bool(np.asarray(out.handover)[0])))
-                return out
-            return call
-
-        return dict(fns, run=recorded("run"), cells=recorded("cells"))
-
-    monkeypatch.setattr(_solve, "_compiled_one", compiled)
-    return calls
-
-
 def test_tile_exponent_is_exact_and_tells_when_a_tile_does_not_fit():
     rng = np.random.default_rng(3)
     n, tiles = 16, 500
@@ -190,7 +167,7 @@ def test_tile_exponent_is_exact_and_tells_when_a_tile_does_not_fit():
 
 
 @pytest.mark.parametrize("method, sweeps", [("sor", 440), ("4-blsor-full", 240)])
-def test_held_exponents_are_each_cells_own_where_a_tile_does_not_fit(method, sweeps, monkeypatch):
+def test_held_exponents_are_each_cells_own_where_a_tile_does_not_fit(method, sweeps, record_loops):
     """A thin wall between the goal and the far end of a long corridor: one tile holds values
     about 2 ** -1300 apart, beyond float64's range, so the loop cannot hold one exponent per
     tile and holds each cell's own. That is a loop of its own: the first hands the solve
@@ -198,7 +175,7 @@ def test_held_exponents_are_each_cells_own_where_a_tile_does_not_fit(method, swe
     way (past the handover, short of convergence) equal N extended sweeps with the test
     every sweep, bit for bit."""
     grid, goal = _return_corridor()
-    calls = _recording(monkeypatch)
+    calls = record_loops(_solve, "_compiled_one")
     sol = hpf.solve(grid, goal, method, formulation="extended")
     (run, k, handed), (cells, k_end, again) = calls
     assert (run, cells) == ("run", "cells") and handed and not again and 0 < k < k_end == int(sol.iterations)
@@ -217,7 +194,7 @@ def test_held_exponents_are_each_cells_own_where_a_tile_does_not_fit(method, swe
     np.testing.assert_array_equal(np.asarray(held.potential), np.asarray(plain.potential))
 
 
-def test_held_exponents_share_one_per_tile_where_the_tiles_fit(monkeypatch):
+def test_held_exponents_share_one_per_tile_where_the_tiles_fit(record_loops):
     """The same corridor without its way back: every tile holds one stretch of it, so the held
     sweeps share one exponent per tile (in the first loop alone), and N of them (after the
     front) give N extended sweeps' field bit for bit, where it falls far below float64's
@@ -225,7 +202,7 @@ def test_held_exponents_share_one_per_tile_where_the_tiles_fit(monkeypatch):
     grid, goal = _return_corridor()
     grid[:, :3] = True  # no way back up column 1
     kw = dict(formulation="extended", tol=1e-300, patience=10**6, max_iters=440, throw=False)
-    calls = _recording(monkeypatch)
+    calls = record_loops(_solve, "_compiled_one")
     held = hpf.solve(grid, goal, "sor", check_every=8, **kw)
     assert [name for name, _, _ in calls] == ["run"]
     plain = hpf.solve(grid, goal, "sor", history=440, **kw)

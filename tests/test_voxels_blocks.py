@@ -192,7 +192,7 @@ def _return_corridor_3d(n=68):
     return g, (0, 3, 3)
 
 
-def test_the_per_voxel_hold_is_a_loop_of_its_own_handed_over_to(monkeypatch):
+def test_the_per_voxel_hold_is_a_loop_of_its_own_handed_over_to(record_loops):
     """As in 2D: the first loop hands the solve over where the tiles stop fitting after the
     front, and the loop with each voxel's own held exponent goes on. N sweeps that way, past
     the handover, equal N extended sweeps with the test every sweep, bit for bit; the field
@@ -200,22 +200,7 @@ def test_the_per_voxel_hold_is_a_loop_of_its_own_handed_over_to(monkeypatch):
     from hpf_jax.voxels import _solve
 
     grid, goal = _return_corridor_3d()
-    real = _solve._compiled_sweeps
-    calls = []
-
-    def compiled(*config):
-        fns = real(*config)
-
-        def recorded(name):
-            def call(*args):
-                out = fns[name](*args)
-                calls.append((name, int(np.asarray(out.k)[0]), bool(np.asarray(out.handover)[0])))
-                return out
-            return call
-
-        return dict(fns, run=recorded("run"), cells=recorded("cells"))
-
-    monkeypatch.setattr(_solve, "_compiled_sweeps", compiled)
+    calls = record_loops(_solve, "_compiled_sweeps")
     sol = voxels.solve(grid, goal, method="sor", formulation="extended")
     (run, k, handed), (cells, k_end, again) = calls
     assert (run, cells) == ("run", "cells") and handed and not again and 0 < k < k_end == int(sol.iterations)
