@@ -235,7 +235,8 @@ class Carry(NamedTuple):
     #: can (``loop``; in the carry, so that a solve run in chunks or handed over keeps it)
     passed: jax.Array
     #: the loop stopped to hand the solve over to another compiled loop (``loop``'s ``hold``):
-    #: its values need each cell's own held exponent (or, in that loop, its tiles' again)
+    #: its values need each cell's own held exponent (or, in that loop, its front has not
+    #: passed: a map that was not handed over is handed back)
     handover: jax.Array
 
 
@@ -451,6 +452,9 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
     ``benchmarks/RESULTS.md``).
     """
 
+    if hold not in ("any", "tiles", "cells"):
+        raise ValueError(f"hold must be 'any', 'tiles' or 'cells', not {hold!r}")
+
     def running(c):
         going = (stop_reason(c, tol, patience, limit, form) == RUNNING) & ~c.handover
         return going if give_up is None else going & ~give_up(c)
@@ -565,7 +569,8 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
 # factors are four arrays a cell (six in 3D) whose memory traffic made that sweep cost 2-4x
 # a flipped one where the tiled one costs 1.0-1.5x (``benchmarks/RESULTS.md``); that way
 # needs every cell reached (a cell at 0 has no exponent of its own), so before the front
-# has passed the extended sweeps run instead.
+# has passed the extended sweeps run instead. It is a loop of its own, compiled only for a
+# solve that needs it (``loop``'s ``hold``).
 
 
 def tile_align(mantissas, exponents, unit=None, free=None, reach=0, ndim=2):
