@@ -177,7 +177,7 @@ def test_held_exponents_give_the_extended_sweeps_beyond_float64(method):
 def _return_corridor_3d(n=68):
     """A one-voxel corridor in one layer, winding from the goal at (0, 3, 3) down the layer in
     rows six apart and back up column 1 to (0, 2, 2): the goal and the corridor's far end lie
-    diagonally in one 2 x 2 x 2 tile, their values about 2 ** -1500 apart."""
+    diagonally in one 2 x 2 x 2 tile, their values more than 2 ** 1200 apart."""
     g = np.ones((1, n, n), bool)
     rows = list(range(3, n - 8, 6))
     for i, r in enumerate(rows):
