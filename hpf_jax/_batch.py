@@ -70,23 +70,32 @@ def _store(result, slots, idx, mask):
 
 
 def run_to(fns, state, problem, omega, tol, patience, limit, max_iters: int):
-    """``fns["run"]`` to ``limit`` (per map); then ``fns["cells"]``, the loop that holds each
-    cell's own exponent, from where ``run`` handed a map over to it (``core.loop``'s
-    ``hold``); then ``fns["tail"]`` for the fewer than ``check_every`` sweeps left before a
-    limit that is not a whole number of stretches away (its ``tail``). The last two are
-    called, and so compiled, only when some map needs them. Returns (the state, per map
-    whether it is finished: stopped by the rule or at ``max_iters``)."""
+    """``fns["run"]`` to ``limit`` (per map), then the pieces that go on from it
+    (``go_on``). Returns (the state, per map whether it is finished: stopped by the rule or
+    at ``max_iters``)."""
     def stopped(s):  # by the rule, not by a sweep limit
         return np.asarray(fns["done"](s, omega, tol, patience, jnp.int32(np.iinfo(np.int32).max)))
 
     state = fns["run"](state, problem, omega, tol, patience, limit)
+    state, done = go_on(fns, state, (problem, omega, tol, patience, limit), stopped, limit)
+    return state, done | (np.asarray(state.k) >= max_iters)
+
+
+def go_on(fns, state, args, stopped, limit):
+    """After a loop piece ``fns["run"]`` (2D or 3D): ``fns["cells"]``, the loop that holds
+    each cell's own exponent, from where ``run`` handed a map over to it (``core.loop``'s
+    ``hold``); then ``fns["tail"]`` for the fewer than ``check_every`` sweeps left before a
+    limit that is not a whole number of stretches away (its ``tail``). Each is called, and
+    so compiled, only when some map needs it, as ``fns[name](state, *args)``.
+    ``stopped(state)``: per map whether the rule stopped it; ``limit``: the sweep limit, per
+    map or one. Returns (the state, ``stopped`` of it)."""
     if np.any(np.asarray(state.handover)):
-        state = fns["cells"](state, problem, omega, tol, patience, limit)
+        state = fns["cells"](state, *args)
     done = stopped(state)
     if np.any(~done & (np.asarray(state.k) < np.asarray(limit))):
-        state = fns["tail"](state, problem, omega, tol, patience, limit)
+        state = fns["tail"](state, *args)
         done = stopped(state)
-    return state, done | (np.asarray(state.k) >= max_iters)
+    return state, done
 
 
 def run_pool(fns, problem, omega, tol, patience, max_iters: int, check_every: int, width: int, report=None):

@@ -165,13 +165,9 @@ def _sweep(occ, goals, form, method, omega, spent, tol, patience, max_iters, dam
         take = np.concatenate([np.arange(i, i + n), np.full(width - n, i)])
         grids, gs, rs = occ_j[take], goals_j[take], jnp.asarray(reach[take])
         state = fns["run"](grids, gs, omega[take], *scalars)
-        if np.any(np.asarray(state.handover)):
-            # a grid needs each voxel's own held exponent (``core.loop``'s ``hold``)
-            state = fns["cells"](state, grids, gs, omega[take], *scalars)
-        stopped = np.asarray(fns["done"](state, omega[take], *scalars[:2]))
-        if check_every > 1 and np.any(~stopped & (np.asarray(state.k) < max_iters)):
-            # the sweeps left before max_iters, fewer than check_every (``core.loop``'s tail)
-            state = fns["tail"](state, grids, gs, omega[take], *scalars)
+        # each voxel's own held exponents, and the sweeps left before max_iters, where needed
+        state, _ = _batch.go_on(fns, state, (grids, gs, omega[take], *scalars),
+                                lambda s: np.asarray(fns["done"](s, omega[take], *scalars[:2])), max_iters)
         part = fns["finish"](state, grids, gs, rs, omega[take], *scalars[:2])
         parts.append(jax.tree.map(lambda x: x[:n], part))
     out = parts[0] if len(parts) == 1 else jax.tree.map(lambda *xs: jnp.concatenate(xs), *parts)

@@ -356,8 +356,8 @@ def run(occupancy, goal, omega, tol, patience, max_iters, *, method: str, form: 
 
 def run_on(state, occupancy, goal, omega, tol, patience, max_iters, *, method: str, form: Formulation,
            damp_walls: bool, check_every: int, tail: bool, hold: str):
-    """A loop of ``run`` gone on with from ``state`` (handed over, ``core.Carry.handover``:
-    ``hold="cells"`` holds each voxel's own exponent, ``"tiles"`` the tiles' again)."""
+    """A loop of ``run`` gone on with from ``state``, holding ``hold`` (``core.loop``):
+    ``"cells"`` for a grid that ``run`` handed over (``core.Carry.handover``)."""
     _, _, run_at = _prepared(occupancy, goal, method, form, damp_walls)
     return core.backed_off(state, lambda c, om, give_up: run_at(c, om, give_up, tol, patience, max_iters,
                                                                 check_every, tail, hold),
