@@ -1,11 +1,34 @@
-"""The one check of (row, col) cells against occupancy grids, for goals and starts alike."""
+"""The checks of what a user passes as a grid or a cell: the grid array itself (2D maps and
+voxel grids alike), and the one check of (row, col) cells against occupancy grids, for goals
+and starts alike."""
 
 from __future__ import annotations
 
 import numbers
+import os
 
 import jax.numpy as jnp
 import numpy as np
+
+
+def grid_array(x, what: str, loader: str) -> np.ndarray:
+    """``np.asarray(x)`` for a grid argument named ``what``, with the mistakes that numpy would
+    answer obscurely named: a path or a map's name (a file not loaded yet: ``loader`` says
+    how to load it), a reader's (grid, metadata) pair, and nested lists of ragged rows."""
+    if isinstance(x, (str, bytes, os.PathLike)):
+        raise ValueError(f"{what} must be an array, got the {'path' if isinstance(x, os.PathLike) else 'string'} "
+                         f"{x!r}: load the file first ({loader})")
+    if isinstance(x, tuple) and len(x) == 2 and isinstance(x[1], dict) and np.ndim(x[0]) >= 2:
+        raise ValueError(f"{what} must be an array, got a pair (an array of shape {np.shape(x[0])}, a dict): a "
+                         "reader's (grid, meta); pass its grid, e.g. grid, meta = hpf_jax.voxels.load_binvox(path)")
+    try:
+        a = np.asarray(x)
+    except ValueError as err:  # numpy refuses nested sequences of unequal lengths
+        raise ValueError(f"{what} must be a rectangular array, but its rows (or layers) differ in length: {err}") from None
+    if a.dtype.kind == "O":
+        raise ValueError(f"{what} must be a rectangular array of booleans or 0/1 integers, got an array of "
+                         f"Python objects of shape {a.shape}")
+    return a
 
 
 def as_cells(x, name: str, *, pairs: bool = True) -> np.ndarray:

@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _batch, sharding
-from ._cells import as_cells, check_cells
+from ._cells import as_cells, check_cells, grid_array
 from ._x64 import require_x64
 from .formulations import get_formulation
 from .solution import Solution, SolveError
@@ -444,7 +444,8 @@ def as_occupancy(occupancy):
                 raise ValueError(f"the maps of a batch must share one shape, got {len(shapes)} shapes: "
                                  f"{', '.join(map(str, shapes[:4]))}{'...' if len(shapes) > 4 else ''}; "
                                  "solve them one by one (or pad them with walls to one shape)")
-        x = np.asarray(occupancy)
+        x = grid_array(occupancy, "occupancy", "hpf_jax.load_map(path), or hpf_jax.project_map(name) for a "
+                       "map of the project's own")
         kind = x.dtype.kind
     if x.ndim not in (2, 3):
         raise ValueError(f"occupancy must be a 2-D grid (H, W) or a 3-D batch (B, H, W), got shape {tuple(x.shape)}")

@@ -3,6 +3,8 @@
 import subprocess
 import sys
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -65,6 +67,22 @@ def test_bad_arguments(kwargs, match):
 def test_bad_grids(grid, match):
     with pytest.raises(ValueError, match=match):
         hpf.solve(grid, goal=(2, 2))
+
+
+@pytest.mark.parametrize(
+    "grid, match",
+    [
+        ("small32", r"got the string 'small32': load the file first \(hpf_jax.load_map"),
+        (Path("room.png"), r"got the path .*room.png.*: load the file first"),
+        ([[0, 1], [0]], "rows \\(or layers\\) differ in length"),
+        ([None, None], "array of Python objects"),
+    ],
+)
+def test_what_is_not_a_grid_is_named(grid, match):
+    """A map's name or path, ragged rows, or objects: named, not numpy's own error."""
+    for call in (lambda: hpf.solve(grid, goal=(0, 0)), lambda: hpf.plan(grid, (0, 0), (0, 1))):
+        with pytest.raises(ValueError, match=match):
+            call()
 
 
 def test_maps_of_other_shapes_are_not_a_batch():

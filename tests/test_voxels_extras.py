@@ -247,6 +247,20 @@ def test_npy_errors_name_the_file_and_the_problem(tmp_path, array, words):
     assert str(e.value).startswith(str(f))
 
 
+def test_solve_names_what_is_not_a_voxel_grid():
+    """A reader's (grid, meta) pair, a path, and a voxel outside 0/1: named, with the voxel."""
+    grid = np.zeros((3, 4, 5), np.int64)
+    with pytest.raises(ValueError, match=r"a pair .*shape \(3, 4, 5\).*load_binvox"):
+        voxels.solve((grid.astype(bool), {"dims": (5, 3, 4)}), (0, 0, 0))
+    with pytest.raises(ValueError, match=r"got the string 'grid.npy': load the file first .*load_npy"):
+        voxels.solve("grid.npy", (0, 0, 0))
+    grid[1, 2, 3] = 100
+    with pytest.raises(ValueError, match=r"voxel \(1, 2, 3\) holds 100"):
+        voxels.solve(grid, (0, 0, 0))
+    with pytest.raises(ValueError, match=r"voxel \(1, 2, 3\) of grid 1 holds 100"):
+        voxels.solve(np.stack([grid * 0, grid]), np.zeros((2, 3), int), batch=True)
+
+
 def test_npy_errors_bad_value_not_npy_and_missing(tmp_path):
     a = np.zeros((3, 4, 5), np.int16)
     a[1, 2, 3] = 7

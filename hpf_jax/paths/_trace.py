@@ -404,7 +404,8 @@ def trace(sol, start=None, *, starts=None, connectivity: int = 4, max_steps: int
       sol: a ``Solution`` (single map or batched).
       start: (row, col), or (K, 2) starts; for a batched Solution (B, 2) (one start per map),
         (B, K, 2), or one (row, col) for every map. ``starts=`` is an alias.
-      connectivity: 4 (the paper) or 8 (diagonal steps too, never cutting a corner).
+      connectivity: 4 (the paper's descent, the default here) or 8 (diagonal steps too, never
+        cutting a corner: the default of ``plan``, so pass 8 for the path ``plan`` gives).
       max_steps: step limit per path (default: ``default_max_steps``, at least the number of
         free cells, which a strictly monotone path can never exceed; a larger limit is kept
         to the grid's cells). Each path holds a buffer of ``max_steps + 1`` cells.

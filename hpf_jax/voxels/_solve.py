@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import _batch
-from .._cells import as_cells
+from .._cells import as_cells, grid_array
 from .._solve import _raise_on_failure
 from .._x64 import require_x64
 from ..formulations import get_formulation
@@ -231,7 +231,8 @@ def _direct(occ, goal, form, max_iters, tol, patience):
 
 def _as_grids(occupancy, batch) -> np.ndarray:
     """(B, D, H, W) bool: the batch, or the single grid as a batch of one."""
-    x = np.asarray(occupancy)
+    x = grid_array(occupancy, "occupancy", "hpf_jax.voxels.load_npy(path), or the grid of "
+                   "hpf_jax.voxels.load_binvox(path)")
     if batch:
         if x.ndim != 4:
             raise ValueError(f"batch=True takes a batch of voxel grids (B, D, H, W), got shape {x.shape}")
@@ -264,7 +265,12 @@ def _as_grid(occupancy, which) -> np.ndarray:
         raise ValueError(f"voxel grid{which} is empty (shape {x.shape})")
     if x.dtype == bool:
         out = x
-    elif x.dtype.kind in "iu" and np.isin(x, (0, 1)).all():
+    elif x.dtype.kind in "iu":
+        bad = ~np.isin(x, (0, 1))
+        if bad.any():
+            idx = tuple(int(i) for i in np.argwhere(bad)[0])
+            raise ValueError(f"a voxel grid must be boolean (True = occupied) or 0/1 integers; voxel {idx}"
+                             f"{' of grid' + which if which else ''} holds {x[idx]}")
         out = x.astype(bool)
     else:
         raise ValueError(f"a voxel grid must be boolean (True = occupied) or 0/1 integers, got dtype {x.dtype}")
