@@ -139,7 +139,7 @@ def solver_defaults() -> dict:
 
 def add_solver_options(sp):
     """Add the solver options (method, omega, formulation, tol, max-iters, patience, devices)
-    and ``--quiet`` to the subparser ``sp``; every command that solves calls this."""
+    and ``--quiet`` to the subparser ``sp``; every 2D command that solves calls this."""
     from .formulations import FORMULATIONS
     from .solvers import METHODS, SWEEP_METHODS
 
@@ -152,21 +152,42 @@ def add_solver_options(sp):
     g.add_argument("--formulation", type=_spelled(FORMULATIONS), default=d["formulation"],
                    choices=list(FORMULATIONS),
                    help=f"potential formulation (default {d['formulation']})")
-    g.add_argument("--tol", type=float, default=d["tol"],
-                   help=f"stop when the change between sweeps is below this (default {d['tol']:g})")
-    g.add_argument("--max-iters", type=_positive_int, default=d["max_iters"],
-                   help=f"most sweeps (direct: factorizations) (default {d['max_iters']})")
-    g.add_argument("--patience", type=_positive_int, default=d["patience"],
-                   help=f"least sweeps without progress before stopping at the rounding floor (default {d['patience']})")
+    add_stopping_options(g)
     g.add_argument("--devices", type=_devices, default=d["devices"], metavar="all|N",
                    help="split a batch of maps over devices, 'all' or a number (iterative methods "
                    f"{', '.join(SWEEP_METHODS)} only; a single map runs on one device)")
+    add_quiet_option(sp)
+
+
+def add_stopping_options(g):
+    """Add ``--tol``, ``--max-iters`` and ``--patience`` (the stopping rule, with the library's
+    defaults) to the parser or argument group ``g``: the 2D commands' and ``voxels``'."""
+    from .solvers import direct
+
+    d = solver_defaults()
+    g.add_argument("--tol", type=float, default=d["tol"],
+                   help="iterative methods: stop when the change between sweeps is below this "
+                   f"(default {d['tol']:g}; the direct method has no sweeps and does not use it)")
+    g.add_argument("--max-iters", type=_positive_int, default=d["max_iters"],
+                   help=f"iterative methods: most sweeps (default {d['max_iters']}); the direct "
+                   f"method: most factorizations, never more than {direct.MAX_ROUNDS}")
+    g.add_argument("--patience", type=_positive_int, default=d["patience"],
+                   help="iterative methods: least sweeps without progress before stopping at the "
+                   f"rounding floor (default {d['patience']}; not used by the direct method)")
+
+
+def add_quiet_option(sp):
+    """Add ``--quiet`` to the subparser ``sp``."""
     sp.add_argument("--quiet", action="store_true", help="no progress line and no notes on stderr")
 
 
 def _add_map_and_goal(sp, *, units):
     sp.add_argument("map", metavar="MAP",
                     help="a map file (png, pgm, yaml, map, npy) or a project map name (room1, ...)")
+    sp.add_argument("--unknown", choices=["occupied", "free"], default=None,
+                    help="ROS map_server's unknown cells: occupied (the default of a .yaml map) or "
+                    "free; given for a bare .pgm or .png, the image is read by map_server's default "
+                    "thresholds (0.65 occupied, 0.196 free) instead of a grey threshold of 0.5")
     sp.add_argument("--goal", type=_pair, required=True, metavar="R,C",
                     help="goal cell (row, col), or (x, y) metres with --units m; negative values "
                     "work as written: --goal -1.8,-0.8")
@@ -401,7 +422,9 @@ def _note_if_long(args, free_cells, what, maps=1):
 # ---------------------------------------------------------------- checks before the solve
 
 
-def _load(spec):
+def _load(spec, unknown=None):
+    """The map that MAP names: a file (``unknown``: ``load_map``'s, for ROS maps and images;
+    None: each format's default) or a project map."""
     from .io import load_map, project_map, project_map_names
 
     if os.path.exists(spec):
@@ -414,10 +437,26 @@ def _load(spec):
         if ext == ".binvox":
             raise UsageError(f"map {spec}: a .binvox file is a 3D voxel grid, not a 2D map: solve it "
                              f"with `{PROG} voxels {spec} --out DIR`")
+        import warnings
+
+        from .io import UnknownCellsWarning
+
         try:
-            return load_map(spec)
+            with warnings.catch_warnings(record=True) as seen:
+                warnings.simplefilter("always", UnknownCellsWarning)
+                m = load_map(spec, unknown=unknown)
         except (ValueError, OSError) as e:  # MapFormatError is a ValueError
             raise UsageError(str(e)) from None
+        for w in seen:
+            if issubclass(w.category, UnknownCellsWarning):
+                # the reader's advice in this command's terms; shown even with --quiet, since
+                # unknown space read as free gives paths through it
+                text = (str(w.message).replace("pass unknown='occupied'", "give --unknown occupied")
+                        .replace("unknown='free'", "--unknown free"))
+                print(f"{PROG}: warning: {' '.join(text.split())}", file=sys.stderr, flush=True)
+            else:
+                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+        return m
     looks_like_path = os.sep in spec or "." in os.path.basename(spec)
     if not looks_like_path:
         try:
@@ -460,6 +499,16 @@ def _to_cell(m, vals, what, units):
         raise UsageError(f"{what} {vals} must be integer cell indices ROW,COL "
                          "(or give --units m for world x,y metres)")
     return tuple(int(v) for v in vals)
+
+
+def _place(m, vals, what, units):
+    """The free cell (row, col) that the command line's pair gives: ``_to_cell``, checked on
+    the map; a cell from metres that is occupied is named with the metres it came from."""
+    cell = _to_cell(m, vals, what, units)
+    if units == "m" and bool(m.grid[cell]):
+        raise UsageError(f"{what} ({vals[0]:g}, {vals[1]:g}) m is cell {cell}, which is occupied")
+    _check_cell(m.grid, cell, what)
+    return cell
 
 
 def _check_cell(grid, cell, what):
@@ -555,8 +604,10 @@ def _check_settings(args):
         raise UsageError(str(e)) from None
     if args.devices is not None:
         if not get_method(args.method).iterative:
-            raise UsageError(f"--devices splits batches of the iterative methods; method {args.method} "
-                             "runs on the CPU")
+            default = " (the default on the CPU)" if getattr(args, "method_by_default", False) else ""
+            raise UsageError(f"--devices splits batches of the iterative methods over devices, and method "
+                             f"{args.method}{default} factorizes on the CPU: give an iterative method, "
+                             "e.g. --method sor")
         have = jax.local_device_count()
         if args.devices != "all" and args.devices > have:
             raise UsageError(f"--devices {args.devices}: there {'is' if have == 1 else 'are'} {have} "
@@ -611,7 +662,7 @@ def _add_solution(rec, sol, seconds, status):
         "method": sol.method,
         "formulation": sol.formulation,
         "omega": None if direct else _num(sol.omega),
-        "tol": float(sol.tol),
+        "tol": None if direct else float(sol.tol),  # the direct method has no sweeps to stop
         "iterations": int(sol.iterations),
         "held_iterations": int(sol.held_iterations),
         "status": status.name,
@@ -650,6 +701,41 @@ def _steps_word(method):
     return "sweeps" if _iterative(method) else "factorizations"
 
 
+def status_advice(status, method, max_iters, *, voxels=False) -> str:
+    """What a solve's end ``status`` means, in the command line's terms: the library's message
+    (``Status.message``), but for MAX_ITERS the advice for ``method`` in 2D or 3D
+    (``voxels``), naming the options to change."""
+    from .solvers import direct
+    from .status import Status
+
+    if status != Status.MAX_ITERS:
+        return status.message
+    if method == "direct":
+        rounds = min(int(max_iters), direct.MAX_ROUNDS)
+        more = (f"raise --max-iters (the direct method runs at most {direct.MAX_ROUNDS})"
+                if rounds < direct.MAX_ROUNDS else "use an iterative method, e.g. --method sor")
+        return (f"The direct method's field had not settled after {rounds} factorizations "
+                f"(--max-iters {max_iters}): {more}.")
+    if voxels:
+        # 3D: the direct method is the fastest complete field measured; of the sweeps, point
+        # SOR (the block sweeps take fewer sweeps at several times the cost of one)
+        ways = ["--method direct (no sweeps; the fastest to a complete field on the CPU)"]
+        if method == "gs":
+            ways.append("--method sor (gs is SOR at omega 1)")
+    else:
+        # 2D: "4-blsor-full" is the fastest iterative method to a complete field measured,
+        # in about half SOR's sweeps ("4-blsor", the paper's, takes as few but costs more)
+        ways = [] if method == "4-blsor-full" else [
+            "--method 4-blsor-full (the fastest iterative method to a complete field, in about half "
+            "SOR's sweeps)"]
+        ways.append("--method direct (no sweeps; on the CPU)")
+        if method != "gs":
+            ways.append("--omega auto")
+    ways = ", ".join(ways[:-1]) + " or " + ways[-1] if len(ways) > 1 else ways[0]
+    return (f"The sweep limit (--max-iters {max_iters}) was reached before convergence: raise --max-iters, "
+            f"or use {ways}.")
+
+
 def _print_json(record):
     sys.stdout.write(json.dumps(record) + "\n")
     sys.stdout.flush()
@@ -676,10 +762,9 @@ def _units_record(rec, args):
 def cmd_solve(args):
     from .io import save_potential
 
-    m = _load(args.map)
+    m = _load(args.map, args.unknown)
     free = _check_map(m, args.map)
-    goal = _to_cell(m, args.goal, "goal", args.units)
-    _check_cell(m.grid, goal, "goal")
+    goal = _place(m, args.goal, "goal", args.units)
     _check_target(args.save, "--save")
     if args.out:
         _need_matplotlib("--out")
@@ -712,7 +797,7 @@ def cmd_solve(args):
         if args.out:
             print(f"picture written to {args.out}")
     if not status.ok:
-        raise Failure(f"solve ended {status.name}: {status.message}")
+        raise Failure(f"solve ended {status.name}: {status_advice(status, sol.method, args.max_iters)}")
     return 0
 
 
@@ -721,13 +806,11 @@ def cmd_plan(args):
 
     from .paths import PathStatus, streamline, trace
 
-    m = _load(args.map)
+    m = _load(args.map, args.unknown)
     free = _check_map(m, args.map)
-    goal = _to_cell(m, args.goal, "goal", args.units)
-    start = _to_cell(m, args.start, "start", args.units)
+    goal = _place(m, args.goal, "goal", args.units)
+    start = _place(m, args.start, "start", args.units)
     grid = np.asarray(m.grid)
-    _check_cell(grid, goal, "goal")
-    _check_cell(grid, start, "start")
     if args.out:
         _need_matplotlib("--out")
         args.out = _picture_path(args.out, "--out")
@@ -822,7 +905,7 @@ def cmd_plan(args):
         if args.out:
             print(f"picture written to {args.out}")
     if not status.ok:
-        raise Failure(f"solve ended {status.name}: {status.message}")
+        raise Failure(f"solve ended {status.name}: {status_advice(status, sol.method, args.max_iters)}")
     if not path.reached:
         raise Failure(f"path {path.status.name}: {path.status.message}")
     if line is not None and not line.reached:
@@ -847,11 +930,24 @@ def _map_beside(scen_path, scens_first_map=None):
     if scen_path.endswith(".scen"):
         tried.append(scen_path[: -len(".scen")])
     if scens_first_map:
-        tried.append(os.path.join(folder, os.path.basename(scens_first_map)))
+        named = os.path.join(folder, os.path.basename(scens_first_map))
+        if not tried or os.path.abspath(tried[0]) != named:
+            tried.append(named)
     for cand in tried:
         if os.path.isfile(cand):
             return cand
-    raise UsageError(f"no map for {scen_path}: {' nor '.join(tried) or 'nothing'} found; give --map MAP")
+    if not tried:
+        raise UsageError(f"no map for {scen_path}: its name does not end in .scen and no row of it "
+                         "names a map; give --map MAP")
+    missing = f"{tried[0]} not found" if len(tried) == 1 else f"neither {tried[0]} nor {tried[1]} found"
+    raise UsageError(f"no map for {scen_path}: {missing}; give --map MAP")
+
+
+def _map_suffixes() -> set:
+    """The file suffixes that the map readers own (".map", ".png", ".yaml", ...)."""
+    from .io.formats import READERS
+
+    return {x for r in READERS for x in r.suffix_list()}
 
 
 def pick_problems(n: int, count: int | None, spread: bool) -> list[int]:
@@ -913,6 +1009,11 @@ def cmd_scen(args):
     if not os.path.isfile(args.scen):
         raise UsageError(f"scenario file {args.scen!r} not found"
                          + (" (a folder)" if os.path.isdir(args.scen) else ""))
+    ext = os.path.splitext(args.scen)[1].lower()
+    if ext == ".binvox" or (ext != ".scen" and ext in _map_suffixes()):
+        what = "a 3D voxel grid" if ext == ".binvox" else "a map"
+        raise UsageError(f"{args.scen} is {what} (a {ext} file), not a scenario list: scen takes a Moving AI "
+                         f".scen file (FILE.map.scen), and --map MAP for its map (default: the .map beside it)")
     map_spec = args.map or _map_beside(args.scen, _first_map_name(args.scen))
     m = _load(map_spec)
     free = _check_map(m, map_spec)
@@ -1041,7 +1142,8 @@ def cmd_scen(args):
     failed = [r for r in rows if not Status[r["solve_status"]].ok]
     if failed:
         raise Failure(f"{len(failed)} of {len(rows)} problems' solves ended {failed[0]['solve_status']} "
-                      f"(first: problem {failed[0]['id']}): {Status[failed[0]['solve_status']].message}")
+                      f"(first: problem {failed[0]['id']}): "
+                      f"{status_advice(Status[failed[0]['solve_status']], args.method, args.max_iters)}")
     missed = [r for r in rows if not r["reached"]]
     if missed:
         raise Failure(f"{len(missed)} of {len(rows)} paths did not reach the goal (first: problem "
@@ -1175,7 +1277,7 @@ def cmd_demo(args):
     failed = sorted({r["gi"] for r in rows if not Status[r["status"]].ok})
     if failed:
         s = Status(int(np.asarray(sol.status)[failed[0]]))
-        _note(f"{len(failed)} of {len(goals)} solves ended {s.name}: {s.message}")
+        _note(f"{len(failed)} of {len(goals)} solves ended {s.name}: {status_advice(s, args.method, args.max_iters)}")
     bad = [r for r in rows if not r["path"].reached]
     if bad:
         _note(f"{len(bad)} of {len(rows)} paths did not reach the goal ({bad[0]['name']}: "
@@ -1197,8 +1299,16 @@ def _triple(text):
         raise argparse.ArgumentTypeError(f"expected three integers Z,ROW,COL, got {text!r}") from None
 
 
+#: The least (D, H, W) of each generated world (``voxels.worlds``): forest and maze a box of
+#: walls around one free voxel at least; a building one storey of 3 voxels between slabs
+#: (``worlds.building``: depth - 1 at least 3) on a floor plan of ``mapgen.structured_room``,
+#: which needs 13 x 13 at least (its walls, 1 cell thick, around two rooms of 5 cells).
+WORLD_MIN_SIZE = {"building": (4, 13, 13), "forest": (3, 3, 3), "maze": (3, 3, 3)}
+
+
 def _size(text):
-    """N (a cube) or D,H,W."""
+    """N (a cube) or D,H,W, positive integers (each world's least size is checked with the
+    world, ``WORLD_MIN_SIZE``)."""
     parts = str(text).replace(" ", "").split(",")
     try:
         vals = tuple(int(p) for p in parts)
@@ -1206,8 +1316,8 @@ def _size(text):
         vals = ()
     if len(vals) == 1:
         vals = vals * 3
-    if len(vals) != 3 or min(vals) < 3:
-        raise argparse.ArgumentTypeError(f"expected N or D,H,W, each at least 3, got {text!r}")
+    if len(vals) != 3 or min(vals) < 1:
+        raise argparse.ArgumentTypeError(f"expected N or D,H,W, positive integers, got {text!r}")
     return vals
 
 
@@ -1222,21 +1332,27 @@ def _add_voxels_parser(sub):
         "write slices.png, view3d.png and summary.json into the --out folder.")
     sv.add_argument("grid", nargs="?", metavar="GRID", help="a .npy or .binvox voxel file (or give --world)")
     sv.add_argument("--world", choices=["building", "forest", "maze"], help="a generated world instead of GRID")
+    least = "; ".join(f"{w} {','.join(map(str, v))}" for w, v in WORLD_MIN_SIZE.items())
     sv.add_argument("--size", type=_size, default=(24, 24, 24), metavar="N|D,H,W",
-                    help="the generated world's size (default 24)")
+                    help=f"the generated world's size (default 24; at least: {least})")
     sv.add_argument("--seed", type=int, default=0, help="the generated world's seed (default 0)")
     sv.add_argument("--goal", type=_triple, metavar="Z,R,C", help="goal voxel (default: the first free voxel)")
     sv.add_argument("--start", type=_triple, metavar="Z,R,C", help="start voxel (default: the last free voxel)")
     sv.add_argument("--connectivity", type=int, choices=[6, 26], default=26, help="trace connectivity (default 26)")
-    sv.add_argument("--method", dest="voxel_method", type=_spelled(VOXEL_METHODS), choices=list(VOXEL_METHODS),
-                    default=None, help="3D solver, any case (default: direct on the CPU, sor on an accelerator)")
-    sv.add_argument("--formulation", dest="voxel_formulation", type=_spelled(FORMULATIONS),
-                    choices=list(FORMULATIONS), default="extended", help="potential formulation (default extended)")
-    sv.add_argument("--omega", dest="voxel_omega", type=_omega, default=None, metavar="OMEGA",
-                    help="SOR relaxation factor of the sweep methods, a number in [0.01, 2) (default 1.7) "
-                    "or 'auto' (method sor, formulation paper)")
     sv.add_argument("--out", required=True, metavar="DIR", help="folder for the pictures and summary.json")
     sv.add_argument("--json", action="store_true", help="print the summary as one JSON object to stdout")
+    # the 3D methods and their omega, under their own names (args.voxel_method, ...): main()
+    # resolves and checks args.method against the 2D table
+    g = sv.add_argument_group("solver options")
+    g.add_argument("--method", dest="voxel_method", type=_spelled(VOXEL_METHODS), choices=list(VOXEL_METHODS),
+                   default=None, help="3D solver, any case (default: direct on the CPU, sor on an accelerator)")
+    g.add_argument("--omega", dest="voxel_omega", type=_omega, default=None, metavar="OMEGA",
+                   help="SOR relaxation factor of the sweep methods, a number in [0.01, 2) (default 1.7) "
+                   "or 'auto' (method sor, formulation paper)")
+    g.add_argument("--formulation", dest="voxel_formulation", type=_spelled(FORMULATIONS),
+                   choices=list(FORMULATIONS), default="extended", help="potential formulation (default extended)")
+    add_stopping_options(g)
+    add_quiet_option(sv)
 
 
 def _load_voxels(args):
@@ -1248,8 +1364,13 @@ def _load_voxels(args):
         raise UsageError("give a voxel file GRID or --world, not both" if args.grid else
                          "give a voxel file GRID (.npy, .binvox) or --world")
     if args.world:
+        size = "x".join(map(str, args.size))
+        least = WORLD_MIN_SIZE[args.world]
+        if any(v < n for v, n in zip(args.size, least)):
+            raise UsageError(f"--size {size}: a generated {args.world} is at least {'x'.join(map(str, least))} "
+                             "(D,H,W)")
         try:
-            return getattr(worlds, args.world)(*args.size, seed=args.seed), f"{args.world} {'x'.join(map(str, args.size))}"
+            return getattr(worlds, args.world)(*args.size, seed=args.seed), f"{args.world} {size}"
         except ValueError as e:
             raise UsageError(str(e)) from None
     readers = {".npy": load_npy, ".binvox": lambda p: load_binvox(p)[0]}
@@ -1271,8 +1392,13 @@ def cmd_voxels(args):
     import numpy as np
 
     from . import voxels
+    from .solvers.settings import check_loop, default_method
     from .status import Status
 
+    try:  # the stopping rule's numbers, before any other work (as main() checks the 2D ones)
+        check_loop(args.tol, args.max_iters, args.patience)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
     grid, name = _load_voxels(args)
     free = np.argwhere(~grid)
     if len(free) < 2:
@@ -1285,10 +1411,23 @@ def cmd_voxels(args):
             raise UsageError(f"{what} {cell} lies outside the {shape} voxel grid")
         if grid[cell]:
             raise UsageError(f"{what} {cell} lies on an occupied voxel")
+    rec = {"grid": name, "shape": list(grid.shape), "goal": list(goal), "start": list(start)}
+    if start == goal:  # answered without a solve, as in ``plan``: only summary.json is written
+        _check_folder(args.out, "--out")
+        rec.update(solved=False, connectivity=args.connectivity, path_status="REACHED", path_cells=[list(start)],
+                   path_length=0.0, streamline_status="REACHED", streamline_length=0.0, pictures={})
+        summary = _write_summary(args.out, rec)
+        if args.json:
+            _print_json(rec)
+        else:
+            print(f"{name}: {shape} voxels, start {start} is the goal: nothing to solve")
+            print(f"path ({args.connectivity} neighbours): REACHED, 1 voxels, length 0.0; "
+                  "streamline: REACHED, length 0.0")
+            print(f"written: {summary}")
+        return 0
     if not _connected(grid, start, goal):
         if args.json:  # a record as ``plan`` prints: no solve, no pictures
-            _print_json({"grid": name, "shape": list(grid.shape), "goal": list(goal), "start": list(start),
-                         "solved": False, "connectivity": args.connectivity, "path_status": "UNREACHABLE",
+            _print_json({**rec, "solved": False, "connectivity": args.connectivity, "path_status": "UNREACHABLE",
                          "path_cells": [list(start)], "path_length": 0.0})
         raise Failure(f"path UNREACHABLE: start {start} and goal {goal} lie in separate free regions, "
                       "so no path exists (checked before solving)")
@@ -1296,56 +1435,70 @@ def cmd_voxels(args):
     _check_folder(args.out, "--out")
 
     # The solve checks its settings before any work: the folder is made after them.
-    t0 = time.perf_counter()
-    try:
-        sol = voxels.solve(grid, goal, method=args.voxel_method, formulation=args.voxel_formulation,
-                           omega=args.voxel_omega, throw=False)
-        np.asarray(sol.potential)
-    except ValueError as e:
-        raise UsageError(str(e)) from None
-    seconds = time.perf_counter() - t0
-    try:
-        os.makedirs(args.out, exist_ok=True)
-    except OSError as e:
-        raise UsageError(f"cannot create {args.out}: {e.strerror or e}") from None
-    status = Status(int(sol.status))
-    path = voxels.trace(sol, start, connectivity=args.connectivity)
-    line = voxels.streamline(sol, start)
-    from .voxels.plotting import plot_3d, plot_slices
+    method = args.voxel_method or default_method()
+    with _progress(args) as progress:
+        progress.start(f"solving {name} ({method})")
+        t0 = time.perf_counter()
+        try:
+            sol = voxels.solve(grid, goal, method=args.voxel_method, formulation=args.voxel_formulation,
+                               omega=args.voxel_omega, tol=args.tol, max_iters=args.max_iters,
+                               patience=args.patience, throw=False)
+            np.asarray(sol.potential)
+        except ValueError as e:
+            raise UsageError(str(e)) from None
+        seconds = time.perf_counter() - t0
+        try:
+            os.makedirs(args.out, exist_ok=True)
+        except OSError as e:
+            raise UsageError(f"cannot create {args.out}: {e.strerror or e}") from None
+        status = Status(int(sol.status))
+        progress.start("tracing")
+        path = voxels.trace(sol, start, connectivity=args.connectivity)
+        line = voxels.streamline(sol, start)
+        progress.start("drawing")
+        from .voxels.plotting import plot_3d, plot_slices
 
-    pictures = {"slices": os.path.join(args.out, "slices.png"), "view3d": os.path.join(args.out, "view3d.png")}
-    title = f"{name}: {sol.method} ({sol.formulation}), {path.status.name}"
-    _save_figure(plot_slices(sol, [path, line], title=title), pictures["slices"])
-    _save_figure(plot_3d(sol, [path, line], title=title), pictures["view3d"])
-    rec = {"grid": name, "shape": list(grid.shape), "goal": list(goal), "start": list(start),
-           "method": sol.method, "formulation": sol.formulation, "status": status.name,
-           "iterations": int(sol.iterations), "stuck_cells": int(sol.stuck_cells), "seconds": round(seconds, 4),
-           "omega": None if sol.method == "direct" else float(sol.omega),
-           "connectivity": args.connectivity, "path_status": path.status.name,
-           "path_cells": path.cells.tolist(), "path_length": path.length_cells,
-           "streamline_status": line.status.name, "streamline_length": line.length_cells,
-           "pictures": pictures}
-    summary = os.path.join(args.out, "summary.json")
-    try:
-        with open(summary, "w", encoding="utf-8") as fh:
-            json.dump(rec, fh, indent=1)
-    except OSError as e:
-        raise UsageError(f"cannot write {summary}: {e.strerror or e}") from None
+        pictures = {"slices": os.path.join(args.out, "slices.png"), "view3d": os.path.join(args.out, "view3d.png")}
+        title = f"{name}: {sol.method} ({sol.formulation}), {path.status.name}"
+        _save_figure(plot_slices(sol, [path, line], title=title), pictures["slices"])
+        _save_figure(plot_3d(sol, [path, line], title=title), pictures["view3d"])
+    direct = sol.method == "direct"
+    rec.update({"solved": True, "method": sol.method, "formulation": sol.formulation, "status": status.name,
+                "iterations": int(sol.iterations), "stuck_cells": int(sol.stuck_cells), "seconds": round(seconds, 4),
+                "omega": None if direct else float(sol.omega),
+                "tol": None if direct else float(sol.tol),  # the direct method has no sweeps to stop
+                "connectivity": args.connectivity, "path_status": path.status.name,
+                "path_cells": path.cells.tolist(), "path_length": path.length_cells,
+                "streamline_status": line.status.name, "streamline_length": line.length_cells,
+                "pictures": pictures})
+    summary = _write_summary(args.out, rec)
     if args.json:
         _print_json(rec)
     else:
         print(f"{name}: {shape} voxels, goal {goal}, start {start}, {sol.method} ({sol.formulation})")
-        steps = "factorizations" if sol.method == "direct" else "sweeps"
+        steps = "factorizations" if direct else "sweeps"
         print(f"{status.name} after {rec['iterations']} {steps} in {seconds:.2f} s, "
               f"stuck voxels {rec['stuck_cells']}")
         print(f"path ({args.connectivity} neighbours): {path.status.name}, {len(path.cells)} voxels, "
               f"length {path.length_cells:.1f}; streamline: {line.status.name}, length {line.length_cells:.1f}")
         print(f"written: {pictures['slices']}, {pictures['view3d']}, {summary}")
     if not status.ok:
-        raise Failure(f"solve ended {status.name}: {status.message}")
+        raise Failure(f"solve ended {status.name}: {status_advice(status, sol.method, args.max_iters, voxels=True)}")
     if not path.reached:
         raise Failure(f"path {path.status.name}: {path.status.message}")
     return 0
+
+
+def _write_summary(folder, rec):
+    """``rec`` as ``folder``/summary.json (the folder made if need be); returns its path."""
+    summary = os.path.join(folder, "summary.json")
+    try:
+        os.makedirs(folder, exist_ok=True)
+        with open(summary, "w", encoding="utf-8") as fh:
+            json.dump(rec, fh, indent=1)
+    except OSError as e:
+        raise UsageError(f"cannot write {summary}: {e.strerror or e}") from None
+    return summary
 
 
 COMMANDS = {"plan": cmd_plan, "solve": cmd_solve, "scen": cmd_scen, "demo": cmd_demo,
@@ -1372,6 +1525,7 @@ def main(argv=None) -> int:
             from .solvers.settings import default_method
 
             args.method = default_method()
+            args.method_by_default = True
         if hasattr(args, "method"):
             _check_settings(args)
         return COMMANDS[args.command](args)

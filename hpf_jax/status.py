@@ -40,8 +40,10 @@ _MESSAGES = {
         "merely slow and uneven."
     ),
     Status.MAX_ITERS: (
-        "The maximum number of sweeps was reached before convergence. Increase `max_iters`, "
-        "use a faster method ('4-blsor') or omega='auto'."
+        "`max_iters` was reached before convergence: that many sweeps (for the direct method, "
+        "factorizations, at most 32). Increase `max_iters`; for a sweep method, the direct method "
+        "(on the CPU), '4-blsor-full' (about half of SOR's sweeps to a complete field) or "
+        "omega='auto' may converge sooner."
     ),
     Status.NONFINITE: (
         "A non-finite value (NaN or inf) appeared in the potential, so the solve was stopped. "

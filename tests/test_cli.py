@@ -99,6 +99,7 @@ def test_solve_json(map_file, tmp_path, capsys):
         assert key in rec
     assert rec["method"] == "sor" and rec["formulation"] == "log" and rec["shape"] == list(SHAPE)
     assert rec["status"] in ("CONVERGED", "ROUNDING_FLOOR") and rec["stuck_cells"] == 0
+    assert rec["tol"] == 1e-16
     assert err == ""  # stderr is not a terminal here: no progress line
     assert np.load(npy).shape == SHAPE
 
@@ -159,6 +160,7 @@ def test_plan_direct_json_omega_null(map_file, capsys):
     assert rc == 0, err
     rec = json.loads(out)
     assert rec["method"] == "direct" and rec["omega"] is None and rec["path_status"] == "REACHED"
+    assert rec["tol"] is None  # the direct method has no sweeps to stop: no tol applies
 
 
 def test_goal_on_the_map_edge(tmp_path, capsys):
@@ -198,6 +200,17 @@ def test_solver_options_declared_once():
     parsed = [{k: getattr(parser.parse_args(argv + extra), k) for k in keys} for argv in base.values()]
     assert all(p == parsed[0] for p in parsed)
     assert parsed[0]["omega"] == "auto" and parsed[0]["devices"] == "all" and parsed[0]["max_iters"] == 7
+
+
+def test_stopping_options_help_true_for_both_kinds_of_method():
+    from hpf_jax.solvers import direct
+
+    sub = cli.build_parser()._subparsers._group_actions[0].choices["solve"]
+    helps = {a.dest: " ".join(a.help.split()) for a in sub._actions}
+    assert "most sweeps (default 200000)" in helps["max_iters"]
+    assert f"most factorizations, never more than {direct.MAX_ROUNDS}" in helps["max_iters"]
+    for key in ("tol", "patience"):
+        assert helps[key].startswith("iterative methods:") and "direct method" in helps[key]
 
 
 def test_version(capsys):
@@ -246,6 +259,15 @@ def test_units_m_errors_exit_2(map_file, metric_map, capsys, no_solve, where, wo
         assert w in line
 
 
+def test_units_m_occupied_cell_names_the_metres(metric_map, capsys, no_solve):
+    for cmd in ("plan", "solve"):
+        extra = ["--start", world((2, 2))] if cmd == "plan" else []
+        rc = main([cmd, metric_map, "--units", "m", "--goal", world((10, 15)), "--quiet"] + extra)
+        line = _one_error_line(capsys.readouterr().err)
+        x, y = world((10, 15)).split(",")
+        assert rc == 2 and line.endswith(f"goal ({float(x):g}, {float(y):g}) m is cell (10, 15), which is occupied")
+
+
 # ---------------------------------------------------------------- --devices
 
 
@@ -271,6 +293,15 @@ def test_bad_solver_options_exit_2_before_the_solve(map_file, capsys, no_solve, 
     assert rc == 2
     for w in words:
         assert w in line
+
+
+def test_devices_with_the_default_method_names_a_way_on(map_file, capsys, no_solve, monkeypatch):
+    from hpf_jax.solvers import settings
+
+    monkeypatch.setattr(settings, "default_method", lambda: "direct")  # the CPU's default
+    rc = main(["plan", map_file, "--start", "2,2", "--goal", "20,35", "--quiet", "--devices", "3"])
+    line = _one_error_line(capsys.readouterr().err)
+    assert rc == 2 and "direct (the default on the CPU)" in line and line.endswith("e.g. --method sor")
 
 
 @pytest.mark.parametrize("have, words", [(1, "there is 1 local device"), (3, "there are 3 local devices")])
@@ -513,7 +544,25 @@ def test_solve_failure_exit_1(map_file, capsys):
     out, err = capsys.readouterr()
     assert rc == 1
     assert json.loads(out)["status"] == "MAX_ITERS"
-    assert "MAX_ITERS" in _one_error_line(err)
+    line = _one_error_line(err)
+    assert "MAX_ITERS" in line and "--max-iters 3" in line
+    assert "--method 4-blsor-full" in line and "'4-blsor'" not in line
+
+
+def test_sweep_and_factorization_limits_advised_apart():
+    from hpf_jax.solvers import direct
+    from hpf_jax.status import Status
+
+    advice = cli.status_advice
+    assert advice(Status.STAGNATED, "sor", 10) == Status.STAGNATED.message
+    assert "--method 4-blsor-full" not in advice(Status.MAX_ITERS, "4-blsor-full", 10)
+    assert "--method direct" in advice(Status.MAX_ITERS, "4-blsor-full", 10)
+    few = advice(Status.MAX_ITERS, "direct", 2)
+    assert "after 2 factorizations" in few and "raise --max-iters" in few and "sweep" not in few
+    most = advice(Status.MAX_ITERS, "direct", 10 ** 6)
+    assert f"after {direct.MAX_ROUNDS} factorizations" in most and "--method sor" in most
+    in_3d = advice(Status.MAX_ITERS, "sor", 10, voxels=True)  # 3D has no full-block methods
+    assert "--method direct" in in_3d and "blsor" not in in_3d and "auto" not in in_3d
 
 
 # ---------------------------------------------------------------- progress and notes
@@ -598,3 +647,22 @@ def test_demo_out_checked_before_the_solve(tmp_path, capsys, no_solve):
     blocker.write_text("x")
     assert main(["demo", "--map", "small64", "--out", str(blocker / "sub"), "--quiet"]) == 2
     assert "cannot create" in _one_error_line(capsys.readouterr().err)
+
+
+def test_a_bare_ros_pgm_warns_and_takes_unknown(tmp_path, capsys):
+    """ROS's unknown grey in a PGM given without its YAML: a warning in the command line's
+    terms (--unknown), shown even with --quiet; --unknown occupied reads it as map_server does."""
+    g = room()
+    h, w = g.shape
+    pix = np.where(g, 0, 254).astype(np.uint8)
+    pix[:, 26:] = 205  # unknown space on the right, beyond the room's column 25
+    f = tmp_path / "scan.pgm"
+    f.write_bytes(f"P5\n{w} {h}\n255\n".encode() + pix.tobytes())
+    assert main(["solve", str(f), "--goal", "20,5", "--quiet"]) == 0
+    err = capsys.readouterr().err
+    assert "hpf-jax: warning:" in err and "scan.pgm" in err and "--unknown occupied" in err
+    assert "unknown='" not in err
+    # read as map_server does, the unknown cells are occupied: a goal there is refused before any solve
+    assert main(["solve", str(f), "--goal", "20,30", "--unknown", "occupied", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "goal (20, 30) lies on an occupied cell" in err and "warning" not in err

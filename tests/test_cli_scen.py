@@ -231,7 +231,8 @@ def test_scen_with_map_option(tmp_path, capsys):
     other = tmp_path / "problems.scen"
     other.write_text(open(scen).read().replace("tiny.map", "elsewhere.map"))
     assert main(["scen", str(other), "--quiet", "--problems", "2"]) == 2  # no map found beside it
-    assert "--map" in _error_line(capsys.readouterr().err)
+    line = _error_line(capsys.readouterr().err)
+    assert f"neither {tmp_path / 'problems'} nor {tmp_path / 'elsewhere.map'} found; give --map MAP" in line
     assert main(["scen", str(other), "--map", mp, "--problems", "2"] + FAST) == 0
     assert "reached: 2 of 2" in capsys.readouterr().out
 
@@ -310,3 +311,19 @@ def test_scen_real_map(shared_maps, capsys):
     out, err = capsys.readouterr()
     assert rc == 0, err
     assert "reached: 5 of 5 (100.0 %)" in out
+
+
+def test_scen_without_rows_names_the_map_not_found(tmp_path, capsys, no_solve):
+    empty = tmp_path / "empty.scen"
+    empty.write_text("version 1\n")
+    assert main(["scen", str(empty), "--quiet"]) == 2
+    line = _error_line(capsys.readouterr().err)
+    assert line.endswith(f"no map for {empty}: {tmp_path / 'empty'} not found; give --map MAP"), line
+
+
+def test_scen_given_a_map_says_so(pair, capsys, no_solve):
+    _, mp = pair
+    assert main(["scen", mp, "--quiet"]) == 2
+    line = _error_line(capsys.readouterr().err)
+    assert f"{mp} is a map (a .map file), not a scenario list" in line
+    assert "scen takes a Moving AI .scen file" in line and "--map MAP" in line

@@ -1,5 +1,6 @@
 import struct
 import zlib
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -290,3 +291,62 @@ def test_save_potential(tmp_path):
     assert np.array_equal(np.load(p), a)
     q = save_potential(a, tmp_path / "pot_noext")
     assert q.exists() and np.array_equal(np.load(q), a)
+
+
+@pytest.mark.parametrize("name", ["nope.png", "nope.map", "nope.yaml", "nope.npy", "nope"])
+def test_missing_file_is_one_sentence_naming_the_path_once(tmp_path, name):
+    p = tmp_path / name
+    with pytest.raises(FileNotFoundError) as ei:
+        load_map(p)
+    assert str(ei.value) == f"map file not found: {p}"
+    assert ei.value.errno == 2 and ei.value.filename == str(p)
+
+
+def test_missing_scenario_file_is_one_sentence(tmp_path):
+    p = tmp_path / "nope.scen"
+    with pytest.raises(FileNotFoundError) as ei:
+        load_scenarios(p)
+    assert str(ei.value) == f"scenario file not found: {p}"
+
+
+def test_missing_file_error_pickles(tmp_path):
+    import pickle
+
+    with pytest.raises(FileNotFoundError) as ei:
+        load_map(tmp_path / "nope.png")
+    back = pickle.loads(pickle.dumps(ei.value))
+    assert isinstance(back, FileNotFoundError) and str(back) == str(ei.value)
+
+
+def test_missing_pairs_file_names_it_once(tmp_path, monkeypatch):
+    from hpf_jax.io import project, project_pairs
+
+    monkeypatch.setattr(project, "_root", lambda: tmp_path)
+    with pytest.raises(FileNotFoundError) as ei:
+        project_pairs("room1")
+    assert str(ei.value).count(str(tmp_path / "pairs.json")) == 1
+
+
+@pytest.mark.parametrize("text", ["", "\n\n", "version 1\n", "version 1.0\n\n  \n"])
+def test_scen_without_rows_is_an_error(tmp_path, text):
+    p = tmp_path / "e.scen"
+    p.write_text(text)
+    msg = expect(p, "no scenario rows", fn=load_scenarios)
+    assert ("empty" in msg) == (not text.strip())
+
+
+@pytest.mark.parametrize("save", ["save_npy", "save_png", "save_pgm", "save_potential"])
+@pytest.mark.parametrize("as_path", [str, Path])
+def test_save_with_the_path_first_says_the_order(tmp_path, save, as_path):
+    import hpf_jax.io as io
+
+    g = np.zeros((3, 4), bool)
+    target = as_path(tmp_path / "out.x")
+    with pytest.raises(TypeError) as ei:
+        getattr(io, save)(target, g)
+    msg = str(ei.value)
+    assert f"hpf_jax.io.{save}(" in msg and "wrong way round" in msg, msg
+    assert repr(str(target)) in msg or repr(target) in msg, msg
+    assert not (tmp_path / "out.x").exists()
+    with pytest.raises(TypeError, match="must be the .*, not a path"):  # two paths
+        getattr(io, save)(target, target)

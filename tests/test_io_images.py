@@ -340,7 +340,44 @@ def test_real_authors_room1_matches_pillow():
 
 
 def test_real_willow_pgm_as_image():
-    m = load_map(_shared("ros/willow-full.pgm"))
+    from hpf_jax.io import UnknownCellsWarning
+
+    with pytest.warns(UnknownCellsWarning, match="read them as free"):
+        m = load_map(_shared("ros/willow-full.pgm"))
     assert m.shape == (526, 584)
     # image semantics: grey 205 (unknown) is light, so free
     assert m.free_cells == 295501
+
+
+def _without_warnings(fn, *args, **kw):
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        return fn(*args, **kw)
+
+
+def test_project_maps_load_as_before_without_a_warning():
+    """The project's black and white maps: the threshold's grid, and no warning about
+    unknown grey (they hold none)."""
+    from hpf_jax.io import project_map, project_map_names
+    from hpf_jax.io.project import maps_dir
+
+    for name in project_map_names():
+        p = maps_dir() / f"{name}.png"
+        ref = np.asarray(Image.open(p).convert("L")) < 128
+        assert np.array_equal(_without_warnings(load_map, p).grid, ref), name
+        assert np.array_equal(_without_warnings(project_map, name).grid, ref), name
+
+
+def test_real_authors_map_loads_without_a_warning():
+    p = _shared("authors/room1_330x270.png")
+    assert _without_warnings(load_map, p).free_cells == 79496
+
+
+def test_grey_images_without_unknown_grey_do_not_warn(tmp_path):
+    # every grey level once per row (205 is 1 of 256 pixels), as in an ordinary picture
+    a = np.tile(np.arange(256, dtype=np.uint8), (4, 1))
+    Image.fromarray(a).save(tmp_path / "ramp.png")
+    m = _without_warnings(load_map, tmp_path / "ramp.png")
+    assert np.array_equal(m.grid, a < 128)

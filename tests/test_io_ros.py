@@ -205,3 +205,144 @@ def test_real_willow_with_ros_semantics():
     occ, unknown = ros_occupancy(ch, names)  # default thresholds 0.65 / 0.196
     assert int((~(occ | unknown)).sum()) == 134715
     assert int(unknown.sum()) == 165508
+
+
+# -- a map_server image read without its YAML -------------------------------------------
+
+DEFAULTS = "image: m.pgm\nresolution: 0.1\nnegate: {}\noccupied_thresh: 0.65\nfree_thresh: 0.196\n"
+
+
+@pytest.mark.parametrize("unknown", ["occupied", "free"])
+@pytest.mark.parametrize("negate", [0, 1])
+def test_image_with_unknown_is_read_as_its_yaml_with_default_thresholds(tmp_path, unknown, negate):
+    """``unknown=`` given for an image: map_server's trinary rule, its default thresholds,
+    ``invert`` as ``negate`` - the grid of a YAML with those values."""
+    y = write_yaml(tmp_path, DEFAULTS.format(negate))
+    direct = load_map(tmp_path / "m.pgm", unknown=unknown, invert=bool(negate))
+    assert direct.grid.tolist() == load_map(y, unknown=unknown).grid.tolist()
+    assert direct.source == str(tmp_path / "m.pgm") and direct.resolution is None
+
+
+def test_image_with_unknown_refuses_a_threshold(tmp_path):
+    write_pgm(tmp_path / "m.pgm", (ROW, ROW))
+    with pytest.raises(ValueError, match=r"threshold .* unknown="):
+        load_map(tmp_path / "m.pgm", unknown="occupied", threshold=0.3)
+    with pytest.raises(ValueError, match="unknown must be 'occupied' or 'free'"):
+        load_map(tmp_path / "m.pgm", unknown="yes")
+
+
+def _ros_images():
+    """The shared ROS images with the YAML that names each (None for an image alone)."""
+    return [("ros/tb3_sandbox.pgm", "ros/tb3_sandbox.yaml"), ("ros/depot.pgm", "ros/depot.yaml"),
+            ("ros/willow-full.pgm", None)]
+
+
+@pytest.mark.parametrize("image, yaml", _ros_images())
+@pytest.mark.parametrize("unknown", ["occupied", "free"])
+def test_real_ros_image_with_unknown_equals_a_yaml_with_default_thresholds(tmp_path, image, yaml,
+                                                                            unknown):
+    p = _shared(image)
+    direct = load_map(p, unknown=unknown)
+    # a YAML with map_server's defaults naming the shared image reads the same grid
+    y = tmp_path / "defaults.yaml"
+    y.write_text(f"image: {p}\nresolution: 0.05\n")
+    assert np.array_equal(direct.grid, load_map(y, unknown=unknown).grid)
+    if yaml is None:
+        return
+    own = parse_map_yaml(_shared(yaml).read_text())
+    beside = load_map(_shared(yaml), unknown=unknown)
+    if (own.get("occupied_thresh", 0.65), own.get("free_thresh", 0.196), own.get("negate", 0)) \
+            == (0.65, 0.196, 0):
+        assert np.array_equal(direct.grid, beside.grid)  # tb3_sandbox
+    else:
+        # depot's free_thresh 0.25 reads grey 205 (p = 0.196...) as free; the defaults do not
+        differ = direct.grid != beside.grid
+        grey = np.rint(image_channels(p)[0][:, :, 0] * 255)
+        assert differ.any() == (unknown == "occupied") and (grey[differ] == 205).all()
+
+
+def test_real_ros_images_with_unknown_counts():
+    assert load_map(_shared("ros/tb3_sandbox.pgm"), unknown="occupied").free_cells == 7903
+    willow = _shared("ros/willow-full.pgm")
+    assert load_map(willow, unknown="occupied").free_cells == 134715
+    assert load_map(willow, unknown="free").free_cells == 134715 + 165508
+
+
+# -- the warning when an image holds map_saver's unknown grey ---------------------------
+
+def _one_warning(fn, *args, **kw):
+    from hpf_jax.io import UnknownCellsWarning
+
+    with pytest.warns(UnknownCellsWarning) as record:
+        m = fn(*args, **kw)
+    assert len(record) == 1 and issubclass(record[0].category, UserWarning)
+    assert record[0].filename == __file__  # attributed to the caller, not to the reader
+    return m, str(record[0].message)
+
+
+def _no_warning(fn, *args, **kw):
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        return fn(*args, **kw)
+
+
+@pytest.mark.parametrize("image, yaml, grey_205", [
+    ("ros/tb3_sandbox.pgm", "ros/tb3_sandbox.yaml", 138683),
+    ("ros/depot.pgm", "ros/depot.yaml", 8894),
+    ("ros/willow-full.pgm", None, 146586),
+])
+def test_real_ros_image_without_unknown_warns(image, yaml, grey_205):
+    p = _shared(image)
+    before = np.asarray(image_channels(p)[0][:, :, 0]) < 0.5  # the threshold's reading
+    m, msg = _one_warning(load_map, p)
+    assert np.array_equal(m.grid, before)  # the grid is what it was
+    h, w = m.shape
+    assert str(p) in msg and f"{grey_205} of {h * w} pixels" in msg
+    assert "read them as free" in msg
+    assert "unknown='occupied'" in msg and "unknown='free'" in msg
+    if yaml is None:
+        assert ".yaml" not in msg
+    else:
+        assert str(_shared(yaml)) in msg
+    _no_warning(load_map, p, unknown="occupied")
+    _no_warning(load_map, p, unknown="free")
+
+
+def test_tb3_sandbox_image_reads_as_before():
+    m, _ = _one_warning(load_map, _shared("ros/tb3_sandbox.pgm"))
+    assert m.free_cells == 146586
+
+
+def test_warning_names_the_yaml_that_names_the_image(tmp_path):
+    rows = [[205] * 6, [254, 254, 0, 205, 205, 254]]
+    write_pgm(tmp_path / "scan.pgm", rows)
+    (tmp_path / "other.yaml").write_text("image: other.pgm\nresolution: 0.1\n")
+    (tmp_path / "broken.yaml").write_text("image: [\n")
+    _, msg = _one_warning(load_map, tmp_path / "scan.pgm")
+    assert "8 of 12 pixels" in msg and ".yaml" not in msg
+    (tmp_path / "site.yaml").write_text(f"image: {tmp_path / 'scan.pgm'}\nresolution: 0.1\n")
+    _, msg = _one_warning(load_map, tmp_path / "scan.pgm")
+    assert str(tmp_path / "site.yaml") in msg and "other.yaml" not in msg
+    _, msg = _one_warning(load_map, tmp_path / "scan.pgm", threshold=0.9)
+    assert "threshold (0.9) read them as occupied" in msg
+
+
+def test_inverted_image_warns_on_the_inverted_unknown_grey(tmp_path):
+    """Read with ``invert=True``, map_server's ``negate`` makes 50 its unknown grey: 205 is
+    occupied (no warning), 50 free by the threshold (a warning)."""
+    write_pgm(tmp_path / "neg.pgm", [[50] * 6, [0, 0, 254, 50, 50, 0]])
+    _, msg = _one_warning(load_map, tmp_path / "neg.pgm", invert=True)
+    assert "8 of 12 pixels" in msg and "are grey 50" in msg and "read them as free" in msg
+    m = load_map(tmp_path / "neg.pgm", invert=True, unknown="occupied")
+    assert m.grid.tolist() == [[True] * 6, [False, False, True, True, True, False]]
+    write_pgm(tmp_path / "pos.pgm", [[205] * 6, [254, 254, 0, 205, 205, 254]])
+    assert _no_warning(load_map, tmp_path / "pos.pgm", invert=True).grid[0].all()
+
+
+def test_few_unknown_grey_pixels_do_not_warn(tmp_path):
+    rows = np.full((20, 20), 254, np.uint8)
+    rows[3, 4] = 205  # 1 pixel in 400: a grey level of an ordinary picture
+    write_pgm(tmp_path / "a.pgm", rows)
+    assert _no_warning(load_map, tmp_path / "a.pgm").free_cells == 400

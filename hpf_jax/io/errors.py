@@ -1,13 +1,16 @@
-"""Errors raised by the map readers."""
+"""Errors and warnings of the map readers and writers."""
 
 from __future__ import annotations
 
+import errno
 import os
+import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["MapFormatError"]
+__all__ = ["MapFormatError", "UnknownCellsWarning"]
 
 
 class MapFormatError(ValueError):
@@ -33,6 +36,52 @@ class MapFormatError(ValueError):
         super().__init__(": ".join(where + [reason]))
 
 
+class UnknownCellsWarning(UserWarning):
+    """An image map read by its grey threshold although many of its pixels hold the grey
+    that ROS map_saver writes for unknown cells (205): the message says how many, how the
+    threshold read them, and how to read them as unknown instead."""
+
+
+class MissingFileError(FileNotFoundError):
+    """A FileNotFoundError whose text is its message alone: the standard form
+    (``[Errno 2] message: 'path'``) repeats the path the message already names. ``errno``,
+    ``strerror`` and ``filename`` are those of any FileNotFoundError."""
+
+    def __str__(self):
+        return str(self.strerror)
+
+
+def not_found(path, message: str) -> FileNotFoundError:
+    """The FileNotFoundError for ``path``, its text ``message`` (which names the path)."""
+    return MissingFileError(errno.ENOENT, message, os.fspath(path))
+
+
+def refuse_path_as_grid(value, other, call: str, grid_name: str = "grid",
+                        what: str = "the grid") -> None:
+    """TypeError when ``value``, given as the argument ``grid_name`` of ``call`` (which
+    expects ``what`` there), is a file path: the writers take the grid and the path in a
+    fixed order, which differs between ``hpf_jax.io`` (grid first) and ``hpf_jax.voxels``
+    (path first)."""
+    if not isinstance(value, (str, bytes, os.PathLike)):
+        return
+    if isinstance(other, (str, bytes, os.PathLike)):
+        why = f"{grid_name} must be {what}, not a path"
+    else:
+        why = "the arguments are the wrong way round"
+    name = call.split("(", 1)[0].rsplit(".", 1)[-1]
+    raise TypeError(f"{name}: {grid_name} is the file path {value!r}; {why}: call it as {call}")
+
+
+def warn_caller(message: str, category: type[Warning]) -> None:
+    """``warnings.warn`` attributed to the first caller outside this package folder (the
+    user's line, whichever reader function it went through)."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    frame, level = sys._getframe(0), 1
+    while frame is not None and os.path.dirname(os.path.abspath(frame.f_code.co_filename)) == here:
+        frame, level = frame.f_back, level + 1
+    warnings.warn(message, category, stacklevel=level)
+
+
 # -- helpers shared by the readers (private) --------------------------------
 
 
@@ -40,7 +89,7 @@ def read_bytes(path, what: str = "map file") -> bytes:
     """Read a whole file; missing file -> FileNotFoundError naming the path (as ``what``)."""
     p = Path(path)
     if not p.exists():
-        raise FileNotFoundError(2, f"{what} not found: {os.fspath(path)}", os.fspath(path))
+        raise not_found(path, f"{what} not found: {os.fspath(path)}")
     if not p.is_file():
         raise MapFormatError(path, "not a regular file")
     try:

@@ -14,7 +14,7 @@ from functools import cache
 from pathlib import Path
 from typing import Callable, Iterable
 
-from .errors import MapFormatError, read_bytes
+from .errors import MapFormatError, not_found, read_bytes
 from .images import image_suffixes, read_image, sniff_image
 from .map_value import OccupancyMap
 from .movingai import read_movingai_map, sniff_movingai
@@ -56,7 +56,7 @@ READERS: tuple[MapReader, ...] = (
     MapReader("ROS map_server YAML", read_ros_yaml, (".yaml", ".yml"), sniff_ros_yaml,
               ("unknown",)),
     MapReader("image (Pillow: PNG, PGM, BMP, JPEG, TIFF, GIF, ...)", read_image, image_suffixes,
-              sniff_image, ("threshold", "invert")),
+              sniff_image, ("threshold", "invert", "unknown")),
 )
 
 
@@ -79,20 +79,32 @@ def reader_for(path, data: bytes | None = None) -> MapReader | None:
     return next((r for r in READERS if r.sniff(data)), None)
 
 
-def load_map(path, *, threshold: float = 0.5, invert: bool = False,
-             unknown: str = "occupied", **kw) -> OccupancyMap:
+def load_map(path, *, threshold: float | None = None, invert: bool = False,
+             unknown: str | None = None, **kw) -> OccupancyMap:
     """Read any supported map file into an :class:`OccupancyMap`.
 
     The reader is chosen by the file's suffix, else by its first bytes (see
-    :data:`READERS`). ``threshold`` and ``invert`` apply to images: a cell is occupied
-    when its grey level in [0, 1] is below ``threshold``, or not below it with
-    ``invert=True``. ``unknown`` ("occupied" or "free") applies to ROS YAML maps. Other
-    keyword arguments go to the reader (e.g. ``require_free=False`` to allow a map
+    :data:`READERS`). The options, each passed only to the readers it applies to:
+
+    - ``unknown`` (``"occupied"``, ``"free"`` or None): what ROS's unknown cells become
+      (``.map`` and ``.npy`` files have none). A ROS YAML map follows its own thresholds;
+      None there is ``"occupied"``. For an image, giving ``unknown`` reads it as a
+      map_server image without its YAML: the trinary rule at map_server's default
+      thresholds (occupied above 0.65, free below 0.196, ``invert`` as ``negate``), the
+      grid that a YAML with those defaults naming the image gives. With None an image is
+      read by ``threshold`` (at 0.5, ROS's unknown grey 205 reads as free), and one in
+      which at least 1 % of the pixels hold that grey warns
+      (:class:`~hpf_jax.io.UnknownCellsWarning`) saying how to read them as unknown.
+    - ``threshold`` (in [0, 1], None: 0.5) and ``invert``: a plain image is occupied where
+      its grey level is below ``threshold``, or not below it with ``invert=True``.
+      ``threshold`` and ``unknown`` exclude each other for an image.
+
+    Other keyword arguments go to the reader (e.g. ``require_free=False`` to allow a map
     without free cells).
     """
-    if unknown not in ("occupied", "free"):
+    if unknown not in (None, "occupied", "free"):
         raise ValueError(f"unknown must be 'occupied' or 'free', got {unknown!r}")
-    if not 0.0 <= float(threshold) <= 1.0:
+    if threshold is not None and not 0.0 <= float(threshold) <= 1.0:
         raise ValueError(f"threshold must be in [0, 1], got {threshold!r}")
     p = Path(path)
     if p.suffix.lower() == ".scen":
@@ -105,6 +117,6 @@ def load_map(path, *, threshold: float = 0.5, invert: bool = False,
             names = ", ".join(r.name for r in READERS)
             raise MapFormatError(path, f"unknown map format (expected one of: {names})")
     elif not p.exists():
-        raise FileNotFoundError(2, f"map file not found: {os.fspath(path)}", os.fspath(path))
+        raise not_found(path, f"map file not found: {os.fspath(path)}")
     given = {"threshold": threshold, "invert": invert, "unknown": unknown}
     return reader.read(path, **{k: given[k] for k in reader.options}, **kw)

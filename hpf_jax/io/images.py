@@ -26,6 +26,16 @@ gives its first frame.
 A plain image map is occupied where the grey level is below ``threshold`` (dark =
 occupied); ``invert=True`` flips that. Colour becomes grey by luminance (ITU-R BT.601:
 0.299 R + 0.587 G + 0.114 B, as Pillow's ``convert("L")``); alpha is ignored.
+
+ROS map_server images (map_saver writes free 254, occupied 0 and unknown 205) hold a third
+value the threshold cannot keep apart: at 0.5, unknown is free. Given ``unknown``
+(``"occupied"`` or ``"free"``), :func:`read_image` reads the image as map_server does in
+``trinary`` mode at its default thresholds (``hpf_jax/io/ros.py``), ``invert`` standing for
+``negate``. Without it, an image in which at least ``UNKNOWN_GREY_SHARE`` of the pixels are
+exactly map_saver's unknown grey (205; 50 with ``invert=True``, which map_server's
+``negate`` reads as 205) is read by the threshold as before, with an
+:class:`~hpf_jax.io.UnknownCellsWarning` saying how many, how the threshold read them and
+what to do instead.
 """
 
 from __future__ import annotations
@@ -40,7 +50,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import MapFormatError, check_has_free, read_bytes
+from .errors import (MapFormatError, UnknownCellsWarning, check_has_free, read_bytes,
+                     refuse_path_as_grid, warn_caller)
 from .map_value import OccupancyMap
 
 __all__ = [
@@ -65,6 +76,10 @@ _FORMAT_LABELS = {"PPM": "PGM/PPM"}
 _TRUNCATED = ("truncat", "eof", "not enough", "unpack", "buffer", "incomplete")
 _DECODE_ERRORS = (OSError, ValueError, SyntaxError, EOFError, struct.error, IndexError,
                   TypeError, KeyError, zlib.error)
+#: The grey (of 255) that ROS map_saver writes for unknown cells, and the share of an image's
+#: pixels holding exactly it from which reading the image by the threshold warns.
+UNKNOWN_GREY = 205
+UNKNOWN_GREY_SHARE = 0.01
 
 
 def _pil():
@@ -214,11 +229,15 @@ def grey_from_channels(ch: np.ndarray, names: str) -> np.ndarray:
     return ch[:, :, :3] @ _LUMA
 
 
+def _check_invert(invert):
+    if not isinstance(invert, (bool, np.bool_)):  # a string such as "no" would be truthy
+        raise ValueError(f"invert must be True or False, got {invert!r}")
+
+
 def _to_map(grey, path, threshold, invert, require_free=True):
     if not 0.0 <= float(threshold) <= 1.0:
         raise ValueError(f"threshold must be in [0, 1], got {threshold!r}")
-    if not isinstance(invert, (bool, np.bool_)):  # a string such as "no" would be truthy
-        raise ValueError(f"invert must be True or False, got {invert!r}")
+    _check_invert(invert)
     occ = grey < threshold
     if invert:
         occ = ~occ
@@ -227,14 +246,73 @@ def _to_map(grey, path, threshold, invert, require_free=True):
     return OccupancyMap(occ, source=os.fspath(path))
 
 
-def read_image(path, *, threshold: float = 0.5, invert: bool = False,
-               require_free: bool = True) -> OccupancyMap:
-    """Read an image map (any format Pillow reads): occupied where the grey level is below
-    ``threshold`` (in [0, 1]), or at or above it with ``invert=True``."""
+def _unknown_grey(ch: np.ndarray, names: str, level: float) -> np.ndarray:
+    """Where every colour channel is exactly ``level`` of 255 (alpha not looked at)."""
+    colour = ch[:, :, :1] if names in ("grey", "grey_alpha") else ch[:, :, :3]
+    return (np.abs(colour * 255.0 - level) < 1e-6).all(axis=2)
+
+
+def _warn_unknown_grey(path, ch, names, occ, threshold, invert):
+    # read inverted, map_server (negate 1) takes 255 - 205 for its unknown grey
+    level = 255 - UNKNOWN_GREY if invert else UNKNOWN_GREY
+    grey = _unknown_grey(ch, names, level)
+    n, total = int(grey.sum()), grey.size
+    if n == 0 or n < UNKNOWN_GREY_SHARE * total:
+        return
+    from .ros import yaml_naming
+
+    n_occ = int(occ[grey].sum())
+    read = ("occupied" if n_occ == n else "free" if n_occ == 0
+            else f"occupied ({n_occ}) and free ({n - n_occ})")
+    what = (f"ROS map_saver's grey for unknown cells ({UNKNOWN_GREY}) inverted" if invert
+            else "what ROS map_saver writes for unknown cells")
+    yaml = yaml_naming(path)
+    todo = (f"load the map_server YAML beside it that names this image, {os.fspath(yaml)}, or "
+            if yaml is not None else "")
+    warn_caller(
+        f"{os.fspath(path)}: {n} of {total} pixels ({100.0 * n / total:.1f} %) are grey "
+        f"{level}, {what}, and the grey threshold ({threshold}"
+        f"{', inverted' if invert else ''}) read them as {read}. To read them as unknown, "
+        f"{todo}pass unknown='occupied' (unknown cells blocked, the safe choice for planning) "
+        "or unknown='free', which read the image by map_server's rule at its default "
+        "thresholds (occupied_thresh 0.65, free_thresh 0.196).", UnknownCellsWarning)
+
+
+def read_image(path, *, threshold: float | None = None, invert: bool = False,
+               unknown: str | None = None, require_free: bool = True) -> OccupancyMap:
+    """Read an image map (any format Pillow reads).
+
+    With ``unknown`` None: occupied where the grey level is below ``threshold`` (in [0, 1],
+    None: 0.5), or at or above it with ``invert=True``; an image with a substantial share of
+    ROS's unknown grey warns (see the module docstring). With ``unknown`` ``"occupied"`` or
+    ``"free"``: ROS map_server's trinary rule at its default thresholds, ``invert`` as
+    ``negate``; the pixels between the thresholds (unknown) become what ``unknown`` says,
+    and ``threshold`` must be None.
+    """
+    if unknown not in (None, "occupied", "free"):
+        raise ValueError(f"unknown must be 'occupied' or 'free', got {unknown!r}")
+    if unknown is not None and threshold is not None:
+        raise ValueError(
+            f"threshold ({threshold!r}) and unknown={unknown!r} exclude each other: with "
+            "unknown given, an image is read by map_server's thresholds (occupied_thresh 0.65, "
+            "free_thresh 0.196); for other thresholds write a map_server YAML naming the image")
+    if threshold is None:
+        threshold = 0.5
     if not 0.0 <= float(threshold) <= 1.0:  # before decoding the file
         raise ValueError(f"threshold must be in [0, 1], got {threshold!r}")
+    _check_invert(invert)
     ch, names = image_channels(path)
-    return _to_map(grey_from_channels(ch, names), path, threshold, invert, require_free)
+    if unknown is None:
+        m = _to_map(grey_from_channels(ch, names), path, threshold, invert, require_free)
+        _warn_unknown_grey(path, ch, names, m.grid, threshold, invert)
+        return m
+    from .ros import ros_occupancy  # ros imports this module
+
+    occ, unk = ros_occupancy(ch, names, negate=bool(invert))
+    grid = occ | unk if unknown == "occupied" else occ
+    if require_free:
+        check_has_free(grid, path)
+    return OccupancyMap(grid, source=os.fspath(path))
 
 
 # The names of the readers before every image went through Pillow: the same reader.
@@ -246,7 +324,8 @@ read_pgm = read_image
 # Writers
 # ---------------------------------------------------------------------------
 
-def _grid_of(map_or_grid) -> np.ndarray:
+def _grid_of(map_or_grid, path, call) -> np.ndarray:
+    refuse_path_as_grid(map_or_grid, path, call, "map_or_grid")
     g = map_or_grid.grid if isinstance(map_or_grid, OccupancyMap) else np.asarray(map_or_grid)
     if g.ndim != 2:
         raise ValueError(f"expected a 2-D occupancy grid, got shape {g.shape}")
@@ -262,9 +341,10 @@ def save_png(map_or_grid, path, *, bit_depth: int = 1) -> Path:
     """Write an occupancy grid as a grey PNG: black (0) = occupied, white = free.
 
     ``bit_depth`` is 1 (default, smallest) or 8 (values 0 / 255).  Reading the
-    file back with :func:`load_map` gives the identical grid.
+    file back with :func:`load_map` gives the identical grid. A path given first is a
+    TypeError saying so.
     """
-    g = _grid_of(map_or_grid)
+    g = _grid_of(map_or_grid, path, "hpf_jax.io.save_png(map_or_grid, path)")
     if bit_depth not in (1, 8):
         raise ValueError(f"save_png: bit_depth must be 1 or 8, got {bit_depth}")
     Image = _pil()
@@ -277,9 +357,10 @@ def save_png(map_or_grid, path, *, bit_depth: int = 1) -> Path:
 def save_pgm(map_or_grid, path) -> Path:
     """Write an occupancy grid as a binary PGM (P5): 0 = occupied, 254 = free.
 
-    (254 / 0 are what ROS map_saver writes for free / occupied.)
+    (254 / 0 are what ROS map_saver writes for free / occupied.) A path given first is a
+    TypeError saying so.
     """
-    g = _grid_of(map_or_grid)
+    g = _grid_of(map_or_grid, path, "hpf_jax.io.save_pgm(map_or_grid, path)")
     Image = _pil()
     p = Path(path)
     Image.fromarray(np.where(g, 0, 254).astype(np.uint8)).save(p, format="PPM")

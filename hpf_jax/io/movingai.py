@@ -132,7 +132,8 @@ def load_scenarios(path, map=None) -> list[Scenario]:
     When ``map`` (an :class:`OccupancyMap` or the path of the ``.map``) is
     given, every row's width/height must match it and every start and goal
     must be inside it and on a free cell; otherwise MapFormatError names the
-    offending line.
+    offending line. A file without a scenario row (empty, or a ``version``
+    line alone) is a MapFormatError too.
     """
     text = read_text(path, "scenario file")
     lines = text.split("\n")
@@ -156,6 +157,9 @@ def load_scenarios(path, map=None) -> list[Scenario]:
                 path, f"expected 9 fields (bucket map width height start_x start_y goal_x "
                 f"goal_y optimal_length), got {len(fields)}", line=lineno)
         rows.append((lineno, fields))
+    if not rows:
+        raise MapFormatError(path, "no scenario rows after the 'version' line" if seen_version
+                             else "empty scenario file (no 'version' line, no scenario rows)")
 
     n = len(rows)
     ints = np.empty((n, 7), dtype=np.int64)

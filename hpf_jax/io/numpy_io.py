@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import MapFormatError, check_has_free, read_bytes
+from .errors import MapFormatError, check_has_free, read_bytes, refuse_path_as_grid
 from .map_value import OccupancyMap
 
 __all__ = ["read_npy", "save_npy", "save_potential", "sniff_npy", "NPY_MAGIC"]
@@ -39,13 +39,15 @@ def read_npy(path, *, require_free: bool = True) -> OccupancyMap:
 
 
 def read_binary_array(path, ndim: int, *, shape_error: str, empty_error: str, value_error: str,
-                      dtype_error: str, shape_hints: dict | None = None) -> np.ndarray:
+                      dtype_error: str, shape_hints: dict | None = None,
+                      what: str = "map file") -> np.ndarray:
     """The bool array (True = occupied) of a ``.npy`` file holding an ``ndim``-D boolean or
     0/1 integer array: the reading and checks shared by the 2D maps and the voxel grids.
     The messages name the problem (formatted with ``shape``, ``value``, ``cell``, ``dtype``;
     ``shape_hints`` adds a hint for a given wrong number of dimensions); each raises
-    ``MapFormatError`` naming the file, a missing file ``FileNotFoundError``."""
-    data = read_bytes(path)  # FileNotFoundError / not a file
+    ``MapFormatError`` naming the file, a missing file ``FileNotFoundError`` calling it
+    ``what``."""
+    data = read_bytes(path, what)  # FileNotFoundError / not a file
     if not data.startswith(NPY_MAGIC):
         raise MapFormatError(path, "not a .npy file (bad magic bytes)")
     try:
@@ -69,7 +71,10 @@ def read_binary_array(path, ndim: int, *, shape_error: str, empty_error: str, va
 
 
 def save_npy(map_or_grid, path) -> Path:
-    """Write an occupancy grid as a boolean ``.npy`` (True = occupied)."""
+    """Write an occupancy grid as a boolean ``.npy`` (True = occupied), the grid first
+    (``hpf_jax.voxels.save_npy`` takes the path first); a path given first is a TypeError
+    saying so."""
+    refuse_path_as_grid(map_or_grid, path, "hpf_jax.io.save_npy(map_or_grid, path)", "map_or_grid")
     g = map_or_grid.grid if isinstance(map_or_grid, OccupancyMap) else np.asarray(map_or_grid)
     if g.ndim != 2 or g.dtype != np.bool_:
         raise ValueError(f"save_npy: expected a 2-D boolean grid, got {g.dtype} {g.shape}")
@@ -82,8 +87,11 @@ def save_npy(map_or_grid, path) -> Path:
 def save_potential(array, path) -> Path:
     """Write a potential field (any numeric array, e.g. a JAX array) as ``.npy``.
 
-    The file is written at exactly ``path`` (no suffix is added).
+    The file is written at exactly ``path`` (no suffix is added). A path given first is a
+    TypeError saying so.
     """
+    refuse_path_as_grid(array, path, "hpf_jax.io.save_potential(array, path)", "array",
+                        "the potential array")
     a = np.asarray(array)
     if a.dtype == object:
         raise ValueError("save_potential: expected a numeric array, got dtype object")

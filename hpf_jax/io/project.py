@@ -13,6 +13,8 @@ from contextlib import contextmanager
 from importlib import resources
 from pathlib import Path
 
+from .errors import not_found
+
 __all__ = ["maps_dir", "project_map", "project_map_names", "project_pairs", "DEFAULT_MAP"]
 
 DEFAULT_MAP = "room1"
@@ -27,16 +29,16 @@ def _root():
     except ModuleNotFoundError:
         if _CHECKOUT_MAPS.is_dir():
             return _CHECKOUT_MAPS
-        raise FileNotFoundError(
-            2, f"the project's maps are missing: neither the package {MAPS_PACKAGE} nor the "
-            f"folder {_CHECKOUT_MAPS} exists (reinstall hpf_jax)", str(_CHECKOUT_MAPS)) from None
+        raise not_found(
+            _CHECKOUT_MAPS, f"the project's maps are missing: neither the package "
+            f"{MAPS_PACKAGE} nor the folder {_CHECKOUT_MAPS} exists (reinstall hpf_jax)") from None
 
 
 def maps_dir() -> Path:
     """The folder holding the project's maps (``hpf_jax/maps`` when installed, else ``maps/``)."""
     root = _root()
     if not isinstance(root, Path):  # e.g. a zipped install: read the files through _root()
-        raise FileNotFoundError(2, f"the project's maps ({root}) are not a folder on disk", str(root))
+        raise not_found(str(root), f"the project's maps ({root}) are not a folder on disk")
     return root
 
 
@@ -74,7 +76,7 @@ def project_pairs(name: str = DEFAULT_MAP) -> list[dict]:
     """
     entry = _root() / "pairs.json"
     if not entry.is_file():
-        raise FileNotFoundError(2, f"{entry} is missing (run maps/generate.py)", str(entry))
+        raise not_found(str(entry), f"{entry} is missing (run maps/generate.py)")
     data = json.loads(entry.read_text(encoding="utf-8"))
     if name not in data:
         raise ValueError(f"no start/goal pairs for map {name!r} in {entry}; "

@@ -28,6 +28,11 @@ Occupancy follows map_server's image loader (ROS 1's ``image_loader.cpp``; Nav2'
 Unknown cells become occupied (``unknown="occupied"``, the default, the
 safe choice for planning) or free (``unknown="free"``).
 
+An image alone, read with ``unknown`` given (``load_map(image, unknown=...)``), follows the
+same rule in ``trinary`` mode at the default thresholds (0.65, 0.196), ``invert`` standing
+for ``negate`` (see ``hpf_jax/io/images.py``); :func:`yaml_naming` finds the YAML beside an
+image that names it.
+
 An ``OccupancyGrid``'s cells are read like ``raw`` mode: ``-1`` is unknown, ``0..100`` is the
 occupancy in percent compared with the same thresholds. Its row 0 is the bottom row (lowest
 y); :func:`from_ros_grid` flips it so that row 0 of the returned grid is the top, as for an
@@ -47,11 +52,14 @@ from .errors import MapFormatError, check_has_free, read_text, text_head
 from .images import image_channels
 from .map_value import OccupancyMap
 
-__all__ = ["from_ros_grid", "parse_map_yaml", "read_ros_yaml", "ros_occupancy", "sniff_ros_yaml"]
+__all__ = ["from_ros_grid", "parse_map_yaml", "read_ros_yaml", "ros_occupancy", "sniff_ros_yaml",
+           "yaml_naming"]
 
 DEFAULT_OCCUPIED_THRESH = 0.65
 DEFAULT_FREE_THRESH = 0.196
 MODES = ("trinary", "scale", "raw")
+# A map_server YAML is a few lines; larger .yaml files beside an image are something else.
+_YAML_MAX_BYTES = 64 * 1024
 
 
 def sniff_ros_yaml(data: bytes) -> bool:
@@ -164,8 +172,12 @@ def ros_occupancy(channels: np.ndarray, names: str, *, negate=False,
     return occ, unknown
 
 
-def read_ros_yaml(path, *, unknown: str = "occupied", require_free: bool = True) -> OccupancyMap:
-    """Read a ROS map_server YAML and its image (see the module docstring)."""
+def read_ros_yaml(path, *, unknown: str | None = "occupied",
+                  require_free: bool = True) -> OccupancyMap:
+    """Read a ROS map_server YAML and its image (see the module docstring); ``unknown``
+    None is "occupied"."""
+    if unknown is None:
+        unknown = "occupied"
     if unknown not in ("occupied", "free"):
         raise ValueError(f"unknown must be 'occupied' or 'free', got {unknown!r}")
     text = read_text(path)
@@ -211,6 +223,32 @@ def read_ros_yaml(path, *, unknown: str = "occupied", require_free: bool = True)
     if require_free:
         check_has_free(grid, path)
     return OccupancyMap(grid, resolution=resolution, origin=origin, source=os.fspath(path))
+
+
+def yaml_naming(image) -> Path | None:
+    """The map_server YAML (``.yaml`` / ``.yml``) in ``image``'s folder whose ``image`` key
+    names that file, or None; one with the image's stem is tried first. Files that are not
+    such a YAML (unreadable, invalid, larger than a map_server YAML) are passed over."""
+    img = Path(image)
+    folder = img.parent
+    try:
+        found = [c for c in folder.iterdir() if c.suffix.lower() in (".yaml", ".yml")]
+    except OSError:
+        return None
+    found.sort(key=lambda c: (c.stem != img.stem, c.name))
+    for c in found:
+        try:
+            if not c.is_file() or c.stat().st_size > _YAML_MAX_BYTES:
+                continue
+            named = parse_map_yaml(read_text(c), c).get("image")
+            if not isinstance(named, str) or not named:
+                continue
+            target = Path(named) if Path(named).is_absolute() else c.parent / named
+            if target.exists() and os.path.samefile(target, img):
+                return c
+        except (MapFormatError, OSError, ImportError):
+            continue
+    return None
 
 
 # ---------------------------------------------------------------------------

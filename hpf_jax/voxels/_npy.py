@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..io.errors import MapFormatError
+from ..io.errors import MapFormatError, refuse_path_as_grid
 from ..io.numpy_io import read_binary_array
 
 
@@ -17,7 +17,7 @@ def load_npy(path) -> np.ndarray:
     at least one free voxel. Anything else raises ``MapFormatError`` (a ValueError) naming
     the file and the problem: not a .npy file, a wrong number of dimensions, an empty array,
     a wrong dtype, the first voxel holding a value other than 0 or 1, no free voxel. A
-    missing file is a ``FileNotFoundError`` naming the path.
+    missing file is a ``FileNotFoundError`` naming the path (a voxel grid file).
     """
     grid = read_binary_array(
         path, 3,
@@ -25,15 +25,17 @@ def load_npy(path) -> np.ndarray:
         empty_error="empty voxel array of shape {shape}",
         value_error="an integer voxel array must hold only 0 and 1, found {value} at voxel {cell}",
         dtype_error="expected a boolean (or 0/1 integer) voxel array, got dtype {dtype}",
-        shape_hints={2: "; a 2-D map is read by hpf_jax.io.read_npy"})
+        shape_hints={2: "; a 2-D map is read by hpf_jax.io.read_npy"}, what="voxel grid file")
     if grid.all():
         raise MapFormatError(path, f"voxel grid has no free voxel (all {grid.size} occupied)")
     return np.ascontiguousarray(grid, dtype=bool)
 
 
-def grid_to_save(grid, what: str) -> np.ndarray:
-    """The (D, H, W) bool grid a saver (``what``) writes: bool, or integers holding only 0 and
-    1; anything else (floats, NaN) a ValueError, not a grid of True."""
+def grid_to_save(grid, what: str, path=None) -> np.ndarray:
+    """The (D, H, W) bool grid a saver (``what``, called with ``path``) writes: bool, or
+    integers holding only 0 and 1; anything else (floats, NaN) a ValueError, not a grid of
+    True; a file path a TypeError saying that the path comes first."""
+    refuse_path_as_grid(grid, path, f"hpf_jax.voxels.{what}(path, grid)")
     g = np.asarray(grid)
     if g.ndim != 3:
         raise ValueError(f"{what}: a voxel grid must be 3-D (D, H, W), got shape {g.shape}")
@@ -46,8 +48,10 @@ def grid_to_save(grid, what: str) -> np.ndarray:
 
 def save_npy(path, grid) -> Path:
     """Write a (D, H, W) voxel grid as a boolean ``.npy`` at exactly ``path`` (no suffix is
-    added); the argument order of ``save_binvox``. Bool or 0/1 integer grids are accepted."""
-    g = grid_to_save(grid, "save_npy")
+    added); the argument order of ``save_binvox``, the path first (``hpf_jax.io.save_npy``
+    takes the grid first: the grid given first is a TypeError saying so). Bool or 0/1
+    integer grids are accepted."""
+    g = grid_to_save(grid, "save_npy", path)
     p = Path(path)
     with open(p, "wb") as fh:  # an open file: np.save does not append '.npy'
         np.save(fh, np.ascontiguousarray(g), allow_pickle=False)

@@ -27,12 +27,15 @@ from ._npy import grid_to_save
 
 
 def load_binvox(path):
-    """(grid, meta) from a ``.binvox`` file: grid (NY, NZ, NX) bool, True = occupied;
-    meta = dict(dims=(NX, NY, NZ), translate=(tx, ty, tz), scale=s). A malformed file (or a
-    folder) raises ``MapFormatError`` naming the file and what is wrong, a missing file
-    ``FileNotFoundError`` naming the path."""
+    """Read a ``.binvox`` file; returns a tuple ``(grid, meta)``, not the grid alone:
+    ``grid, meta = load_binvox(path)``.
+
+    ``grid``: (NY, NZ, NX) bool, True = occupied; ``meta``: ``dict(dims=(NX, NY, NZ),
+    translate=(tx, ty, tz), scale=s)``. A malformed file (or a folder) raises
+    ``MapFormatError`` naming the file and what is wrong, a missing file
+    ``FileNotFoundError`` naming the path (a voxel grid file)."""
     path = Path(path)
-    raw = read_bytes(path)
+    raw = read_bytes(path, "voxel grid file")
     header, pos = {}, 0
     for lineno in range(1, 6):
         end = raw.find(b"\n", pos)
@@ -77,9 +80,10 @@ def load_binvox(path):
 
 
 def save_binvox(path, grid, *, translate=(0.0, 0.0, 0.0), scale: float = 1.0) -> None:
-    """Write a (D, H, W) grid (``grid[y, z, x]``, as ``load_binvox`` reads) as a binvox file.
-    Bool or 0/1 integer grids are accepted, as by ``save_npy``."""
-    grid = grid_to_save(grid, "save_binvox")
+    """Write a (D, H, W) grid (``grid[y, z, x]``, as ``load_binvox`` reads) as a binvox file,
+    the path first (the grid given first is a TypeError saying so). Bool or 0/1 integer grids
+    are accepted, as by ``save_npy``."""
+    grid = grid_to_save(grid, "save_binvox", path)
     ny, nz, nx = grid.shape
     flat = np.transpose(grid, (2, 1, 0)).reshape(-1).astype(np.uint8)  # x, z, y: y fastest
     starts = np.concatenate([[0], np.flatnonzero(np.diff(flat)) + 1])
