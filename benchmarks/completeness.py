@@ -30,7 +30,10 @@ def maps(quick):
             "movingai/8room_000.map", "movingai/32room_000.map", "movingai/maze512-16-0.map",
             "ros/tb3_sandbox.yaml", "ros/depot.yaml", "ros/willow-full.pgm"]
         for f in files:
-            out.append((f, np.asarray(hpf.load_map(SHARED / f))))
+            # a bare image by the grey threshold (willow's unknown grey as free: its largest
+            # free region, as this benchmark has always measured it)
+            kw = {"threshold": 0.5} if f.endswith(".pgm") else {}
+            out.append((f, np.asarray(hpf.load_map(SHARED / f, **kw))))
     if not quick:
         # buildings of open rooms joined by doors: where KLU's pivoting fails (direct method)
         for seed in (0, 1):

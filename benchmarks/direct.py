@@ -50,7 +50,9 @@ def maps(quick):
         out.append((name, np.asarray(hpf.io.project_map(name).grid), tuple(goal)))
     if SHARED.is_dir() and not quick:
         for f in SHARED_FILES:
-            grid = np.asarray(hpf.load_map(SHARED / f).grid)
+            # a bare image by the grey threshold (willow's unknown grey as free, as measured before)
+            kw = {"threshold": 0.5} if f.endswith(".pgm") else {}
+            grid = np.asarray(hpf.load_map(SHARED / f, **kw).grid)
             out.append((f, grid, central_goal(grid)))
     if not quick:
         # open rooms joined by doors, goal in a corner: KLU pivots off the diagonal in a round

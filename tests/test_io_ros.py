@@ -308,6 +308,8 @@ def test_real_ros_image_without_unknown_warns(image, yaml, grey_205):
         assert str(_shared(yaml)) in msg
     _no_warning(load_map, p, unknown="occupied")
     _no_warning(load_map, p, unknown="free")
+    # a threshold given is the reading asked for: the same grid, no warning
+    assert np.array_equal(_no_warning(load_map, p, threshold=0.5).grid, before)
 
 
 def test_tb3_sandbox_image_reads_as_before():
@@ -325,8 +327,8 @@ def test_warning_names_the_yaml_that_names_the_image(tmp_path):
     (tmp_path / "site.yaml").write_text(f"image: {tmp_path / 'scan.pgm'}\nresolution: 0.1\n")
     _, msg = _one_warning(load_map, tmp_path / "scan.pgm")
     assert str(tmp_path / "site.yaml") in msg and "other.yaml" not in msg
-    _, msg = _one_warning(load_map, tmp_path / "scan.pgm", threshold=0.9)
-    assert "threshold (0.9) read them as occupied" in msg
+    # a threshold given is the reading asked for: no warning, whatever it makes of the grey
+    assert _no_warning(load_map, tmp_path / "scan.pgm", threshold=0.9).free_cells == 3
 
 
 def test_inverted_image_warns_on_the_inverted_unknown_grey(tmp_path):

@@ -93,7 +93,7 @@ def load_map(path, *, threshold: float | None = None, invert: bool = False,
       thresholds (occupied above 0.65, free below 0.196, ``invert`` as ``negate``), the
       grid that a YAML with those defaults naming the image gives. With None an image is
       read by ``threshold`` (at 0.5, ROS's unknown grey 205 reads as free), and one in
-      which at least 1 % of the pixels hold that grey warns
+      which at least 1 % of the pixels hold that grey warns, unless ``threshold`` is given
       (:class:`~hpf_jax.io.UnknownCellsWarning`) saying how to read them as unknown.
     - ``threshold`` (in [0, 1], None: 0.5) and ``invert``: a plain image is occupied where
       its grey level is below ``threshold``, or not below it with ``invert=True``.

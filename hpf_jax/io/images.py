@@ -33,7 +33,8 @@ value the threshold cannot keep apart: at 0.5, unknown is free. Given ``unknown`
 ``trinary`` mode at its default thresholds (``hpf_jax/io/ros.py``), ``invert`` standing for
 ``negate``. Without it, an image in which at least ``UNKNOWN_GREY_SHARE`` of the pixels are
 exactly map_saver's unknown grey (205; 50 with ``invert=True``, which map_server's
-``negate`` reads as 205) is read by the threshold as before, with an
+``negate`` reads as 205) is read by the threshold as before, and unless the threshold was
+given (the reading asked for), with an
 :class:`~hpf_jax.io.UnknownCellsWarning` saying how many, how the threshold read them and
 what to do instead.
 """
@@ -284,7 +285,7 @@ def read_image(path, *, threshold: float | None = None, invert: bool = False,
 
     With ``unknown`` None: occupied where the grey level is below ``threshold`` (in [0, 1],
     None: 0.5), or at or above it with ``invert=True``; an image with a substantial share of
-    ROS's unknown grey warns (see the module docstring). With ``unknown`` ``"occupied"`` or
+    ROS's unknown grey warns unless ``threshold`` is given (see the module docstring). With ``unknown`` ``"occupied"`` or
     ``"free"``: ROS map_server's trinary rule at its default thresholds, ``invert`` as
     ``negate``; the pixels between the thresholds (unknown) become what ``unknown`` says,
     and ``threshold`` must be None.
@@ -296,6 +297,7 @@ def read_image(path, *, threshold: float | None = None, invert: bool = False,
             f"threshold ({threshold!r}) and unknown={unknown!r} exclude each other: with "
             "unknown given, an image is read by map_server's thresholds (occupied_thresh 0.65, "
             "free_thresh 0.196); for other thresholds write a map_server YAML naming the image")
+    chosen = threshold is not None  # a threshold given is the reading asked for: no warning
     if threshold is None:
         threshold = 0.5
     if not 0.0 <= float(threshold) <= 1.0:  # before decoding the file
@@ -304,7 +306,8 @@ def read_image(path, *, threshold: float | None = None, invert: bool = False,
     ch, names = image_channels(path)
     if unknown is None:
         m = _to_map(grey_from_channels(ch, names), path, threshold, invert, require_free)
-        _warn_unknown_grey(path, ch, names, m.grid, threshold, invert)
+        if not chosen:
+            _warn_unknown_grey(path, ch, names, m.grid, threshold, invert)
         return m
     from .ros import ros_occupancy  # ros imports this module
 
