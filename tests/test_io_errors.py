@@ -350,3 +350,18 @@ def test_save_with_the_path_first_says_the_order(tmp_path, save, as_path):
     assert not (tmp_path / "out.x").exists()
     with pytest.raises(TypeError, match="must be the .*, not a path"):  # two paths
         getattr(io, save)(target, target)
+
+
+def test_a_threshold_for_a_file_without_grey_levels_is_refused(tmp_path):
+    """threshold / invert would change nothing for a .map, .npy or YAML file: refused, naming
+    the file and the format, where they were dropped without a word before."""
+    from hpf_jax.io import MapFormatError, load_map
+
+    f = tmp_path / "tiny.map"
+    f.write_text("type octile\nheight 2\nwidth 3\nmap\n..@\n...\n")
+    assert load_map(f).free_cells == 5
+    assert load_map(f, unknown="occupied").free_cells == 5  # no unknown cells: nothing to say
+    with pytest.raises(MapFormatError, match=r"tiny.map: threshold applies to images only, not to a Moving AI .map"):
+        load_map(f, threshold=0.3)
+    with pytest.raises(MapFormatError, match=r"invert applies to images only"):
+        load_map(f, invert=True)

@@ -99,6 +99,9 @@ def load_map(path, *, threshold: float | None = None, invert: bool = False,
       its grey level is below ``threshold``, or not below it with ``invert=True``.
       ``threshold`` and ``unknown`` exclude each other for an image.
 
+    ``threshold`` or ``invert=True`` for a file without grey levels (``.yaml``, ``.map``,
+    ``.npy``) is a ``MapFormatError``: it would change nothing.
+
     Other keyword arguments go to the reader (e.g. ``require_free=False`` to allow a map
     without free cells).
     """
@@ -119,4 +122,11 @@ def load_map(path, *, threshold: float | None = None, invert: bool = False,
     elif not p.exists():
         raise not_found(path, f"map file not found: {os.fspath(path)}")
     given = {"threshold": threshold, "invert": invert, "unknown": unknown}
+    # a grey threshold or an inversion asked of a format without grey levels would be lost
+    # without a word; ``unknown`` may go with any file (a format without unknown cells has none)
+    lost = [k for k in ("threshold", "invert") if k not in reader.options and given[k] not in (None, False)]
+    if lost:
+        raise MapFormatError(path, f"{' and '.join(lost)} appl{'y' if len(lost) > 1 else 'ies'} to images only, not to a {reader.name} map"
+                             + (" (its YAML sets occupied_thresh, free_thresh and negate)"
+                                if "unknown" in reader.options else ""))
     return reader.read(path, **{k: given[k] for k in reader.options}, **kw)
