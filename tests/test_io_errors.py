@@ -365,3 +365,13 @@ def test_a_threshold_for_a_file_without_grey_levels_is_refused(tmp_path):
         load_map(f, threshold=0.3)
     with pytest.raises(MapFormatError, match=r"invert applies to images only"):
         load_map(f, invert=True)
+
+
+def test_save_npy_takes_0_1_integers_as_the_other_writers_do(tmp_path):
+    from hpf_jax.io import load_map, save_npy
+
+    grid = np.array([[1, 0, 0], [0, 0, 1]], np.int32)
+    back = load_map(save_npy(grid, tmp_path / "g.npy")).grid
+    assert back.dtype == bool and np.array_equal(back, grid.astype(bool))
+    with pytest.raises(ValueError, match=r"2-D boolean grid \(or 0/1 integers\), got int32"):
+        save_npy(grid * 2, tmp_path / "h.npy")

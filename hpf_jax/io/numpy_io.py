@@ -71,13 +71,15 @@ def read_binary_array(path, ndim: int, *, shape_error: str, empty_error: str, va
 
 
 def save_npy(map_or_grid, path) -> Path:
-    """Write an occupancy grid as a boolean ``.npy`` (True = occupied), the grid first
+    """Write an occupancy grid (bool, or 0/1 integers) as a boolean ``.npy`` (True = occupied), the grid first
     (``hpf_jax.voxels.save_npy`` takes the path first); a path given first is a TypeError
     saying so."""
     refuse_path_as_grid(map_or_grid, path, "hpf_jax.io.save_npy(map_or_grid, path)", "map_or_grid")
     g = map_or_grid.grid if isinstance(map_or_grid, OccupancyMap) else np.asarray(map_or_grid)
+    if g.ndim == 2 and np.issubdtype(g.dtype, np.integer) and g.size and np.isin(g, (0, 1)).all():
+        g = g.astype(bool)  # 0/1 integers, as the solver and the other writers take them
     if g.ndim != 2 or g.dtype != np.bool_:
-        raise ValueError(f"save_npy: expected a 2-D boolean grid, got {g.dtype} {g.shape}")
+        raise ValueError(f"save_npy: expected a 2-D boolean grid (or 0/1 integers), got {g.dtype} {g.shape}")
     p = Path(path)
     with open(p, "wb") as fh:  # an open file: np.save does not append '.npy'
         np.save(fh, np.ascontiguousarray(g), allow_pickle=False)
