@@ -18,9 +18,10 @@ def grid_array(x, what: str, loader: str) -> np.ndarray:
     if isinstance(x, (str, bytes, os.PathLike)):
         raise ValueError(f"{what} must be an array, got the {'path' if isinstance(x, os.PathLike) else 'string'} "
                          f"{x!r}: load the file first ({loader})")
-    if isinstance(x, tuple) and len(x) == 2 and isinstance(x[1], dict) and np.ndim(x[0]) >= 2:
-        raise ValueError(f"{what} must be an array, got a pair (an array of shape {np.shape(x[0])}, a dict): a "
-                         "reader's (grid, meta); pass its grid, e.g. grid, meta = hpf_jax.voxels.load_binvox(path)")
+    if isinstance(x, tuple) and len(x) == 2 and isinstance(x[1], dict) and isinstance(x[0], np.ndarray):
+        example = " (grid, meta = hpf_jax.voxels.load_binvox(path))" if x[0].ndim == 3 else ""
+        raise ValueError(f"{what} must be an array, got a pair (an array of shape {x[0].shape}, a dict): a "
+                         f"reader's (grid, meta); pass its grid{example}")
     try:
         a = np.asarray(x)
     except ValueError as err:  # numpy refuses nested sequences of unequal lengths

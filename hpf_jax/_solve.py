@@ -438,7 +438,7 @@ def as_occupancy(occupancy):
     else:
         if isinstance(occupancy, (list, tuple)) and occupancy and hasattr(occupancy[0], "grid"):
             occupancy = [m.grid for m in occupancy]
-        if isinstance(occupancy, (list, tuple)) and occupancy and all(np.ndim(m) == 2 for m in occupancy):
+        if isinstance(occupancy, (list, tuple)) and occupancy and all(_is_2d(m) for m in occupancy):
             shapes = sorted({np.shape(m) for m in occupancy})
             if len(shapes) > 1:
                 raise ValueError(f"the maps of a batch must share one shape, got {len(shapes)} shapes: "
@@ -465,6 +465,14 @@ def as_occupancy(occupancy):
         f"occupancy must be a boolean array (True = occupied) or 0/1 integers, got dtype {x.dtype}; "
         "threshold an image first, e.g. with hpf_jax.load_map"
     )
+
+
+def _is_2d(m) -> bool:
+    """Whether ``m`` reads as one 2-D map (False for ragged rows: ``grid_array`` names those)."""
+    try:
+        return np.ndim(m) == 2
+    except ValueError:
+        return False
 
 
 def as_goals(goal, occ):

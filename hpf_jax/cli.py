@@ -1392,11 +1392,13 @@ def cmd_voxels(args):
     import numpy as np
 
     from . import voxels
-    from .solvers.settings import check_loop, default_method
+    from .solvers.settings import default_method
     from .status import Status
+    from .voxels._solve import check_settings
 
-    try:  # the stopping rule's numbers, before any other work (as main() checks the 2D ones)
-        check_loop(args.tol, args.max_iters, args.patience)
+    try:  # the solver's settings, before any other work (as main() checks the 2D ones)
+        check_settings(args.voxel_method, args.voxel_formulation, args.voxel_omega, args.tol, args.max_iters,
+                       args.patience, None)
     except ValueError as e:
         raise UsageError(str(e)) from None
     grid, name = _load_voxels(args)
@@ -1421,7 +1423,7 @@ def cmd_voxels(args):
             _print_json(rec)
         else:
             print(f"{name}: {shape} voxels, start {start} is the goal: nothing to solve")
-            print(f"path ({args.connectivity} neighbours): REACHED, 1 voxels, length 0.0; "
+            print(f"path ({args.connectivity} neighbours): REACHED, 1 voxel, length 0.0; "
                   "streamline: REACHED, length 0.0")
             print(f"written: {summary}")
         return 0

@@ -41,9 +41,9 @@ _MESSAGES = {
     ),
     Status.MAX_ITERS: (
         "`max_iters` was reached before convergence: that many sweeps (for the direct method, "
-        "factorizations, at most 32). Increase `max_iters`; for a sweep method, the direct method "
-        "(on the CPU), '4-blsor-full' (about half of SOR's sweeps to a complete field) or "
-        "omega='auto' may converge sooner."
+        "factorizations, at most 32). Increase `max_iters`, or use the direct method (on the "
+        "CPU), which needs no sweeps; in 2D, '4-blsor-full' (about half of SOR's sweeps to a "
+        "complete field) or omega='auto' may also converge sooner."
     ),
     Status.NONFINITE: (
         "A non-finite value (NaN or inf) appeared in the potential, so the solve was stopped. "

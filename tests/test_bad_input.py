@@ -75,6 +75,8 @@ def test_bad_grids(grid, match):
         ("small32", r"got the string 'small32': load the file first \(hpf_jax.load_map"),
         (Path("room.png"), r"got the path .*room.png.*: load the file first"),
         ([[0, 1], [0]], "rows \\(or layers\\) differ in length"),
+        ([[[0, 1], [0, 0]], [[0, 1], [0]]], "rows \\(or layers\\) differ in length"),  # a batch
+        ((np.zeros((4, 4), bool), {"resolution": 0.05}), r"a pair \(an array of shape \(4, 4\), a dict\).*its grid$"),
         ([None, None], "array of Python objects"),
     ],
 )

@@ -183,6 +183,12 @@ def test_voxels_start_is_goal_answered_at_once(tmp_path, capsys, monkeypatch):
     assert rc == 0 and rec == json.loads((out_dir / "summary.json").read_text())
     assert rec["solved"] is False and rec["path_status"] == "REACHED" and rec["path_cells"] == [[1, 2, 3]]
     assert rec["path_length"] == 0 and rec["streamline_status"] == "REACHED" and rec["pictures"] == {}
+    # the settings are checked all the same, as in 2D
+    for bad, words in ((["--method", "direct", "--omega", "1.5"], "method 'direct' takes no omega"),
+                       (["--method", "gs", "--omega", "1.5"], "method 'gs' is SOR with omega = 1"),
+                       (["--method", "sor", "--omega", "auto"], "omega='auto' in 3D is for method 'sor' in the 'paper'")):
+        assert main(["voxels", str(f), "--start", "0,0,0", "--goal", "0,0,0", "--out", str(out_dir), *bad]) == 2
+        assert words in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("world", sorted(cli.WORLD_MIN_SIZE))

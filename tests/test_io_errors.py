@@ -365,6 +365,8 @@ def test_a_threshold_for_a_file_without_grey_levels_is_refused(tmp_path):
         load_map(f, threshold=0.3)
     with pytest.raises(MapFormatError, match=r"invert applies to images only"):
         load_map(f, invert=True)
+    with pytest.raises(MapFormatError, match=r"threshold applies to images only, not to a Moving AI .map file"):
+        load_map(f, threshold=0)  # 0 is a threshold too
 
 
 def test_save_npy_takes_0_1_integers_as_the_other_writers_do(tmp_path):

@@ -306,6 +306,13 @@ def test_real_ros_image_without_unknown_warns(image, yaml, grey_205):
         assert ".yaml" not in msg
     else:
         assert str(_shared(yaml)) in msg
+        # depot.yaml's free_thresh (0.25) reads this grey as free: offered as the map's own
+        # reading, not as a way to read the grey as unknown
+        own = np.asarray(load_map(_shared(yaml), unknown="occupied").grid)
+        frees_it = not own[np.abs(image_channels(p)[0][:, :, 0] * 255 - 205) < 1e-6].any()
+        assert frees_it == (image == "ros/depot.pgm")
+        assert ("reads this grey as free too" in msg) == frees_it
+        assert (f"load the map_server YAML beside it that names this image, {_shared(yaml)}, or" in msg) != frees_it
     _no_warning(load_map, p, unknown="occupied")
     _no_warning(load_map, p, unknown="free")
     # a threshold given is the reading asked for: the same grid, no warning

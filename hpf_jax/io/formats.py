@@ -124,9 +124,11 @@ def load_map(path, *, threshold: float | None = None, invert: bool = False,
     given = {"threshold": threshold, "invert": invert, "unknown": unknown}
     # a grey threshold or an inversion asked of a format without grey levels would be lost
     # without a word; ``unknown`` may go with any file (a format without unknown cells has none)
-    lost = [k for k in ("threshold", "invert") if k not in reader.options and given[k] not in (None, False)]
+    asked = {"threshold": threshold is not None, "invert": bool(invert)}  # threshold 0 is a threshold
+    lost = [k for k in ("threshold", "invert") if k not in reader.options and asked[k]]
     if lost:
-        raise MapFormatError(path, f"{' and '.join(lost)} appl{'y' if len(lost) > 1 else 'ies'} to images only, not to a {reader.name} map"
+        raise MapFormatError(path, f"{' and '.join(lost)} appl{'y' if len(lost) > 1 else 'ies'} to images only, "
+                             f"not to a {reader.name} file"
                              + (" (its YAML sets occupied_thresh, free_thresh and negate)"
                                 if "unknown" in reader.options else ""))
     return reader.read(path, **{k: given[k] for k in reader.options}, **kw)

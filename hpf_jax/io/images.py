@@ -268,12 +268,25 @@ def _warn_unknown_grey(path, ch, names, occ, threshold, invert):
     what = (f"ROS map_saver's grey for unknown cells ({UNKNOWN_GREY}) inverted" if invert
             else "what ROS map_saver writes for unknown cells")
     yaml = yaml_naming(path)
-    todo = (f"load the map_server YAML beside it that names this image, {os.fspath(yaml)}, or "
-            if yaml is not None else "")
+    todo, note = "", ""
+    if yaml is not None:
+        # offered only where the YAML's own thresholds keep this grey apart: a YAML may read it
+        # as free (depot.yaml's free_thresh 0.25 does), and then it is the map's own reading
+        from .ros import read_ros_yaml
+
+        try:
+            via = read_ros_yaml(yaml, unknown="occupied", require_free=False).grid
+        except (ValueError, OSError):
+            via = None
+        if via is not None and via.shape == occ.shape and not via[grey].any():
+            note = (f" The map_server YAML beside it that names this image, {os.fspath(yaml)}, "
+                    "reads this grey as free too, by its own thresholds: load it for the map's own reading.")
+        else:
+            todo = f"load the map_server YAML beside it that names this image, {os.fspath(yaml)}, or "
     warn_caller(
         f"{os.fspath(path)}: {n} of {total} pixels ({100.0 * n / total:.1f} %) are grey "
         f"{level}, {what}, and the grey threshold ({threshold}"
-        f"{', inverted' if invert else ''}) read them as {read}. To read them as unknown, "
+        f"{', inverted' if invert else ''}) read them as {read}.{note} To read them as unknown, "
         f"{todo}pass unknown='occupied' (unknown cells blocked, the safe choice for planning) "
         "or unknown='free', which read the image by map_server's rule at its default "
         "thresholds (occupied_thresh 0.65, free_thresh 0.196).", UnknownCellsWarning)

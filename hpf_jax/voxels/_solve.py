@@ -92,42 +92,23 @@ def solve(occupancy, goal, *, method: str | None = None, formulation: str = "ext
     check_flag(throw, "throw")
     occ = _as_grids(occupancy, check_flag(batch, "batch"))
     g = _as_goals(goal, occ, batch)
-    method = default_method() if method is None else str(method).lower()
-    if method not in METHODS:
-        raise ValueError(f"unknown 3D method {method!r}: choose one of {', '.join(map(repr, METHODS))}")
-    form = get_formulation(formulation)
-    tol, max_iters, patience, every = check_loop(tol, max_iters, patience, check_every)
+    method, form, (tol, max_iters, patience, every) = check_settings(method, formulation, omega, tol, max_iters,
+                                                                     patience, check_every)
     if method == "direct":
-        if omega is not None:
-            raise ValueError(f"method 'direct' takes no omega, got {omega!r}; 'direct' is the default on the "
-                             "CPU: pass a sweep method (method='sor') to relax")
-        if check_every is not None:
-            raise ValueError("method 'direct' has no sweeps: check_every is for the sweep methods")
         sols = [_direct(o, x, form, max_iters, tol, patience) for o, x in zip(occ, g)]
         sol = sols[0] if not batch else jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *sols)
     else:
         if not _sweeps.METHODS[method].relaxed:
-            if omega not in (None, 1, 1.0):
-                raise ValueError("method 'gs' is SOR with omega = 1; pass method='sor' to use another omega")
             omega = 1.0
         spent = np.zeros(occ.shape[0], np.int32)
         # A small grid is solved on its bucket grid (as in 2D, ``core.bucket_shape``: grids of
         # nearby sizes share one compiled loop, the results the same bit for bit), cropped after.
         shape = occ.shape[1:]
         occ = core.on_bucket(occ, core.bucket_shape(shape, _sweeps.pad_shape, BUCKET_LIMIT_3D))
-        if isinstance(omega, str):
-            if omega.lower() != "auto":
-                raise ValueError(f"omega must be a number in [{MIN_OMEGA}, 2) or 'auto', got {omega!r}")
-            if method != "sor" or form.name != "paper":
-                raise ValueError(f"omega='auto' in 3D is for method 'sor' in the 'paper' formulation, got "
-                                 f"{method!r} in {form.name!r}: give a number in [{MIN_OMEGA}, 2) (default "
-                                 f"{DEFAULT_OMEGA_3D}); no automatic rule is measured for the others")
+        if isinstance(omega, str):  # "auto", checked
             omega, spent = (np.asarray(x) for x in _omega.auto_omega(occ, g))
         else:
-            values = omega_values(DEFAULT_OMEGA_3D if omega is None else omega)
-            if values.ndim:
-                raise ValueError(f"omega in 3D is one number for every grid, got {omega!r}")
-            omega = np.full(occ.shape[0], values)
+            omega = np.full(occ.shape[0], omega_values(DEFAULT_OMEGA_3D if omega is None else omega))
         damp = check_flag(damp_walls, "damp_walls", form.relative_change)
         sol = _sweep(occ, g, form, method, omega, spent, tol, patience, max_iters, damp, every)
         sol = dataclasses.replace(sol, **{name: core.off_bucket(getattr(sol, name), shape)
@@ -137,6 +118,37 @@ def solve(occupancy, goal, *, method: str | None = None, formulation: str = "ext
     if throw:
         _raise_on_failure(sol)
     return sol
+
+
+def check_settings(method, formulation, omega, tol, max_iters, patience, check_every):
+    """The settings of ``solve`` checked, before anything is built: (method, formulation,
+    (tol, max_iters, patience, check_every)); a ValueError names a bad one. The command line
+    calls it too, where it answers without a solve (a start that is the goal)."""
+    method = default_method() if method is None else str(method).lower()
+    if method not in METHODS:
+        raise ValueError(f"unknown 3D method {method!r}: choose one of {', '.join(map(repr, METHODS))}")
+    form = get_formulation(formulation)
+    loop = check_loop(tol, max_iters, patience, check_every)
+    if method == "direct":
+        if omega is not None:
+            raise ValueError(f"method 'direct' takes no omega, got {omega!r}; 'direct' is the default on the "
+                             "CPU: pass a sweep method (method='sor') to relax")
+        if check_every is not None:
+            raise ValueError("method 'direct' has no sweeps: check_every is for the sweep methods")
+        return method, form, loop
+    if not _sweeps.METHODS[method].relaxed:
+        if omega not in (None, 1, 1.0):
+            raise ValueError("method 'gs' is SOR with omega = 1; pass method='sor' to use another omega")
+    elif isinstance(omega, str):
+        if omega.lower() != "auto":
+            raise ValueError(f"omega must be a number in [{MIN_OMEGA}, 2) or 'auto', got {omega!r}")
+        if method != "sor" or form.name != "paper":
+            raise ValueError(f"omega='auto' in 3D is for method 'sor' in the 'paper' formulation, got "
+                             f"{method!r} in {form.name!r}: give a number in [{MIN_OMEGA}, 2) (default "
+                             f"{DEFAULT_OMEGA_3D}); no automatic rule is measured for the others")
+    elif omega is not None and omega_values(omega).ndim:
+        raise ValueError(f"omega in 3D is one number for every grid, got {omega!r}")
+    return method, form, loop
 
 
 def _sweep(occ, goals, form, method, omega, spent, tol, patience, max_iters, damp, check_every):
