@@ -85,6 +85,15 @@ def warn_caller(message: str, category: type[Warning]) -> None:
 # -- helpers shared by the readers (private) --------------------------------
 
 
+def zero_one_as_bool(g: np.ndarray) -> np.ndarray:
+    """``g`` as bool where it holds integers 0 and 1 only (as the solvers take grids), else
+    ``g`` itself, for the writers' own checks to refuse (``save_npy``, ``save_png``, ...)."""
+    if g.dtype != np.bool_ and g.dtype.kind in "iu" and g.size and np.isin(g, (0, 1)).all():
+        return g.astype(bool)
+    return g
+
+
+
 def read_bytes(path, what: str = "map file") -> bytes:
     """Read a whole file; missing file -> FileNotFoundError naming the path (as ``what``)."""
     p = Path(path)

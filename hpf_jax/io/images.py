@@ -52,7 +52,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import (MapFormatError, UnknownCellsWarning, check_has_free, read_bytes,
-                     refuse_path_as_grid, warn_caller)
+                     refuse_path_as_grid, warn_caller, zero_one_as_bool)
 from .map_value import OccupancyMap
 
 __all__ = [
@@ -345,11 +345,9 @@ def _grid_of(map_or_grid, path, call) -> np.ndarray:
     g = map_or_grid.grid if isinstance(map_or_grid, OccupancyMap) else np.asarray(map_or_grid)
     if g.ndim != 2:
         raise ValueError(f"expected a 2-D occupancy grid, got shape {g.shape}")
+    g = zero_one_as_bool(g)
     if g.dtype != np.bool_:
-        if np.issubdtype(g.dtype, np.integer) and g.size and np.isin(g, (0, 1)).all():
-            g = g.astype(bool)
-        else:
-            raise ValueError(f"expected a boolean occupancy grid (True = occupied), got dtype {g.dtype}")
+        raise ValueError(f"expected a boolean occupancy grid (True = occupied), got dtype {g.dtype}")
     return g
 
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import MapFormatError, check_has_free, read_bytes, refuse_path_as_grid
+from .errors import MapFormatError, check_has_free, read_bytes, refuse_path_as_grid, zero_one_as_bool
 from .map_value import OccupancyMap
 
 __all__ = ["read_npy", "save_npy", "save_potential", "sniff_npy", "NPY_MAGIC"]
@@ -76,8 +76,7 @@ def save_npy(map_or_grid, path) -> Path:
     saying so."""
     refuse_path_as_grid(map_or_grid, path, "hpf_jax.io.save_npy(map_or_grid, path)", "map_or_grid")
     g = map_or_grid.grid if isinstance(map_or_grid, OccupancyMap) else np.asarray(map_or_grid)
-    if g.ndim == 2 and np.issubdtype(g.dtype, np.integer) and g.size and np.isin(g, (0, 1)).all():
-        g = g.astype(bool)  # 0/1 integers, as the solver and the other writers take them
+    g = zero_one_as_bool(g)
     if g.ndim != 2 or g.dtype != np.bool_:
         raise ValueError(f"save_npy: expected a 2-D boolean grid (or 0/1 integers), got {g.dtype} {g.shape}")
     p = Path(path)

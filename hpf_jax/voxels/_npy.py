@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..io.errors import MapFormatError, refuse_path_as_grid
+from ..io.errors import MapFormatError, refuse_path_as_grid, zero_one_as_bool
 from ..io.numpy_io import read_binary_array
 
 
@@ -39,10 +39,9 @@ def grid_to_save(grid, what: str, path=None) -> np.ndarray:
     g = np.asarray(grid)
     if g.ndim != 3:
         raise ValueError(f"{what}: a voxel grid must be 3-D (D, H, W), got shape {g.shape}")
+    g = zero_one_as_bool(g)
     if g.dtype != np.bool_:
-        if g.dtype.kind not in "iu" or not np.isin(g, (0, 1)).all():
-            raise ValueError(f"{what}: expected a boolean or 0/1 integer voxel grid, got dtype {g.dtype}")
-        g = g.astype(bool)
+        raise ValueError(f"{what}: expected a boolean or 0/1 integer voxel grid, got dtype {g.dtype}")
     return g
 
 
