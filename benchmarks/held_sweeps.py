@@ -64,7 +64,8 @@ def measure(grid, goal, method, sweeps, repeats, omega=1.85):
                                    lambda e: methods.tile_scales(e[0], meth),
                                    lambda e: methods.scales(e, masks, meth),
                                    lambda m, e: methods.align(m, e, meth, masks),
-                                   lambda x, fs, probe: methods.sweep(x, masks, meth, flip, w, fs, unit, probe))
+                                   lambda fs: methods.sweeps(lambda x, probe: methods.framed_sweep(
+                                       x, masks, meth, flip, w, fs, unit, probe)))
         m0, e0 = zip(*(ext.settle(p) for p in phi))
         if not tiled:
             m, e, held = settled.cells(m0, e0)

@@ -42,7 +42,8 @@ def _run_2d(phi, free, goal_mask, omega, *, method, form, unit, held):
                                    lambda e: methods.tile_scales(e[0], meth),
                                    lambda e: methods.scales(e, masks, meth),
                                    lambda m, e: methods.align(m, e, meth, masks),
-                                   lambda x, fs, probe: methods.sweep(x, masks, meth, FLIPPED, om, fs, u, probe))
+                                   lambda fs: methods.sweeps(lambda x, probe: methods.framed_sweep(
+                                       x, masks, meth, FLIPPED, om, fs, u, probe)))
         m, e, _, held = settled.tiles(*zip(*(form.settle(p) for p in phi)))
         return held(m, SWEEPS)[0]
     return jax.lax.fori_loop(0, SWEEPS, lambda i, p: methods.sweep(p, masks, meth, form, om, unit=u), phi)

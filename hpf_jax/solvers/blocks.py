@@ -87,10 +87,13 @@ def point(b1):
 # the free cells' system; the fixed cells' outputs are meaningless (the sweep keeps the fixed
 # values). Exactness, as for the paper's formulas above: every product is by a power of two
 # or by a per-group weight in {0, 1, 2}, and the masks enter by selects (all exact, so a fused
-# multiply-add cannot change a result); the pattern's denominator enters by a correctly
-# rounded division. (XLA rewrites a division by a constant, such as the / 24 above, into a
-# product by the rounded reciprocal, as its compiled HLO shows; a division by the per-group
-# array stays a division. Measured, a reciprocal array made the sweep no faster.)
+# multiply-add cannot change a result); the 2 x 2 pattern's denominator enters as a product
+# by its rounded reciprocal, computed once per solve, as XLA itself rewrites a division by a
+# constant (the / 24 above) into a product by the rounded reciprocal. (A division by the
+# per-group array stayed a division, which XLA's CPU backend would not fuse into the one
+# kernel that computes a group's four cells, ``stencil.in_one_kernel``: it wrote the
+# quotients out first, and a full-block sweep cost 1.6x a point sweep. The pair's
+# denominator, read by one output each, stays a division.)
 # Every inverse is nonnegative (the systems are M-matrices) and every formula is a
 # nonnegative combination of its inputs (the one subtraction, 16 r - n r with n <= 2, is of
 # exact multiples with a positive net weight, rounded once), so the relative formulations
@@ -149,12 +152,12 @@ def two_point_block_fixed(pattern, s1, s2, v1, v2, once=None):
 
 def four_point_pattern(m1, m2, m3, m4):
     """The per-group weights of a 2 x 2 group from its free masks (cells 1-4 in block order):
-    the masks, n = m2 + m3 and the denominator (16 - n)^2 - n^2 m1 m4 (see
+    the masks, n = m2 + m3 and the reciprocal of the denominator (16 - n)^2 - n^2 m1 m4 (see
     ``four_point_block_fixed``)."""
     m1, m2, m3, m4 = (jnp.asarray(m, bool) for m in (m1, m2, m3, m4))
     n = m2.astype(jnp.float64) + m3.astype(jnp.float64)
     den = (16.0 - n) ** 2 - n * n * (m1 & m4)
-    return m1, m2, m3, m4, n, den
+    return m1, m2, m3, m4, n, 1.0 / den
 
 
 def four_point_block_fixed(pattern, s1, s2, s3, s4, v1, v2, v3, v4, once=None):
@@ -181,17 +184,18 @@ def four_point_block_fixed(pattern, s1, s2, s3, s4, v1, v2, v3, v4, once=None):
     x1 = (15 b1 + 4 b2 + b4) / 56, the corner from x1 and x4); two neighbours free, the
     two-point formula (den 225: x1 = (4 b1 + b2) / 15); two diagonal cells, or one, the point
     formula (x1 = 16 r1 / 256 = b1 / 4 exactly, or x2 = b2 / 4). The products are by powers of
-    two or by n in {0, 1, 2}: all exact. A fixed cell's own sum s_k is never read (selected
+    two or by n in {0, 1, 2}, all exact, but for the one by the reciprocal of the
+    denominator (the pattern's, rounded once; exact for 256). A fixed cell's own sum s_k is never read (selected
     out, not multiplied by 0), so it may hold anything, even inf.
     """
-    m1, m2, m3, m4, n, den = pattern
+    m1, m2, m3, m4, n, inv = pattern
     s1, s2, s3, s4 = stencil.once_each(once, s1, s2, s3, s4)
     f14 = _fixed(m1, v1) + _fixed(m4, v4)     # the fixed ones of 2's and 3's group neighbours
     b2, b3 = s2 + f14, s3 + f14
     c = jnp.where(m2, b2, 4.0 * v2) + jnp.where(m3, b3, 4.0 * v3)
     r1 = 4.0 * s1 + c
     r4 = 4.0 * s4 + c
-    x1 = (16.0 * r1 - n * r1 + n * _where(m4, r4)) / den
-    x4 = (16.0 * r4 - n * r4 + n * _where(m1, r1)) / den
+    x1 = (16.0 * r1 - n * r1 + n * _where(m4, r4)) * inv
+    x4 = (16.0 * r4 - n * r4 + n * _where(m1, r1)) * inv
     y = _where(m1, x1) + _where(m4, x4)
     return x1, (b2 + y) / 4.0, (b3 + y) / 4.0, x4

@@ -298,7 +298,7 @@ def run(state: Carry, problem: Problem, omega, tol, patience, limit, *, method: 
 
     def run_at(c, om, give_up):
         unit = stencil.unit_of(om)
-        omegas = methods.damped_omega(open_, om) if damp_walls else (om,) * len(lattice.CELLS)
+        omegas = methods.damped_omega(open_, om) if damp_walls else methods.uniform_omega(om, masks.free[0].shape, unit)
         settled = None
         if hasattr(form, "settle"):
             reach = front_reach(front_speed(not meth.full, max(meth.group) if meth.blocks else 0), check_every, lattice.T)
@@ -306,8 +306,10 @@ def run(state: Carry, problem: Problem, omega, tol, patience, limit, *, method: 
                                   lambda e: methods.tile_scales(e[0], meth),
                                   lambda e: methods.scales(e, masks, meth),
                                   lambda m, e: methods.align(m, e, meth, masks),
-                                  lambda x, fs, probe: methods.sweep(x, masks, meth, FLIPPED, omegas, fs, unit, probe))
-        return loop(c, lambda phi, probe: methods.sweep(phi, masks, meth, form, omegas, unit=unit, probe=probe),
+                                  lambda fs: methods.sweeps(lambda x, probe: methods.framed_sweep(
+                                      x, masks, meth, FLIPPED, omegas, fs, unit, probe)))
+        return loop(c, methods.sweeps(lambda phi, probe: methods.framed_sweep(phi, masks, meth, form, omegas,
+                                                                              unit=unit, probe=probe)),
                     tol, patience, limit, form=form, check_every=check_every, settled=settled, give_up=give_up,
                     tail=tail, hold=hold)
 
@@ -380,10 +382,17 @@ def arrivals(form: Formulation, since, after):
     return functools.reduce(jnp.logical_or, [jnp.any(form.arrived(o, n)) for o, n in zip(since, after)])
 
 
-def stretch(sweep, phi, n: int, form: Formulation):
+def stretch(sweep, phi, n: int, form: Formulation, framed: bool = False, scratch=None):
     """``n`` sweeps from ``phi``: (the field after them, the max-norm change of the last,
     ``form.change``). ``sweep(phi, probe)``: one sweep, measuring its own change where
-    ``probe`` holds (``methods.sweep``).
+    ``probe`` holds (``methods.sweep``). A ``lattice.Framed`` sweep runs on framed state:
+    ``phi`` is framed already where ``framed`` holds (a loop of stretches frames its state
+    once, ``loop``), else the stretch frames it and takes the frame off at its end. The
+    change of framed states is that of their insides: a frame holds a wall's value, which
+    no sweep changes, and every form's change of a value to itself is 0. ``scratch``
+    (framed, with a linear form): a state whose buffers the stretch may write over
+    (``_last_two``); the stretch then returns the state before its last sweep as well, the
+    next stretch's scratch.
 
     Two ways, by ``form.measured_in_sweep``: the loop of ``n - 1`` bare sweeps, then one more
     copy of the sweep and the change from the fields before and after it; or, for a sweep
@@ -394,6 +403,23 @@ def stretch(sweep, phi, n: int, form: Formulation):
     into the loop's carry every sweep, as the compiled program shows (the old values stay
     live until measured), where the first writes in place (``benchmarks/RESULTS.md``,
     section 16)."""
+    if isinstance(sweep, lattice.Framed):
+        step = sweep.step
+        x = phi if framed else sweep.enter(phi)
+        if form.measured_in_sweep:
+            if n == 1:
+                out, change = step(x, True)
+            else:
+                out, change = jax.lax.fori_loop(0, n, lambda i, pc: step(pc[0], i == n - 1),
+                                                (x, jnp.zeros((), jnp.float64)))
+        else:
+            before, out = _last_two(lambda y: step(y, None), x, n, x if scratch is None else scratch)
+            change = stencil.largest_change(form, before, out)
+            if scratch is not None:
+                return out, change, before
+        if scratch is not None:
+            return out, change, scratch
+        return (out if framed else sweep.leave(out)), change
     if form.measured_in_sweep:
         if n == 1:
             return sweep(phi, True)
@@ -402,6 +428,29 @@ def stretch(sweep, phi, n: int, form: Formulation):
     after = sweep(before, None)
     change = stencil.largest_change(form, before, after)
     return after, change
+
+
+def _last_two(step, x, n: int, scratch):
+    """The states after ``n - 1`` and ``n`` steps from x, two steps a loop iteration, the
+    first written over ``scratch`` (a state of x's shapes that is not needed any more).
+
+    Why two: a pass computed in one kernel (``stencil.in_one_kernel``) writes new buffers,
+    and where a sweep writes each sub-lattice once (the point methods, the full-block ones)
+    a loop of one sweep had XLA copy every sub-lattice back into the loop's carry after
+    each sweep. In a loop of two, each writes into the buffers of the state two steps back:
+    no copies. The loop carries both states, so the last two come out of it, the sweep
+    compiled twice, as in a loop of ``n - 1`` sweeps and one more (three times for an odd
+    ``n``). A ``scratch`` that is x itself costs one copy of x at the loop's start."""
+    if n == 1:
+        return x, step(x)
+    if n % 2:
+        x = step(x)
+
+    def pair(i, states):
+        y = step(states[1])
+        return y, step(y)
+
+    return jax.lax.fori_loop(0, n // 2, pair, (scratch, x))
 
 
 def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_every: int = 1,
@@ -468,6 +517,22 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
 
         return body
 
+    def framed_loop(cond, n, c):
+        """``lax.while_loop(cond, tested(n), c)``; where the sweep runs framed
+        (``lattice.Framed``), with the carry's state framed for the whole loop (one frame and
+        one unframe, not one a stretch) and a scratch state beside it (``stretch``)."""
+        if not isinstance(sweep, lattice.Framed):
+            return jax.lax.while_loop(cond, tested(n), c)
+
+        def body(cs):
+            c, scratch = cs
+            new, change, scratch = stretch(sweep, c.phi, n, form, True, scratch)
+            return advance(c, new, c.k + n, change, arrivals(form, c.phi, new)), scratch
+
+        framed = sweep.enter(c.phi)
+        c, _ = jax.lax.while_loop(lambda cs: cond(cs[0]), body, (c._replace(phi=framed), framed))
+        return c._replace(phi=sweep.leave(c.phi))
+
     # A static stretch length: measured, a ``fori_loop`` with a traced trip count (one body
     # for the stretches and the last sweeps) made a 32^3 flipped SOR sweep 3.4x slower.
     main = lambda c: running(c) & (c.k <= limit - check_every)  # noqa: E731
@@ -479,19 +544,23 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
 
         def run_share(c):
             def body(ic):
-                cc, i, _ = ic
+                cc, i, _, scratch = ic
                 # the mantissas share their exponents: the flipped form's change and arrivals
-                after, change = held(cc.phi, check_every)
+                after, change, scratch = held(cc.phi, check_every, scratch)
                 big = functools.reduce(jnp.maximum, [jnp.max(jnp.abs(x)) for x in after])
                 small = functools.reduce(jnp.minimum, [jnp.min(jnp.where(x == 0, 1.0, jnp.abs(x))) for x in after])
                 nxt = advance(cc, after, cc.k + check_every, change, arrivals(FLIPPED, cc.phi, after))
-                return nxt._replace(held=cc.held + check_every), i + 1, ~((big < HELD_RANGE) & (small >= HELD_FLOOR))
+                return (nxt._replace(held=cc.held + check_every), i + 1,
+                        ~((big < HELD_RANGE) & (small >= HELD_FLOOR)), scratch)
 
             def more(ic):
-                cc, i, out = ic
+                cc, i, out, _ = ic
                 return main(cc) & (i < HELD_STRETCHES) & ~out & ((i == 0) | ~cc.moving)
 
-            cc, _, _ = jax.lax.while_loop(more, body, (c._replace(phi=m), jnp.int32(0), jnp.array(False)))
+            framed = held.enter(m)
+            cc, _, _, _ = jax.lax.while_loop(more, body, (c._replace(phi=framed), jnp.int32(0), jnp.array(False),
+                                                          framed))
+            cc = cc._replace(phi=held.leave(cc.phi))
             if e is e0:
                 return cc._replace(phi=tuple(jnp.stack([x, y]) for x, y in zip(cc.phi, e)))
             # each cell's own exponent again, and 0 with the one it had, so that the state is
@@ -533,12 +602,12 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
 
     if check_every > 1:
         if settled is None:
-            state = jax.lax.while_loop(main, tested(check_every), state)
+            state = framed_loop(main, check_every, state)
         else:
             state = jax.lax.while_loop(main, step, state)
         if not tail:
             return state
-    return jax.lax.while_loop(running, tested(1), state)
+    return framed_loop(running, 1, state)
 
 
 # ------------------------------------------------------------------ held exponents
@@ -619,17 +688,39 @@ class Held(NamedTuple):
     cells: Callable
 
 
-def held_sweeps(tile_align, tile_scales, scales, align, sweep) -> Held:
+class Stretches(NamedTuple):
+    """``held``, the stretch function of ``held_sweeps``: ``held(m, n)``, n flipped sweeps
+    of ``sweep`` from mantissas m; ``held(m, n, scratch)``: from a state m that ``enter``
+    gave, with a scratch state beside it, as ``stretch`` takes them (the state before the
+    last sweep is returned as well)."""
+
+    sweep: Callable
+
+    def __call__(self, m, n, scratch=None):
+        if scratch is None:
+            return stretch(self.sweep, m, n, FLIPPED)
+        if isinstance(self.sweep, lattice.Framed):
+            return stretch(self.sweep, m, n, FLIPPED, True, scratch)
+        return (*stretch(self.sweep, m, n, FLIPPED), scratch)
+
+    def enter(self, m):
+        return self.sweep.enter(m) if isinstance(self.sweep, lattice.Framed) else m
+
+    def leave(self, m):
+        return self.sweep.leave(m) if isinstance(self.sweep, lattice.Framed) else m
+
+
+def held_sweeps(tile_align, tile_scales, scales, align, sweep_with) -> Held:
     """``loop``'s ``settled`` for a sweep with held exponents. ``tile_align(m, e)``: the state
     at one exponent per tile, (m, e, fits) (``tile_align``); ``tile_scales(e)``: the
     factors between the tiles of exponents e (``methods.tile_scales``); ``scales(e)``: the
     factors of each cell's own exponents (``methods.scales``); ``align(m, e)``: the state
-    with the cells of each group at the group's exponent (``methods.align``); ``sweep(m,
-    factors, probe)``: one flipped sweep of mantissas m (measured where ``probe`` holds, as
-    ``stretch`` asks). ``held(m, n)``, the stretch function: n sweeps from mantissas m."""
+    with the cells of each group at the group's exponent (``methods.align``);
+    ``sweep_with(factors)``: the flipped sweep of mantissas with those factors, a sweep as
+    ``stretch`` takes it. ``held(m, n)``, the stretch function: n sweeps from mantissas m."""
 
     def run_with(fs):
-        return lambda x, n: stretch(lambda y, probe: sweep(y, fs, probe), x, n, FLIPPED)
+        return Stretches(sweep_with(fs))
 
     def tiles(mantissas, exponents):
         m, e, fits = tile_align(mantissas, exponents)

@@ -10,9 +10,16 @@ when the offset leaves the 4 x 4 tile. The shift is what frames the map: the gri
 with occupied cells to a multiple of 4 with at least one padded row at the bottom and one
 padded column at the right (``core.pad_shape``), so the cells above row 0 and left of column 0
 are that padding, as if the grid wrapped around (``stencil.shifted``).
+
+The sweeps run on *framed* sub-lattices (``frame``): each with a frame of one cell holding
+that wrap's fill, so that a neighbour's shift is a slice (``framed_at``), which XLA fuses
+into a kernel with several outputs (``stencil.in_one_kernel``) where it would write a shift
+out to memory first.
 """
 
 from __future__ import annotations
+
+from typing import Callable, NamedTuple
 
 import jax.numpy as jnp
 
@@ -55,3 +62,45 @@ def replace(subs, updates):
     for (a, b), x in updates.items():
         out[a * T + b] = x
     return tuple(out)
+
+
+def frame(subs):
+    """Each sub-lattice (``split``) framed for the sweeps (``stencil.framed``)."""
+    return tuple(stencil.framed(x, 2) for x in subs)
+
+
+def unframe(framed):
+    """Inverse of ``frame``."""
+    return tuple(inside(x) for x in framed)
+
+
+def inside(x):
+    """One framed sub-lattice's own values."""
+    return stencil.unframed(x, 2)
+
+
+def framed_at(framed, a, b, dr=0, dc=0):
+    """``at`` on framed sub-lattices: a slice, the same values."""
+    a2, b2 = a + dr, b + dc
+    return stencil.framed_at(framed[(a2 % T) * T + (b2 % T)], (a2 // T, b2 // T))
+
+
+def reframe(old, x):
+    """The framed sub-lattice ``old`` with its own values replaced by ``x``."""
+    return stencil.reframed(old, x, 2)
+
+
+class Framed(NamedTuple):
+    """A sweep on framed state, ``step(framed, probe)``, as a sweep of plain state (a call
+    frames, sweeps and unframes). ``core.stretch`` frames once for a whole stretch instead
+    (``enter``, ``leave``)."""
+
+    step: Callable
+    enter: Callable = frame
+    leave: Callable = unframe
+
+    def __call__(self, phi, probe=None):
+        out = self.step(self.enter(phi), probe)
+        if probe is None:
+            return self.leave(out)
+        return self.leave(out[0]), out[1]

@@ -132,21 +132,34 @@ def make_masks(free, method: Method, goal):
     return Masks(free=free, point=point, group=group)
 
 
-def _replaced(phi, updates, form, probe):
-    """(phi with ``updates`` in place, the change of the cells they rewrote where ``probe``
-    asks for it: ``stencil.pass_change``)."""
-    olds = [phi[a * T + b] for a, b in updates]
-    return replace(phi, updates), stencil.pass_change(form, probe, olds, list(updates.values()))
+def _own(phi, a, b):
+    """Sub-lattice (a, b)'s own values, from the framed state (``lattice.frame``)."""
+    return lattice.inside(phi[a * T + b])
+
+
+def _replaced(phi, updates, form, probe, kernels=1):
+    """(the framed phi with ``updates`` ({(a, b): new inside}) in place, the change of the
+    cells they rewrote where ``probe`` asks for it: ``stencil.pass_change``). On the CPU the
+    pass's outputs are computed by ``kernels`` kernels, each a run of the updates in order
+    (``stencil.in_one_kernel``)."""
+    olds = [_own(phi, a, b) for a, b in updates]
+    change = stencil.pass_change(form, probe, olds, list(updates.values()))
+    framed = [lattice.reframe(phi[a * T + b], x) for (a, b), x in updates.items()]
+    if stencil.packs_passes():
+        size = -(-len(framed) // kernels)
+        framed = [y for i in range(0, len(framed), size) for y in stencil.in_one_kernel(framed[i:i + size])]
+    return replace(phi, dict(zip(updates, framed))), change
 
 
 def _point_pass(phi, mask, cells, form, omega, scale=None, probe=None, unit=None):
     updates = {}
     for a, b in cells:
-        near = [at(phi, a, b, dr, dc) for dr, dc in _STEPS]
+        near = [lattice.framed_at(phi, a, b, dr, dc) for dr, dc in _STEPS]
         if scale is not None:  # the neighbours at the cell's tile's scale (``tile_scales``)
             near = stencil.held_terms(near, scale[(a, b)], unit)
-        (new,) = form.update((phi[a * T + b],), [near], blocks.point, (omega[a * T + b],))
-        updates[(a, b)] = jnp.where(mask[a * T + b], new, phi[a * T + b])
+        own = _own(phi, a, b)
+        (new,) = form.update((own,), [near], blocks.point, (omega[a * T + b],))
+        updates[(a, b)] = jnp.where(mask[a * T + b], new, own)
     return _replaced(phi, updates, form, probe)
 
 
@@ -159,9 +172,9 @@ def _group_pass(phi, masks, method: Method, colour, form, omega, scale=None, uni
     updates = {}
     for corner in group_corners(method.group, colour):
         cells = group_cells(corner, method.group)
-        outside = [[at(phi, ca, cb, dr, dc) for dr, dc in outside_neighbours((ca, cb), cells)]
+        outside = [[lattice.framed_at(phi, ca, cb, dr, dc) for dr, dc in outside_neighbours((ca, cb), cells)]
                    for ca, cb in cells]
-        olds = tuple(phi[ca * T + cb] for ca, cb in cells)
+        olds = tuple(_own(phi, ca, cb) for ca, cb in cells)
         omegas = tuple(omega[ca * T + cb] for ca, cb in cells)
         if scale is not None:  # the outside neighbours brought to the group's scale
             # (``tile_scales``); the group's own cells share its tile's exponent already
@@ -185,8 +198,12 @@ def _group_pass(phi, masks, method: Method, colour, form, omega, scale=None, uni
             new = form.update(olds, outside, block, omegas)
             keep = [masks.group[corner]] * len(cells)
         for k, (ca, cb) in enumerate(cells):
-            updates[(ca, cb)] = jnp.where(keep[k], new[k], phi[ca * T + cb])
-    return _replaced(phi, updates, form, probe)
+            updates[(ca, cb)] = jnp.where(keep[k], new[k], olds[k])
+    # One kernel per group of four cells: a full-block pass's eight outputs in one kernel,
+    # with its groups' pattern and mask arrays, came out of LLVM unvectorised (scalar code,
+    # 3x the time of a point sweep; one kernel a group: 1.0-1.2x).
+    per_group = method.group[0] * method.group[1] >= 4
+    return _replaced(phi, updates, form, probe, len(group_corners(method.group, colour)) if per_group else 1)
 
 
 def sweep(phi, masks, method: Method, form, omega, scales=None, unit=None, probe=None):
@@ -196,7 +213,23 @@ def sweep(phi, masks, method: Method, form, omega, scales=None, unit=None, probe
     (``_group_pass``) and the held point passes (``stencil.held_terms``). ``probe``: None,
     the new phi; a bool, traced or not: (the new phi, the sweep's max-norm change
     ``form.change``, or 0 where ``probe`` is False), measured pass by pass
-    (``stencil.pass_change``)."""
+    (``stencil.pass_change``).
+
+    The sweep of one call: it frames phi and takes the frame off again (``lattice.frame``);
+    a loop of sweeps runs ``framed_sweep`` between one frame and one unframe
+    (``sweeps``)."""
+    out = framed_sweep(lattice.frame(phi), masks, method, form, omega, scales, unit, probe)
+    if probe is None:
+        return lattice.unframe(out)
+    return lattice.unframe(out[0]), out[1]
+
+
+def framed_sweep(phi, masks, method: Method, form, omega, scales=None, unit=None, probe=None):
+    """``sweep`` on a framed phi (``lattice.frame``), returning it framed. Where the passes
+    run in one kernel each (``stencil.packs_passes``), ``unit`` is not used: a term several
+    outputs read is computed once there anyway, and its fence would only cost a division."""
+    if stencil.packs_passes():
+        unit = None
     group, point = (None, None) if scales is None else scales
     change = None
     if method.blocks:
@@ -208,6 +241,13 @@ def sweep(phi, masks, method: Method, form, omega, scales=None, unit=None, probe
             phi, c = _point_pass(phi, masks.point, cells, form, omega, point, probe, unit)
             change = stencil.larger(change, c)
     return phi if probe is None else (phi, change)
+
+
+def sweeps(step):
+    """``step(framed phi, probe)`` (a ``framed_sweep`` with its settings bound) as the sweep
+    of ``core.loop``: called on a plain phi it frames, sweeps and unframes; a stretch of
+    sweeps (``core.stretch``) frames once, runs them all framed, and unframes once."""
+    return lattice.Framed(step)
 
 
 # ------------------------------------------------------------------ held exponents
@@ -336,3 +376,14 @@ def open_cells(free):
 def damped_omega(open_, omega):
     """``wall_damped_omega`` from its ``open_cells``: omega there, 1 elsewhere."""
     return tuple(jnp.where(inner, omega, 1.0) for inner in open_)
+
+
+def uniform_omega(omega, shape, unit):
+    """The relaxation of every cell, ``omega``, for each of the 16 sub-lattices (of ``shape``):
+    the scalar itself, or where the passes run in one kernel each (``stencil.packs_passes``)
+    one array of it, written to memory once (``stencil.computed_once``). Why: LLVM left a
+    pass's kernel unvectorised where it read omega as a scalar (measured, 2-2.4x the time
+    of the same kernel reading an array)."""
+    if not stencil.packs_passes():
+        return (omega,) * len(CELLS)
+    return (stencil.computed_once(jnp.full(shape, omega, jnp.float64), unit),) * len(CELLS)

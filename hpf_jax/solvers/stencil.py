@@ -158,6 +158,77 @@ def shifted(x, s, axis, ndim):
     raise ValueError(f"a sub-lattice shift is by -1 or +1, not {s}")
 
 
+def framed(x, ndim):
+    """``x`` with a frame of one cell on each side of its last ``ndim`` axes, every frame cell
+    holding x's last element (over those axes): a sub-lattice whose neighbour shifts are
+    plain slices (``framed_at``), with the values ``shifted`` gives, bit for bit. Why: XLA's
+    CPU backend does not fuse a shift (a concatenation or a pad) into a kernel with several
+    outputs (``in_one_kernel``); a slice it does. The frame is the wrap's fill of
+    ``shifted``: a wall's value, which no sweep changes (``reframed`` keeps it)."""
+    corner = x[(Ellipsis,) + (slice(-1, None),) * ndim]
+    for axis in range(x.ndim - ndim, x.ndim):
+        edge = list(x.shape)
+        edge[axis] = 1
+        fill = jnp.broadcast_to(corner, tuple(edge))
+        x = jnp.concatenate([fill, x, fill], axis=axis)
+        corner = x[(Ellipsis,) + (slice(-1, None),) * ndim]
+    return x
+
+
+def unframed(x, ndim):
+    """The inside of a ``framed`` array."""
+    return x[(Ellipsis,) + (slice(1, -1),) * ndim]
+
+
+def framed_at(x, offs):
+    """``shifted`` along each axis by ``offs`` (one entry, -1, 0 or 1, per framed axis, the
+    last ones), as a slice of the ``framed`` array x."""
+    lead = x.ndim - len(offs)
+    start = (0,) * lead + tuple(1 + s for s in offs)
+    size = x.shape[:lead] + tuple(n - 2 for n in x.shape[lead:])
+    return jax.lax.slice(x, start, tuple(a + n for a, n in zip(start, size)))
+
+
+def reframed(old, inside, ndim):
+    """The ``framed`` array ``old`` with its inside replaced by ``inside``: the frame kept as
+    it was, bit for bit (a select, which XLA fuses into the pass that computes ``inside``)."""
+    pads = [(0, 0)] * (old.ndim - ndim) + [(1, 1)] * ndim
+    grown = jnp.pad(inside, pads)
+    interior = functools.reduce(
+        jnp.logical_and,
+        [(i >= 1) & (i <= old.shape[a] - 2)
+         for a, i in ((a, jax.lax.broadcasted_iota(jnp.int32, old.shape, a)) for a in range(old.ndim - ndim, old.ndim))])
+    return jnp.where(interior, grown, old)
+
+
+def packs_passes() -> bool:
+    """Whether a pass's outputs go through ``in_one_kernel``: on the CPU backend, whose
+    compiler fuses each output of a pass into a kernel of its own (GPU compilers fuse
+    sibling outputs into one kernel themselves)."""
+    return jax.default_backend() == "cpu"
+
+
+def in_one_kernel(xs):
+    """The arrays ``xs`` (one shape), computed by one kernel: every term that several of them
+    read is computed once, at each element, for all of them.
+
+    XLA's CPU backend gives each output of a pass a kernel of its own (it has no
+    multi-output fusion), so a term that several outputs read (a block's right-hand sides,
+    a neighbour's shift) is computed again in each, or written to memory by a kernel of its
+    own. One construct there computes several outputs in one loop: a reduction with several
+    operands. Each x is given a trailing axis of two elements, itself and a -0, and summed
+    over it from -0: x + -0 = x exactly for every x (-0, inf and NaN included), so the
+    results are bit for bit those of the separate kernels. Measured, this made a 4-BLSOR group
+    pass on framed sub-lattices cost about what a point sweep costs (``benchmarks/RESULTS.md``)."""
+    xs = list(xs)
+    if len(xs) < 2:
+        return xs
+    axis = xs[0].ndim
+    ops = [jnp.pad(x[..., None], [(0, 0)] * axis + [(0, 1)], constant_values=-0.0) for x in xs]
+    inits = [jnp.array(-0.0, x.dtype) for x in xs]
+    return list(jax.lax.reduce(ops, inits, lambda a, b: tuple(p + q for p, q in zip(a, b)), (axis,)))
+
+
 def shift(x, off, fill):
     """``y[i] = x[i + off]``, ``fill`` outside the grid (offsets of -1, 0 or 1 per axis)."""
     shape = x.shape

@@ -327,7 +327,7 @@ def _prepared(occupancy, goal, method: str, form: Formulation, damp_walls: bool)
                                        lambda e: tile_scales(e[0], meth),
                                        lambda e: scales(e, meth),
                                        lambda m, e: align(m, e, meth, masks),
-                                       lambda x, fs, probe: sweep(x, masks, meth, FLIPPED, om, fs, unit, probe))
+                                       lambda fs: lambda x, probe: sweep(x, masks, meth, FLIPPED, om, fs, unit, probe))
         return core.loop(state, lambda phi, probe: sweep(phi, masks, meth, form, om, unit=unit, probe=probe),
                          tol, patience, max_iters,
                          form=form, check_every=check_every, settled=settled, give_up=give_up, tail=tail,
