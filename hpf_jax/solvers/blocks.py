@@ -87,13 +87,16 @@ def point(b1):
 # the free cells' system; the fixed cells' outputs are meaningless (the sweep keeps the fixed
 # values). Exactness, as for the paper's formulas above: every product is by a power of two
 # or by a per-group weight in {0, 1, 2}, and the masks enter by selects (all exact, so a fused
-# multiply-add cannot change a result); the 2 x 2 pattern's denominator enters as a product
-# by its rounded reciprocal, computed once per solve, as XLA itself rewrites a division by a
-# constant (the / 24 above) into a product by the rounded reciprocal. (A division by the
-# per-group array stayed a division, which XLA's CPU backend would not fuse into the one
-# kernel that computes a group's four cells, ``stencil.in_one_kernel``: it wrote the
-# quotients out first, and a full-block sweep cost 1.6x a point sweep. The pair's
-# denominator, read by one output each, stays a division.)
+# multiply-add cannot change a result); the pattern's denominator enters as a product by
+# its rounded reciprocal, computed once per solve, as XLA itself rewrites a division by a
+# constant (the / 24 above) into a product by the rounded reciprocal. Why not a division:
+# in a 2 x 2 group several outputs read the quotients, and XLA's CPU backend would not fuse
+# a division with several readers into the one kernel that computes a pass
+# (``stencil.in_one_kernel``): it wrote the quotients and their numerators out first, 16
+# kernels of their own a sweep, and a 4-BLSOR-full solve took 1.7x as long as SOR's
+# instead of about 0.6x; in a pair, each output's division is its own, but a product costs
+# less (measured, a 2-BLSOR-full solve about 0.8x SOR's against about 1.0x;
+# ``benchmarks/RESULTS.md``).
 # Every inverse is nonnegative (the systems are M-matrices) and every formula is a
 # nonnegative combination of its inputs (the one subtraction, 16 r - n r with n <= 2, is of
 # exact multiples with a positive net weight, rounded once), so the relative formulations
@@ -131,9 +134,10 @@ def _fixed(m, v):
 
 def two_point_pattern(m1, m2):
     """The per-group weights of a pair from its free masks (bool arrays or bools): the masks and
-    the denominator 16 - m1 m2 (15 for a free pair, 16 for a lone free cell)."""
+    the reciprocal of the denominator 16 - m1 m2 (15 for a free pair, 16 for a lone free
+    cell)."""
     m1, m2 = jnp.asarray(m1, bool), jnp.asarray(m2, bool)
-    return m1, m2, jnp.where(m1 & m2, 15.0, 16.0)
+    return m1, m2, jnp.where(m1 & m2, 1.0 / 15.0, 1.0 / 16.0)
 
 
 def two_point_block_fixed(pattern, s1, s2, v1, v2, once=None):
@@ -141,13 +145,14 @@ def two_point_block_fixed(pattern, s1, s2, v1, v2, once=None):
     of their outside neighbours, v1, v2 their values). The free cells' system is
     4 x1 - m2 x2 = s1 + (1 - m2) v2, 4 x2 - m1 x1 = s2 + (1 - m1) v1, solved by
 
-        x1 = (4 s1 + (s2 if m2 else 4 v2)) / (16 - m1 m2),   x2 likewise:
+        x1 = (4 s1 + (s2 if m2 else 4 v2)) / (16 - m1 m2),   x2 likewise (times the
+        pattern's reciprocal of the denominator):
 
     a free pair is eq. (12), (4 s1 + s2) / 15; a lone free cell beside a fixed one is
     (4 s1 + 4 v2) / 16 = (s1 + v2) / 4, the point formula, exactly. (Where 2 is free, x1 needs
     2's rhs, and that is s2: 2's only group neighbour is 1, free.)"""
-    m1, m2, den = pattern
-    return (4.0 * s1 + jnp.where(m2, s2, 4.0 * v2)) / den, (4.0 * s2 + jnp.where(m1, s1, 4.0 * v1)) / den
+    m1, m2, inv = pattern
+    return (4.0 * s1 + jnp.where(m2, s2, 4.0 * v2)) * inv, (4.0 * s2 + jnp.where(m1, s1, 4.0 * v1)) * inv
 
 
 def four_point_pattern(m1, m2, m3, m4):

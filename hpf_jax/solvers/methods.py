@@ -137,17 +137,15 @@ def _own(phi, a, b):
     return lattice.inside(phi[a * T + b])
 
 
-def _replaced(phi, updates, form, probe, kernels=1):
+def _replaced(phi, updates, form, probe):
     """(the framed phi with ``updates`` ({(a, b): new inside}) in place, the change of the
     cells they rewrote where ``probe`` asks for it: ``stencil.pass_change``). On the CPU the
-    pass's outputs are computed by ``kernels`` kernels, each a run of the updates in order
-    (``stencil.in_one_kernel``)."""
+    pass's outputs are computed by one kernel (``stencil.in_one_kernel``)."""
     olds = [_own(phi, a, b) for a, b in updates]
     change = stencil.pass_change(form, probe, olds, list(updates.values()))
     framed = [lattice.reframe(phi[a * T + b], x) for (a, b), x in updates.items()]
     if stencil.packs_passes():
-        size = -(-len(framed) // kernels)
-        framed = [y for i in range(0, len(framed), size) for y in stencil.in_one_kernel(framed[i:i + size])]
+        framed = stencil.in_one_kernel(framed)
     return replace(phi, dict(zip(updates, framed))), change
 
 
@@ -199,11 +197,7 @@ def _group_pass(phi, masks, method: Method, colour, form, omega, scale=None, uni
             keep = [masks.group[corner]] * len(cells)
         for k, (ca, cb) in enumerate(cells):
             updates[(ca, cb)] = jnp.where(keep[k], new[k], olds[k])
-    # One kernel per group of four cells: a full-block pass's eight outputs in one kernel,
-    # with its groups' pattern and mask arrays, came out of LLVM unvectorised (scalar code,
-    # 3x the time of a point sweep; one kernel a group: 1.0-1.2x).
-    per_group = method.group[0] * method.group[1] >= 4
-    return _replaced(phi, updates, form, probe, len(group_corners(method.group, colour)) if per_group else 1)
+    return _replaced(phi, updates, form, probe)
 
 
 def sweep(phi, masks, method: Method, form, omega, scales=None, unit=None, probe=None):
