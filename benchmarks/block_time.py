@@ -17,7 +17,8 @@ to that sweep (median x best_iteration / iterations), the fairer figure there.
 
 ``--passes`` (default on; off with ``--no-passes``): what a sweep is made of, on the first map
 in the paper form, as ms per sweep from a jitted ``fori_loop`` of N sweeps without the stopping
-test ((t(N) - t(1)) / (N - 1)): SOR's sweep, the paper's group passes alone, with their dense
+test, run as the solver runs them (framed sub-lattices, two sweeps a loop iteration;
+(t(N) - t(0)) / N): SOR's sweep, the paper's group passes alone, with their dense
 masked point pass (the paper's sweep), with a compact point pass instead (a gather / scatter
 of the ungrouped cells only, a prototype kept here to measure that alternative), and the
 full-block sweep. The stopping test's share is the solve's ms per sweep minus the loop's.
@@ -187,8 +188,12 @@ def pass_costs(grid, goal, omega, repeats, n_sweeps):
     om = (jnp.float64(omega),) * len(lattice.CELLS)
 
     def loop(step):
+        # as the solver runs its sweeps: on framed sub-lattices, two sweeps a loop iteration
+        # (``core.stretch``), with omega read as an array (``methods.uniform_omega``)
         def run(phi, occ, goal_mask, n):
-            return jax.lax.fori_loop(0, n, lambda i, p: step(p, occ, goal_mask), phi)
+            w = methods.uniform_omega(jnp.float64(omega), phi[0].shape, None)
+            two = lambda i, p: step(step(p, occ, goal_mask, w), occ, goal_mask, w)  # noqa: E731
+            return lattice.unframe(jax.lax.fori_loop(0, n // 2, two, lattice.frame(phi)))
         return jax.jit(run)
 
     def masks_of(meth, occ, goal_mask):
@@ -196,16 +201,20 @@ def pass_costs(grid, goal, omega, repeats, n_sweeps):
 
     def sweep_of(name):
         meth = table.get_method(name)
-        return lambda p, o, g: methods.sweep(p, masks_of(meth, o, g), meth, form, om)
+        return lambda p, o, g, w: methods.framed_sweep(p, masks_of(meth, o, g), meth, form, w)
 
     def groups_of(name, compact=None):
         meth = table.get_method(name)
 
-        def step(p, o, g):
+        def step(p, o, g, w):
             mk = masks_of(meth, o, g)
-            p, _ = methods._group_pass(p, mk, meth, 0, form, om)
-            p, _ = methods._group_pass(p, mk, meth, 1, form, om)
-            return p if compact is None else _compact_point_pass(p, compact, jnp.float64(omega))
+            p, _ = methods._group_pass(p, mk, meth, 0, form, w)
+            p, _ = methods._group_pass(p, mk, meth, 1, form, w)
+            if compact is None:
+                return p
+            # the prototype works on the plain state: its frame taken off and put back (two
+            # copies of the field a sweep that a compact pass written for the frame would not make)
+            return lattice.frame(_compact_point_pass(lattice.unframe(p), compact, jnp.float64(omega)))
         return step
 
     steps = {"sor sweep": (sweep_of("sor"), "")}
@@ -229,7 +238,7 @@ def pass_costs(grid, goal, omega, repeats, n_sweeps):
     rows = []
     for label, (_, note) in steps.items():
         t1, tn = timed[label + " 1"]["median_s"], timed[label + " N"]["median_s"]
-        rows.append(dict(piece=label, ms_per_sweep=1e3 * max(tn - t1, 0.0) / (n_sweeps - 1), note=note))
+        rows.append(dict(piece=label, ms_per_sweep=1e3 * max(tn - t1, 0.0) / (2 * (n_sweeps // 2)), note=note))
     for shape in ("4-blsor", "2-blsor"):
         dense = timed[f"{shape} + dense point pass (the paper's sweep) N"]["result"]
         compact = timed[f"{shape} + compact point pass (prototype) N"]["result"]

@@ -96,7 +96,10 @@ def test_held_exponents_give_the_extended_sweeps_beyond_float64(method):
     plain = hpf.solve(grid, goal, method, history=400, **kw)  # a history tests every sweep
     reach = np.asarray(plain.reachable)
     u = np.asarray(plain.potential)
-    assert int(held.iterations) == int(plain.iterations) and int(held.status) == int(plain.status)
+    # the same stop; a test every 8 sweeps ends up to 7 sweeps later (here both run to the
+    # sweep limit, or to an exact fixed point: a change of 0)
+    assert int(plain.iterations) <= int(held.iterations) < int(plain.iterations) + 8
+    assert int(held.status) == int(plain.status)
     assert np.all(np.isfinite(u[reach])) and np.min(u[reach]) < np.log(1e-308)  # the premise ...
     front = int(np.argmax(np.asarray(plain.history) < 1.0))  # changes are 1 while cells arrive
     assert 0 < front < int(plain.iterations) - 32

@@ -88,3 +88,72 @@ def test_every_2d_step_pairs_with_one_sub_lattice():
         subs = tuple(jnp.full((2, 2), float(i)) for i in range(len(lattice.CELLS)))
         got = np.asarray(lattice.at(subs, a, b, dr, dc))
         assert got[1, 1] == ((a + dr) % 4) * 4 + (b + dc) % 4
+
+
+# ---------------------------------------------------------------- framed sub-lattices
+# The sweeps read neighbours as slices of sub-lattices framed by one cell (``lattice.frame``)
+# and write a pass's outputs through one kernel (``stencil.in_one_kernel``): the same values.
+
+
+@pytest.mark.parametrize("lead", [(), (2,), (3, 2)], ids=["plain", "channels", "batch+channels"])
+def test_framed_neighbours_are_the_shifts(lead):
+    rng = np.random.default_rng(len(lead))
+    full = padded_grid(rng, lead + (8, 12)) if not lead else np.stack(
+        [padded_grid(rng, (8, 12)) for _ in range(int(np.prod(lead)))]).reshape(lead + (8, 12))
+    subs = lattice.split(jnp.asarray(full))
+    framed = lattice.frame(subs)
+    assert framed[0].shape == subs[0].shape[:-2] + (subs[0].shape[-2] + 2, subs[0].shape[-1] + 2)
+    for (a, b), (dr, dc) in itertools.product(lattice.CELLS, ((-1, 0), (1, 0), (0, -1), (0, 1), (0, 0))):
+        np.testing.assert_array_equal(np.asarray(lattice.framed_at(framed, a, b, dr, dc)),
+                                      np.asarray(lattice.at(subs, a, b, dr, dc)))
+    for x, y in zip(lattice.unframe(framed), subs):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+def test_reframe_keeps_the_frame_and_replaces_the_inside():
+    rng = np.random.default_rng(5)
+    framed = lattice.frame(lattice.split(jnp.asarray(padded_grid(rng, (8, 8)))))[3]
+    inside = jnp.asarray(rng.normal(size=(2, 2)))
+    got = np.asarray(lattice.reframe(framed, inside))
+    np.testing.assert_array_equal(got[1:-1, 1:-1], np.asarray(inside))
+    ring = np.ones(got.shape, bool)
+    ring[1:-1, 1:-1] = False
+    np.testing.assert_array_equal(got[ring], np.asarray(framed)[ring])
+
+
+def test_in_one_kernel_gives_every_value_bit_for_bit():
+    """x + -0 = x for every float64: -0, subnormals, infinities and NaN included."""
+    specials = np.array([0.0, -0.0, 5e-324, -5e-324, np.inf, -np.inf, np.nan, 1.0, -2.5, 1e308])
+    xs = [jnp.asarray(np.roll(specials, k).reshape(2, 5)) for k in range(3)]
+    got = stencil.in_one_kernel(xs)
+    for g, x in zip(got, xs):
+        assert np.asarray(g).tobytes() == np.asarray(x).tobytes()
+    assert stencil.in_one_kernel(xs[:1])[0] is xs[0]
+
+
+def test_a_framed_sweep_is_the_plain_sweep():
+    """``methods.sweep`` frames, sweeps and unframes; the framed loop of ``core.stretch`` gives
+    the same field bit for bit as one such sweep at a time (both compiled: run op by op, XLA
+    fuses no multiply-add, so a field can differ in its last bits from a compiled one)."""
+    import jax
+
+    from hpf_jax import formulations
+    from hpf_jax.solvers import core, methods, table
+
+    grid = np.zeros((13, 18), bool)
+    grid[6, 2:15] = True
+    prob = core.make_problem(jnp.asarray(grid), jnp.asarray([2, 3]))
+    form = formulations.PAPER
+    phi = core.init(prob, form, 0).phi
+    for name in ("sor", "4-blsor", "2-blsor-full"):
+        meth = table.get_method(name)
+        masks = methods.make_masks(lattice.split(prob.free), meth, lattice.split(prob.goal_mask))
+        om = (jnp.float64(1.7),) * 16
+        plain = jax.jit(lambda p, n: jax.lax.fori_loop(0, n, lambda i, q: methods.sweep(q, masks, meth, form, om), p),
+                        static_argnums=1)
+        one, before = plain(phi, 5), plain(phi, 4)
+        step = methods.sweeps(lambda x, probe: methods.framed_sweep(x, masks, meth, form, om, probe=probe))
+        many, change = jax.jit(lambda p: core.stretch(step, p, 5, form))(phi)
+        for x, y in zip(many, one):
+            assert np.asarray(x).tobytes() == np.asarray(y).tobytes(), name
+        assert float(change) == float(stencil.largest_change(form, before, one))

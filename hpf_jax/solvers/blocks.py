@@ -18,6 +18,7 @@ for the four-point block, 1 = (r, c), 2 = (r, c+1), 3 = (r+1, c), 4 = (r+1, c+1)
 2-3 are diagonal, not neighbours.
 """
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -87,20 +88,33 @@ def point(b1):
 # the free cells' system; the fixed cells' outputs are meaningless (the sweep keeps the fixed
 # values). Exactness, as for the paper's formulas above: every product is by a power of two
 # or by a per-group weight in {0, 1, 2}, and the masks enter by selects (all exact, so a fused
-# multiply-add cannot change a result); the pattern's denominator enters as a product by
-# its rounded reciprocal, computed once per solve, as XLA itself rewrites a division by a
-# constant (the / 24 above) into a product by the rounded reciprocal. Why not a division:
-# in a 2 x 2 group several outputs read the quotients, and XLA's CPU backend would not fuse
-# a division with several readers into the one kernel that computes a pass
-# (``stencil.in_one_kernel``): it wrote the quotients and their numerators out first, 16
-# kernels of their own a sweep, and a 4-BLSOR-full solve took 1.7x as long as SOR's
-# instead of about 0.6x; in a pair, each output's division is its own, but a product costs
-# less (measured, a 2-BLSOR-full solve about 0.8x SOR's against about 1.0x;
-# ``benchmarks/RESULTS.md``).
+# multiply-add cannot change a result), but for the one by the reciprocal of the pattern's
+# denominator (``_quotient``).
 # Every inverse is nonnegative (the systems are M-matrices) and every formula is a
 # nonnegative combination of its inputs (the one subtraction, 16 r - n r with n <= 2, is of
 # exact multiples with a positive net weight, rounded once), so the relative formulations
 # keep each cell's relative precision whatever the sizes of its neighbours.
+
+
+def _quotient(x, inv, one):
+    """x / d as (x times ``inv``, d's reciprocal rounded once) times ``one``, an array of 1.0
+    that the compiler cannot see through (``_opaque_ones``): the product x * inv is rounded
+    as written, never fused with the sum it feeds into one multiply-add (the product by 1.0
+    may be: it is exact). Why: XLA's CPU backend fuses a product and a sum where it sees
+    fit, differently in different programs, and an inexact product fused or not gives other
+    last bits: the "extended" form would no longer give the "flipped" form's sweeps (it does,
+    exactly, where every rounding is the same: its values are the flipped ones times powers
+    of two). Why not a division: a quotient that several outputs of a group read, XLA's CPU
+    backend would not compute inside the one kernel of a pass (``stencil.in_one_kernel``);
+    it wrote such quotients out first, 16 kernels of their own a sweep, and a 4-BLSOR-full
+    solve took 1.7x as long as SOR's instead of about 0.6x (a division of its own in each
+    output: 0.7x; ``benchmarks/RESULTS.md``)."""
+    return (x * inv) * one
+
+
+def _opaque_ones(like):
+    """An array of 1.0 of ``like``'s shape that XLA does not fold away (``_quotient``)."""
+    return jax.lax.optimization_barrier(jnp.ones_like(like))
 
 
 def adjacent(p, q):
@@ -135,9 +149,10 @@ def _fixed(m, v):
 def two_point_pattern(m1, m2):
     """The per-group weights of a pair from its free masks (bool arrays or bools): the masks and
     the reciprocal of the denominator 16 - m1 m2 (15 for a free pair, 16 for a lone free
-    cell)."""
+    cell), and ones for ``_quotient``."""
     m1, m2 = jnp.asarray(m1, bool), jnp.asarray(m2, bool)
-    return m1, m2, jnp.where(m1 & m2, 1.0 / 15.0, 1.0 / 16.0)
+    inv = jnp.where(m1 & m2, 1.0 / 15.0, 1.0 / 16.0)
+    return m1, m2, inv, _opaque_ones(inv)
 
 
 def two_point_block_fixed(pattern, s1, s2, v1, v2, once=None):
@@ -145,24 +160,25 @@ def two_point_block_fixed(pattern, s1, s2, v1, v2, once=None):
     of their outside neighbours, v1, v2 their values). The free cells' system is
     4 x1 - m2 x2 = s1 + (1 - m2) v2, 4 x2 - m1 x1 = s2 + (1 - m1) v1, solved by
 
-        x1 = (4 s1 + (s2 if m2 else 4 v2)) / (16 - m1 m2),   x2 likewise (times the
-        pattern's reciprocal of the denominator):
+        x1 = (4 s1 + (s2 if m2 else 4 v2)) / (16 - m1 m2),   x2 likewise:
 
     a free pair is eq. (12), (4 s1 + s2) / 15; a lone free cell beside a fixed one is
     (4 s1 + 4 v2) / 16 = (s1 + v2) / 4, the point formula, exactly. (Where 2 is free, x1 needs
     2's rhs, and that is s2: 2's only group neighbour is 1, free.)"""
-    m1, m2, inv = pattern
-    return (4.0 * s1 + jnp.where(m2, s2, 4.0 * v2)) * inv, (4.0 * s2 + jnp.where(m1, s1, 4.0 * v1)) * inv
+    m1, m2, inv, one = pattern
+    return (_quotient(4.0 * s1 + jnp.where(m2, s2, 4.0 * v2), inv, one),
+            _quotient(4.0 * s2 + jnp.where(m1, s1, 4.0 * v1), inv, one))
 
 
 def four_point_pattern(m1, m2, m3, m4):
     """The per-group weights of a 2 x 2 group from its free masks (cells 1-4 in block order):
-    the masks, n = m2 + m3 and the reciprocal of the denominator (16 - n)^2 - n^2 m1 m4 (see
-    ``four_point_block_fixed``)."""
+    the masks, n = m2 + m3, the reciprocal of the denominator (16 - n)^2 - n^2 m1 m4 (see
+    ``four_point_block_fixed``) and ones for ``_quotient``."""
     m1, m2, m3, m4 = (jnp.asarray(m, bool) for m in (m1, m2, m3, m4))
     n = m2.astype(jnp.float64) + m3.astype(jnp.float64)
     den = (16.0 - n) ** 2 - n * n * (m1 & m4)
-    return m1, m2, m3, m4, n, 1.0 / den
+    inv = 1.0 / den
+    return m1, m2, m3, m4, n, inv, _opaque_ones(inv)
 
 
 def four_point_block_fixed(pattern, s1, s2, s3, s4, v1, v2, v3, v4, once=None):
@@ -189,18 +205,17 @@ def four_point_block_fixed(pattern, s1, s2, s3, s4, v1, v2, v3, v4, once=None):
     x1 = (15 b1 + 4 b2 + b4) / 56, the corner from x1 and x4); two neighbours free, the
     two-point formula (den 225: x1 = (4 b1 + b2) / 15); two diagonal cells, or one, the point
     formula (x1 = 16 r1 / 256 = b1 / 4 exactly, or x2 = b2 / 4). The products are by powers of
-    two or by n in {0, 1, 2}, all exact, but for the one by the reciprocal of the
-    denominator (the pattern's, rounded once; exact for 256). A fixed cell's own sum s_k is never read (selected
+    two or by n in {0, 1, 2}: all exact. A fixed cell's own sum s_k is never read (selected
     out, not multiplied by 0), so it may hold anything, even inf.
     """
-    m1, m2, m3, m4, n, inv = pattern
+    m1, m2, m3, m4, n, inv, one = pattern
     s1, s2, s3, s4 = stencil.once_each(once, s1, s2, s3, s4)
     f14 = _fixed(m1, v1) + _fixed(m4, v4)     # the fixed ones of 2's and 3's group neighbours
     b2, b3 = s2 + f14, s3 + f14
     c = jnp.where(m2, b2, 4.0 * v2) + jnp.where(m3, b3, 4.0 * v3)
     r1 = 4.0 * s1 + c
     r4 = 4.0 * s4 + c
-    x1 = (16.0 * r1 - n * r1 + n * _where(m4, r4)) * inv
-    x4 = (16.0 * r4 - n * r4 + n * _where(m1, r1)) * inv
+    x1 = _quotient(16.0 * r1 - n * r1 + n * _where(m4, r4), inv, one)
+    x4 = _quotient(16.0 * r4 - n * r4 + n * _where(m1, r1), inv, one)
     y = _where(m1, x1) + _where(m4, x4)
     return x1, (b2 + y) / 4.0, (b3 + y) / 4.0, x4

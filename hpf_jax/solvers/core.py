@@ -558,8 +558,9 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
                 return main(cc) & (i < HELD_STRETCHES) & ~out & ((i == 0) | ~cc.moving)
 
             framed = held.enter(m)
+            scratch = framed if held.framed else ()
             cc, _, _, _ = jax.lax.while_loop(more, body, (c._replace(phi=framed), jnp.int32(0), jnp.array(False),
-                                                          framed))
+                                                          scratch))
             cc = cc._replace(phi=held.leave(cc.phi))
             if e is e0:
                 return cc._replace(phi=tuple(jnp.stack([x, y]) for x, y in zip(cc.phi, e)))
@@ -696,18 +697,22 @@ class Stretches(NamedTuple):
 
     sweep: Callable
 
+    @property
+    def framed(self) -> bool:
+        return isinstance(self.sweep, lattice.Framed)
+
     def __call__(self, m, n, scratch=None):
         if scratch is None:
             return stretch(self.sweep, m, n, FLIPPED)
-        if isinstance(self.sweep, lattice.Framed):
+        if self.framed:
             return stretch(self.sweep, m, n, FLIPPED, True, scratch)
-        return (*stretch(self.sweep, m, n, FLIPPED), scratch)
+        return (*stretch(self.sweep, m, n, FLIPPED), scratch)  # no scratch needed: ()
 
     def enter(self, m):
-        return self.sweep.enter(m) if isinstance(self.sweep, lattice.Framed) else m
+        return self.sweep.enter(m) if self.framed else m
 
     def leave(self, m):
-        return self.sweep.leave(m) if isinstance(self.sweep, lattice.Framed) else m
+        return self.sweep.leave(m) if self.framed else m
 
 
 def held_sweeps(tile_align, tile_scales, scales, align, sweep_with) -> Held:

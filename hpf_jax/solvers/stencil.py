@@ -223,10 +223,17 @@ def in_one_kernel(xs):
     xs = list(xs)
     if len(xs) < 2:
         return xs
+    return list(_one_kernel(tuple(xs)))
+
+
+@jax.jit
+def _one_kernel(xs):
+    # jitted so that a call outside a trace runs as inside one: run op by op, the reduction
+    # flushed subnormal values to 0 (it did not in a compiled program)
     axis = xs[0].ndim
     ops = [jnp.pad(x[..., None], [(0, 0)] * axis + [(0, 1)], constant_values=-0.0) for x in xs]
     inits = [jnp.array(-0.0, x.dtype) for x in xs]
-    return list(jax.lax.reduce(ops, inits, lambda a, b: tuple(p + q for p, q in zip(a, b)), (axis,)))
+    return jax.lax.reduce(ops, inits, lambda a, b: tuple(p + q for p, q in zip(a, b)), (axis,))
 
 
 def shift(x, off, fill):
