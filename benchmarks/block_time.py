@@ -36,7 +36,7 @@ import numpy as np  # noqa: E402
 import hpf_jax as hpf  # noqa: E402
 from hpf_jax import formulations  # noqa: E402
 from hpf_jax.io import load_map, project_map, project_pairs  # noqa: E402
-from hpf_jax.solvers import core, lattice, methods, table  # noqa: E402
+from hpf_jax.solvers import core, lattice, methods, stencil, table  # noqa: E402
 from hpf_jax.solvers.lattice import T  # noqa: E402
 
 from . import common  # noqa: E402
@@ -185,13 +185,12 @@ def pass_costs(grid, goal, omega, repeats, n_sweeps):
     occ, goal_mask = core.fixed_cells(jnp.asarray(grid), jnp.asarray(goal))
     phi0 = core.init(core.make_problem(jnp.asarray(grid), jnp.asarray(goal)), form, 0).phi
     h4, w4 = phi0[0].shape
-    om = (jnp.float64(omega),) * len(lattice.CELLS)
 
     def loop(step):
         # as the solver runs its sweeps: on framed sub-lattices, two sweeps a loop iteration
         # (``core.stretch``), with omega read as an array (``methods.uniform_omega``)
-        def run(phi, occ, goal_mask, n):
-            w = methods.uniform_omega(jnp.float64(omega), phi[0].shape, None)
+        def run(phi, occ, goal_mask, n, om):  # om a run-time value, as in a solve
+            w = methods.uniform_omega(om, phi[0].shape, stencil.unit_of(om))
             two = lambda i, p: step(step(p, occ, goal_mask, w), occ, goal_mask, w)  # noqa: E731
             return lattice.unframe(jax.lax.fori_loop(0, n // 2, two, lattice.frame(phi)))
         return jax.jit(run)
@@ -231,8 +230,10 @@ def pass_costs(grid, goal, omega, repeats, n_sweeps):
     calls = {}
     for label, (step, _) in steps.items():
         f = loop(step)
-        calls[label + " 1"] = (lambda f=f: f(phi0, occ, goal_mask, 1), lambda f=f: f(phi0, occ, goal_mask, 1))
-        calls[label + " N"] = (lambda f=f: f(phi0, occ, goal_mask, n_sweeps), lambda f=f: f(phi0, occ, goal_mask, 1))
+        w = jnp.float64(omega)
+        calls[label + " 1"] = (lambda f=f: f(phi0, occ, goal_mask, 1, w), lambda f=f: f(phi0, occ, goal_mask, 1, w))
+        calls[label + " N"] = (lambda f=f: f(phi0, occ, goal_mask, n_sweeps, w),
+                               lambda f=f: f(phi0, occ, goal_mask, 1, w))
     common.progress(f"passes: {len(steps)} loops of {n_sweeps} sweeps")
     timed = interleaved(calls, max(repeats, 5))
     rows = []

@@ -25,6 +25,15 @@ paper's algorithm is a dense masked pass over all 16 sub-lattices, however few c
 updates (1 % of the free cells on the authors' room), so it costs about a point sweep; here it
 is gone. (A compact pass over the ungrouped cells only, by gather and scatter, was measured
 slower on the CPU than the dense pass it would replace: ``benchmarks/block_time.py``.)
+
+How a pass runs (``framed_sweep``): on sub-lattices framed by one cell (``lattice.frame``),
+so that a neighbour's shift is a slice, and on the CPU with all the pass's outputs computed
+by one kernel (``stencil.in_one_kernel``): every term that several outputs read (a group's
+right-hand sides, a neighbour's values) is then computed once per cell. Where each output
+was a kernel of its own, a block pass computed its group's sums again in every output's
+kernel, or wrote them out first, and cost two to three point passes; in one kernel a
+full-block sweep costs about what a point sweep costs (``benchmarks/RESULTS.md``). A loop
+of sweeps frames its state once (``core.stretch``, ``sweeps``).
 """
 
 from __future__ import annotations
