@@ -92,8 +92,8 @@ def reframe(old, x):
 
 class Framed(NamedTuple):
     """A sweep on framed state, ``step(framed, probe)``, as a sweep of plain state (a call
-    frames, sweeps and unframes). ``core.stretch`` frames once for a whole stretch instead
-    (``enter``, ``leave``)."""
+    frames, sweeps and unframes). ``core.loop`` frames its state once for a whole loop of
+    stretches instead (``enter``, ``leave``; ``core.stretch``)."""
 
     step: Callable
     enter: Callable = frame
