@@ -79,7 +79,7 @@ def measure(grid, goal, method, sweeps, repeats, omega=1.85):
         def run(x, om):  # as the solver's stretches run: framed, two sweeps a loop iteration
             w, unit = methods.wall_damped_omega(masks.free, om), stencil.unit_of(om)
             one = lambda p: methods.framed_sweep(p, masks, meth, form, w, unit=unit)  # noqa: E731
-            return lattice.unframe(jax.lax.fori_loop(0, sweeps // 2, lambda i, p: one(one(p)), lattice.frame(x)))
+            return lattice.unframe(jax.lax.fori_loop(0, max(1, sweeps // 2), lambda i, p: one(one(p)), lattice.frame(x)))
         return jax.jit(run)
 
     def held(tiled):
@@ -97,7 +97,7 @@ def measure(grid, goal, method, sweeps, repeats, omega=1.85):
     om = jnp.float64(omega)  # an argument, as in a solve: a constant omega would fold the unit away
     out = {}
     for name, (fn, x) in runs.items():
-        n = 2 * (sweeps // 2) if not name.startswith("held") else max(1, sweeps // every) * every
+        n = 2 * max(1, sweeps // 2) if not name.startswith("held") else max(1, sweeps // every) * every
         t = common.time_call(lambda: fn(x, om), repeats=repeats)
         out[name] = dict(ms_per_sweep=1e3 * t["median_s"] / n, compile_s=t["compile_s"], sweeps=n)
     return out

@@ -5,7 +5,8 @@ Each function maps the right-hand sides of one block system to its exact solutio
 linear with positive weights, so they work unchanged on numpy or JAX arrays, on the linear
 potential and on exp-shifted values in the log formulation (see ``formulations.py``).
 
-The products are all by powers of two (exact), so whether the compiler fuses a product and a
+The products are all by powers of two (exact; the full-block formulas' one inexact product
+is fenced, ``_quotient``), so whether the compiler fuses a product and a
 sum into one FMA cannot change the result: measured, the literal 6 * b1 + c1 of eq. (16) gave
 4-BLSOR results that differed in the last ulp between batches of 8 and of 16 maps (XLA emitted
 the two batch sizes differently), and so different sweep counts at the rounding floor.
@@ -205,7 +206,8 @@ def four_point_block_fixed(pattern, s1, s2, s3, s4, v1, v2, v3, v4, once=None):
     x1 = (15 b1 + 4 b2 + b4) / 56, the corner from x1 and x4); two neighbours free, the
     two-point formula (den 225: x1 = (4 b1 + b2) / 15); two diagonal cells, or one, the point
     formula (x1 = 16 r1 / 256 = b1 / 4 exactly, or x2 = b2 / 4). The products are by powers of
-    two or by n in {0, 1, 2}: all exact. A fixed cell's own sum s_k is never read (selected
+    two or by n in {0, 1, 2}, all exact, but for the one by the reciprocal of the denominator
+    (``_quotient``). A fixed cell's own sum s_k is never read (selected
     out, not multiplied by 0), so it may hold anything, even inf.
     """
     m1, m2, m3, m4, n, inv, one = pattern

@@ -388,8 +388,9 @@ def stretch(sweep, phi, n: int, form: Formulation, framed: bool = False, scratch
     ``probe`` holds (``methods.sweep``). A ``lattice.Framed`` sweep runs on framed state:
     ``phi`` is framed already where ``framed`` holds (a loop of stretches frames its state
     once, ``loop``), else the stretch frames it and takes the frame off at its end. The
-    change of framed states is that of their insides: a frame holds a wall's value, which
-    no sweep changes, and every form's change of a value to itself is 0. ``scratch``
+    change of framed states is that of their insides: the sweeps keep the frames as they
+    were (``stencil.reframed``), and every form's change of a value to itself is 0.
+    ``scratch``
     (framed, with a linear form): a state whose buffers the stretch may write over
     (``_last_two``); the stretch then returns the state before its last sweep as well, the
     next stretch's scratch.
@@ -692,8 +693,9 @@ class Held(NamedTuple):
 class Stretches(NamedTuple):
     """``held``, the stretch function of ``held_sweeps``: ``held(m, n)``, n flipped sweeps
     of ``sweep`` from mantissas m; ``held(m, n, scratch)``: from a state m that ``enter``
-    gave, with a scratch state beside it, as ``stretch`` takes them (the state before the
-    last sweep is returned as well)."""
+    gave, with a scratch state beside it, as ``stretch`` takes them (the next scratch is
+    returned as well: the state before the last sweep for a framed sweep, else the
+    ``scratch`` given, ``()``)."""
 
     sweep: Callable
 

@@ -80,7 +80,8 @@ def inside(x):
 
 
 def framed_at(framed, a, b, dr=0, dc=0):
-    """``at`` on framed sub-lattices: a slice, the same values."""
+    """``at`` on framed sub-lattices, for the face steps the passes take: a slice, the same
+    values wherever a pass keeps them (``stencil.framed``)."""
     a2, b2 = a + dr, b + dc
     return stencil.framed_at(framed[(a2 % T) * T + (b2 % T)], (a2 // T, b2 // T))
 
@@ -92,8 +93,9 @@ def reframe(old, x):
 
 class Framed(NamedTuple):
     """A sweep on framed state, ``step(framed, probe)``, as a sweep of plain state (a call
-    frames, sweeps and unframes). ``core.loop`` frames its state once for a whole loop of
-    stretches instead (``enter``, ``leave``; ``core.stretch``)."""
+    frames, sweeps and unframes). ``core.loop`` frames its state once for a loop of
+    stretches instead, or once for a share of held stretches (``enter``, ``leave``;
+    ``core.stretch``)."""
 
     step: Callable
     enter: Callable = frame

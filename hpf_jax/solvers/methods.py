@@ -33,7 +33,7 @@ right-hand sides, a neighbour's values) is then computed once per cell. Where ea
 was a kernel of its own, a block pass computed its group's sums again in every output's
 kernel, or wrote them out first, and cost two to three point passes; in one kernel a
 full-block sweep costs about what a point sweep costs (``benchmarks/RESULTS.md``). A loop
-of sweeps frames its state once (``core.loop``, ``sweeps``).
+of stretches frames its state once (``core.loop``, ``sweeps``).
 """
 
 from __future__ import annotations
@@ -248,8 +248,10 @@ def framed_sweep(phi, masks, method: Method, form, omega, scales=None, unit=None
 
 def sweeps(step):
     """``step(framed phi, probe)`` (a ``framed_sweep`` with its settings bound) as the sweep
-    of ``core.loop``: called on a plain phi it frames, sweeps and unframes; the loop frames
-    its state once, runs all its stretches framed (``core.stretch``), and unframes once."""
+    of ``core.loop``: called on a plain phi it frames, sweeps and unframes; a loop of
+    stretches frames its state once, runs them framed (``core.stretch``), and unframes once
+    (the extended form's loop: once a share of held stretches, and each stretch before the
+    front has passed)."""
     return lattice.Framed(step)
 
 

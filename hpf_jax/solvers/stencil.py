@@ -160,11 +160,14 @@ def shifted(x, s, axis, ndim):
 
 def framed(x, ndim):
     """``x`` with a frame of one cell on each side of its last ``ndim`` axes, every frame cell
-    holding x's last element (over those axes): a sub-lattice whose neighbour shifts are
-    plain slices (``framed_at``), with the values ``shifted`` gives, bit for bit. Why: XLA's
-    CPU backend does not fuse a shift (a concatenation or a pad) into a kernel with several
-    outputs (``in_one_kernel``); a slice it does. The frame is the wrap's fill of
-    ``shifted``: a wall's value, which no sweep changes (``reframed`` keeps it)."""
+    holding x's last element (over those axes) as it is now: a sub-lattice whose neighbour
+    shifts are plain slices (``framed_at``). Why: XLA's CPU backend does not fuse a shift (a
+    concatenation or a pad) into a kernel with several outputs (``in_one_kernel``); a slice
+    it does. The sweeps keep the frame as it was (``reframed``). Where a pass reads it, it
+    holds what ``shifted`` would bring, bit for bit: a shift by -1 reads the frame of a
+    sub-lattice of the tile's last layer, whose last element is a padded wall, a value no
+    sweep changes; a shift by +1 reads the far frame only for the cells of the grid's last
+    layer, walls whose updates every pass discards (``shifted`` says why both hold)."""
     corner = x[(Ellipsis,) + (slice(-1, None),) * ndim]
     for axis in range(x.ndim - ndim, x.ndim):
         edge = list(x.shape)
