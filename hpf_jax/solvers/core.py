@@ -408,11 +408,7 @@ def stretch(sweep, phi, n: int, form: Formulation, framed: bool = False, scratch
         step = sweep.step
         x = phi if framed else sweep.enter(phi)
         if form.measured_in_sweep:
-            if n == 1:
-                out, change = step(x, True)
-            else:
-                out, change = jax.lax.fori_loop(0, n, lambda i, pc: step(pc[0], i == n - 1),
-                                                (x, jnp.zeros((), jnp.float64)))
+            out, change = _measured(step, x, n)
         else:
             before, out = _last_two(lambda y: step(y, None), x, n, x if scratch is None else scratch)
             change = stencil.largest_change(form, before, out)
@@ -422,13 +418,19 @@ def stretch(sweep, phi, n: int, form: Formulation, framed: bool = False, scratch
             return out, change, scratch
         return (out if framed else sweep.leave(out)), change
     if form.measured_in_sweep:
-        if n == 1:
-            return sweep(phi, True)
-        return jax.lax.fori_loop(0, n, lambda i, pc: sweep(pc[0], i == n - 1), (phi, jnp.zeros((), jnp.float64)))
+        return _measured(sweep, phi, n)
     before = jax.lax.fori_loop(0, n - 1, lambda i, p: sweep(p, None), phi) if n > 1 else phi
     after = sweep(before, None)
     change = stencil.largest_change(form, before, after)
     return after, change
+
+
+def _measured(sweep, phi, n: int):
+    """``n`` sweeps in one loop of one copy of ``sweep``, the last measuring its own change
+    (``stretch``'s way for a sweep dear to compile): (the field, that change)."""
+    if n == 1:
+        return sweep(phi, True)
+    return jax.lax.fori_loop(0, n, lambda i, pc: sweep(pc[0], i == n - 1), (phi, jnp.zeros((), jnp.float64)))
 
 
 def _last_two(step, x, n: int, scratch):

@@ -221,10 +221,7 @@ def sweep(phi, masks, method: Method, form, omega, scales=None, unit=None, probe
     The sweep of one call: it frames phi and takes the frame off again (``lattice.frame``);
     a loop of sweeps runs ``framed_sweep`` between one frame and one unframe
     (``sweeps``)."""
-    out = framed_sweep(lattice.frame(phi), masks, method, form, omega, scales, unit, probe)
-    if probe is None:
-        return lattice.unframe(out)
-    return lattice.unframe(out[0]), out[1]
+    return sweeps(lambda x, p: framed_sweep(x, masks, method, form, omega, scales, unit, p))(phi, probe)
 
 
 def framed_sweep(phi, masks, method: Method, form, omega, scales=None, unit=None, probe=None):
