@@ -242,7 +242,7 @@ def share_exponent(mantissas, exponents, idx, ok):
         mantissas[i], exponents[i] = jnp.where(u, scaled, mantissas[i]), jnp.where(u, ref, exponents[i])
 
 
-def share_tile_exponent(mantissas, exponents, smallest, once=None, waiting=None, around=None, front=None):
+def share_tile_exponent(mantissas, exponents, smallest, once=None, waiting=None, bounds=None, front=None):
     """A held state (sequences of mantissa and exponent arrays, one per cell of a tile) with
     every cell at one exponent E, the tile's largest among its nonzero cells: m' = m 2 ** (e - E).
     Returns (mantissas, E, fits), ``fits`` whether every nonzero value keeps
@@ -252,8 +252,9 @@ def share_tile_exponent(mantissas, exponents, smallest, once=None, waiting=None,
     (``solvers/stencil.computed_once``).
 
     ``waiting`` (one bool array per cell, or None): the cells still at 0 that values may
-    reach (free cells), with ``around(x, op, fill)`` the reduction ``op`` of tile arrays over
-    the tiles that values can come from in the sweeps to come (``stencil.around``), and
+    reach (free cells), with ``bounds(low, high, any_waiting)`` the smallest of the tile
+    array ``low`` and the largest of ``high`` over the tiles that values can come from in the
+    sweeps to come (``solvers/core.front_bounds``; ``any_waiting``: whether a cell waits), and
     ``front`` = (below, above). What arrives in a waiting cell is a share of its
     neighbours' values, at least 2 ** -200 of the smallest exponent around its tile, ``lo``
     (the weights of a few dozen updates), and at most 2 ** 200 above the largest, ``hi``.
@@ -270,8 +271,9 @@ def share_tile_exponent(mantissas, exponents, smallest, once=None, waiting=None,
     if waiting is not None:
         below, above = front
         low = functools.reduce(jnp.minimum, [jnp.where(u, e, jnp.inf) for u, e in zip(live, exponents)])
-        lo, hi = around(low, jnp.minimum, jnp.inf), around(ref, jnp.maximum, ZERO_EXPONENT)
-        wait = functools.reduce(jnp.logical_or, waiting) & (lo < jnp.inf)
+        waits = functools.reduce(jnp.logical_or, waiting)
+        lo, hi = bounds(low, ref, jnp.any(waits))
+        wait = waits & (lo < jnp.inf)
         ref = jnp.where((ref == ZERO_EXPONENT) & wait, jnp.maximum(lo, hi - above), ref)
         near = jnp.all(~wait | ((ref - lo <= below) & (hi - ref <= above)))
     if once is not None:

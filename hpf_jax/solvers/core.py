@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..formulations import FLIPPED, Formulation, share_tile_exponent
+from ..formulations import FLIPPED, ZERO_EXPONENT, Formulation, share_tile_exponent
 from ..status import Status
 from . import lattice, methods, stencil
 from .table import get_method
@@ -295,14 +295,16 @@ def run(state: Carry, problem: Problem, omega, tol, patience, limit, *, method: 
     meth = get_method(method)
     masks = methods.make_masks(lattice.split(problem.free), meth, lattice.split(problem.goal_mask))
     open_ = methods.open_cells(problem.free) if damp_walls else None
+    links = stencil.tile_links(lattice.split(problem.free | problem.goal_mask), lattice.T, 2)
 
     def run_at(c, om, give_up):
         unit = stencil.unit_of(om)
         omegas = methods.damped_omega(open_, om) if damp_walls else methods.uniform_omega(om, masks.free[0].shape, unit)
         settled = None
         if hasattr(form, "settle"):
-            reach = front_reach(front_speed(not meth.full, max(meth.group) if meth.blocks else 0), check_every, lattice.T)
-            settled = held_sweeps(lambda m, e: tile_align(m, e, unit, masks.free, reach, 2),
+            speed = front_speed(not meth.full, max(meth.group) if meth.blocks else 0)
+            reach, steps = front_reach(speed, check_every, lattice.T), front_steps(speed, check_every)
+            settled = held_sweeps(lambda m, e: tile_align(m, e, unit, masks.free, reach, 2, links, steps),
                                   lambda e: methods.tile_scales(e[0], meth),
                                   lambda e: methods.scales(e, masks, meth),
                                   lambda m, e: methods.align(m, e, meth, masks),
@@ -646,7 +648,7 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
 # solve that needs it (``loop``'s ``hold``).
 
 
-def tile_align(mantissas, exponents, unit=None, free=None, reach=0, ndim=2):
+def tile_align(mantissas, exponents, unit=None, free=None, reach=0, ndim=2, links=None, steps=0):
     """A held state (the mantissas and exponents of the sub-lattices, 2D or 3D) rescaled so
     that the cells of each tile share one exponent, the largest of its nonzero cells
     (``formulations.share_tile_exponent``), for ``methods.tile_scales`` and
@@ -664,14 +666,49 @@ def tile_align(mantissas, exponents, unit=None, free=None, reach=0, ndim=2):
 
     ``free`` (the sub-lattices of the free cells, or None): where values may still arrive,
     with ``reach`` the tiles they can travel in one stretch (``front_reach``): the tiles
-    they have not all reached take exponents from those around them (``FRONT_RANGE``)."""
+    they have not all reached take exponents from those around them (``FRONT_RANGE``).
+    ``links`` (``stencil.tile_links`` of the cells values pass through, or None) with
+    ``steps`` (``front_steps``): those tiles are also only the ones that paths between linked
+    tiles join (``front_bounds``)."""
     once = None if unit is None else functools.partial(stencil.computed_once, unit=unit)
-    waiting = around = None
+    waiting = bounds = None
     if free is not None:
         waiting = [f & (m == 0) for f, m in zip(free, mantissas)]
-        around = functools.partial(stencil.around, reach=reach, ndim=ndim)
-    m, ref, fits = share_tile_exponent(mantissas, exponents, TILE_RANGE, once, waiting, around, FRONT_RANGE)
+        bounds = front_bounds(reach, ndim, links, steps)
+    m, ref, fits = share_tile_exponent(mantissas, exponents, TILE_RANGE, once, waiting, bounds, FRONT_RANGE)
     return m, (ref,) * len(mantissas), fits
+
+
+def front_bounds(reach, ndim, links=None, steps=0):
+    """``bounds(low, high, active)`` for ``tile_align``: the smallest of the tile array
+    ``low`` and the largest of ``high`` over the tiles values can come from in one stretch.
+    Those lie in the box of ``reach`` tiles each way (``stencil.around``), and where
+    ``links`` is given, among the tiles that paths of ``steps`` steps between linked tiles
+    join (``stencil.along_links``, run only where ``active``, some cell still waiting): each
+    is the reduction over a set that holds them all, so the tighter of the two bounds holds
+    too.
+
+    Why the paths: the box reaches through walls. Measured on a generated 64^3 building
+    (SOR, extended form), the box's bounds around the front spanned the values of the floor
+    below a slab and those arriving above it from a shaft far away, more than
+    ``FRONT_RANGE`` allows, and 488 of the solve's 1,464 sweeps ran without held exponents
+    (``benchmarks/RESULTS.md``)."""
+    def bounds(low, high, active):
+        lo = stencil.around(low, jnp.minimum, jnp.inf, reach=reach, ndim=ndim)
+        hi = stencil.around(high, jnp.maximum, ZERO_EXPONENT, reach=reach, ndim=ndim)
+        if links is None:
+            return lo, hi
+        plo, phi = stencil.along_links((low, high), (jnp.minimum, jnp.maximum), (jnp.inf, ZERO_EXPONENT),
+                                       links=links, steps=steps, active=active)
+        return jnp.maximum(lo, plo), jnp.minimum(hi, phi)
+
+    return bounds
+
+
+def front_steps(speed: int, check_every: int) -> int:
+    """The cell steps values travelling ``speed`` cells a sweep (``front_speed``) can take in a
+    stretch of ``check_every`` sweeps: at most that many tile faces crossed."""
+    return speed * check_every
 
 
 def _at_most_once(take, fn, x):

@@ -6,6 +6,7 @@ formulas (``computed_once``) and for a sweep that measures its own change (``pas
 from __future__ import annotations
 
 import functools
+import itertools
 import operator
 
 import jax
@@ -296,6 +297,53 @@ def bfs_host(free, goal):
     start = int(np.ravel_multi_index(tuple(int(v) for v in np.asarray(goal)), free.shape))
     dist = csgraph.shortest_path(graph(free), method="D", directed=False, unweighted=True, indices=start)
     return np.where(np.isfinite(dist), dist, -1).astype(np.int32).reshape(free.shape)
+
+
+def moved(x, s, axis, fill):
+    """``y[i] = x[i + s]`` along ``axis`` for s = -1 or +1, ``fill`` where that falls outside."""
+    pads = [(0, 0, 0)] * x.ndim
+    pads[axis] = (-1, 1, 0) if s == 1 else (1, -1, 0)
+    return jax.lax.pad(x, jnp.asarray(fill, x.dtype), pads)
+
+
+def tile_links(passable, tile, ndim):
+    """Which tiles of side ``tile`` values can pass between: {(axis, s): bool tile array},
+    True at a tile whose neighbour one tile along ``axis`` (0 .. ndim - 1), the ``s`` way,
+    holds a passable cell face to face with a passable cell of its own. ``passable``: the
+    tile**ndim sub-lattices (cell order row-major, as ``lattice.split`` and
+    ``voxels._sweeps.split`` number them) of the cells values pass through."""
+    cells = list(itertools.product(range(tile), repeat=ndim))
+    links = {}
+    for axis in range(ndim):
+        across = [passable[cells.index(c)] & moved(passable[cells.index(c[:axis] + (0,) + c[axis + 1:])], 1,
+                                                     axis, False)
+                  for c in cells if c[axis] == tile - 1]
+        links[(axis, 1)] = functools.reduce(jnp.logical_or, across)
+        links[(axis, -1)] = moved(links[(axis, 1)], -1, axis, False)
+    return links
+
+
+def along_links(xs, ops, fills, *, links, steps, active=True):
+    """For each tile array x of ``xs``, the reduction of its ``ops`` entry (``jnp.maximum``,
+    ``jnp.minimum``) over the tiles that a path of at most ``steps`` steps between linked
+    tiles (``tile_links``) joins to each tile, its ``fills`` entry where none: ``steps``
+    rounds of one step in one loop, none where ``active`` (a bool, traced or not) is False.
+    A path of L cell steps through passable cells crosses at most L tile faces, each between
+    linked tiles, so the tiles it joins are among these (a tile's own cells count)."""
+    fills = [jnp.asarray(f, x.dtype) for x, f in zip(xs, fills)]
+
+    def step(c):
+        i, ys = c
+        outs = []
+        for y, op, fill in zip(ys, ops, fills):
+            out = y
+            for (axis, s), link in links.items():
+                out = op(out, jnp.where(link, moved(y, s, axis, fill), fill))
+            outs.append(out)
+        return i + 1, tuple(outs)
+
+    _, out = jax.lax.while_loop(lambda c: (c[0] < steps) & active, step, (jnp.int32(0), tuple(xs)))
+    return out
 
 
 def around(x, op, fill, *, reach, ndim):

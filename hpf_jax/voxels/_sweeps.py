@@ -24,6 +24,14 @@ Passes, each from the current values (exact Gauss-Seidel order) and then written
   colour by a mask: half its arithmetic is thrown away (the point pass throws none), the
   price of a layout of 8 sub-lattices instead of 64.
 
+How a pass runs, as in 2D (``solvers/methods.py``): on sub-lattices framed by one voxel
+(``frame``), so that a neighbour's shift is a slice, and on the CPU with all the pass's
+outputs computed by one kernel (``stencil.in_one_kernel``). The two colours' group passes
+are unrolled: a loop over the colour wrote every sub-lattice out once an iteration, and with
+the passes in one kernel each it made the sweeps slower than before the framing
+(``benchmarks/RESULTS.md``). A loop of stretches frames its state once (``core.loop``,
+``sweeps``).
+
 Every update goes through ``form.update`` (``formulations.py``), so every method runs in
 every formulation: the block formulas have positive weights. The loop stops by the 2D
 solver's rule in the 2D solver's loop (``core.loop``, the test every ``check_every`` sweeps), the
@@ -41,7 +49,7 @@ import jax
 import jax.numpy as jnp
 
 from ..formulations import FLIPPED, Formulation, held_factor, share_exponent
-from ..solvers import core, stencil
+from ..solvers import core, lattice, stencil
 from . import _blocks
 
 CELLS = tuple(itertools.product(range(2), repeat=3))
@@ -170,25 +178,53 @@ def make_masks(free, method: Method3D):
     return Masks(free=free, point=point, group=group)
 
 
-def _replace(subs, updates, form, probe):
-    """(subs with ``updates`` in place, the change of the voxels they rewrote where ``probe``
-    asks for it: ``stencil.pass_change``)."""
-    out = list(subs)
-    for cell, x in updates.items():
+def frame(subs):
+    """Each of the 8 sub-lattices (``split``) framed for the sweeps (``stencil.framed``), as
+    the 2D ones are (``solvers/lattice.py``)."""
+    return tuple(stencil.framed(x, 3) for x in subs)
+
+
+def unframe(framed):
+    """Inverse of ``frame``."""
+    return tuple(stencil.unframed(x, 3) for x in framed)
+
+
+def framed_at(framed, cell, off):
+    """``at`` on framed sub-lattices, for the face steps the passes take: a slice
+    (``stencil.framed_at``)."""
+    moved = [p + d for p, d in zip(cell, off)]
+    return stencil.framed_at(framed[index(tuple(m % 2 for m in moved))], tuple(m // 2 for m in moved))
+
+
+def _own(phi, cell):
+    return stencil.unframed(phi[index(cell)], 3)
+
+
+def _replace(phi, updates, form, probe):
+    """(the framed phi with ``updates`` ({cell: new inside}) in place, the change of the
+    voxels they rewrote where ``probe`` asks for it: ``stencil.pass_change``). On the CPU the
+    pass's outputs are computed by one kernel (``stencil.in_one_kernel``)."""
+    olds = [_own(phi, cell) for cell in updates]
+    change = stencil.pass_change(form, probe, olds, list(updates.values()))
+    framed = [stencil.reframed(phi[index(cell)], x, 3) for cell, x in updates.items()]
+    if stencil.packs_passes():
+        framed = stencil.in_one_kernel(framed)
+    out = list(phi)
+    for cell, x in zip(updates, framed):
         out[index(cell)] = x
-    olds = [subs[index(cell)] for cell in updates]
-    return tuple(out), stencil.pass_change(form, probe, olds, list(updates.values()))
+    return tuple(out), change
 
 
 def _point_pass(phi, mask, cells, form, omega, scale=None, probe=None, unit=None):
     updates = {}
     for cell in cells:
         i = index(cell)
-        near = [at(phi, cell, off) for off in STEPS]
+        near = [framed_at(phi, cell, off) for off in STEPS]
         if scale is not None:  # the neighbours at the voxel's tile's scale (``tile_scales``)
             near = stencil.held_terms(near, scale[cell], unit)
-        (new,) = form.update((phi[i],), [near], _blocks.point, (omega[i],))
-        updates[cell] = jnp.where(mask[i], new, phi[i])
+        own = _own(phi, cell)
+        (new,) = form.update((own,), [near], _blocks.point, (omega[i],))
+        updates[cell] = jnp.where(mask[i], new, own)
     return _replace(phi, updates, form, probe)
 
 
@@ -197,15 +233,15 @@ def _group_pass(phi, masks, method: Method3D, colour, form, omega, scale=None, u
     updates = {}
     for base in group_bases(method.group):
         cells = group_cells(base, method.group)
-        outside = [[at(phi, c, off) for off in STEPS if not inside(c, off, method.group)] for c in cells]
-        olds = tuple(phi[index(c)] for c in cells)
+        outside = [[framed_at(phi, c, off) for off in STEPS if not inside(c, off, method.group)] for c in cells]
+        olds = tuple(_own(phi, c) for c in cells)
         if scale is not None:  # the outside neighbours brought to the group's scale
             # (``tile_scales``); the group's own voxels share its tile's exponent already
             outside = [[stencil.scaled(x, f) for x, f in zip(xs, fs)] for xs, fs in zip(outside, scale[base])]
         new = form.update(olds, outside, block, tuple(omega[index(c)] for c in cells))
         ok = masks.group[base][colour]
-        for c, n in zip(cells, new):
-            updates[c] = jnp.where(ok, n, phi[index(c)])
+        for c, n, o in zip(cells, new, olds):
+            updates[c] = jnp.where(ok, n, o)
     return _replace(phi, updates, form, probe)
 
 
@@ -214,25 +250,45 @@ def sweep(phi, masks, method: Method3D, form, omega, scales=None, unit=None, pro
     factors of a sweep with held exponents (``tile_scales``), or None. ``unit``: a run-time 1.0
     for the group passes and the held point passes (``stencil.computed_once``), or None.
     ``probe``: None, the new phi; a bool, traced or not: (the new phi, the sweep's max-norm
-    change, 0 where ``probe`` is False), as the 2D ``solvers.methods.sweep``."""
+    change, 0 where ``probe`` is False), as the 2D ``solvers.methods.sweep``.
+
+    The sweep of one call: it frames phi and takes the frame off again (``frame``); a loop
+    of sweeps runs ``framed_sweep`` between one frame and one unframe (``sweeps``)."""
+    return sweeps(lambda x, p: framed_sweep(x, masks, method, form, omega, scales, unit, p))(phi, probe)
+
+
+def framed_sweep(phi, masks, method: Method3D, form, omega, scales=None, unit=None, probe=None):
+    """``sweep`` on a framed phi (``frame``), returning it framed. Where the passes run in
+    one kernel each (``stencil.packs_passes``), ``unit`` is not used, as in 2D
+    (``solvers.methods.framed_sweep``)."""
+    if stencil.packs_passes():
+        unit = None
     group, point = (None, None) if scales is None else scales
     change = None
     if method.blocks:
-        # the two colours' passes are one loop body (the same code, another mask). Measured
-        # on a 32^3 building (flipped, "8-blsor"): unrolled, a sweep took 2.1 ms instead of
-        # 0.77 and the loop compiled in 6.5 s instead of 3.1.
-        def colour_pass(colour, pc):
-            p, c = _group_pass(pc[0], masks, method, colour, form, omega, group, unit, probe)
-            return p, stencil.larger(pc[1], c)
-
-        if probe is None:
-            phi = jax.lax.fori_loop(0, 2, lambda colour, p: colour_pass(colour, (p, None))[0], phi)
-        else:
-            phi, change = jax.lax.fori_loop(0, 2, colour_pass, (phi, jnp.zeros((), jnp.float64)))
+        for colour in (0, 1):
+            phi, c = _group_pass(phi, masks, method, colour, form, omega, group, unit, probe)
+            change = stencil.larger(change, c)
     for cells in (RED, BLACK):
         phi, c = _point_pass(phi, masks.point, cells, form, omega, point, probe, unit)
         change = stencil.larger(change, c)
     return phi if probe is None else (phi, change)
+
+
+def sweeps(step):
+    """``step(framed phi, probe)`` (a ``framed_sweep`` with its settings bound) as the sweep
+    of ``core.loop``, which frames its state once for a loop of stretches
+    (``solvers.lattice.Framed``)."""
+    return lattice.Framed(step, frame, unframe)
+
+
+def uniform_omega(omega, shape, unit):
+    """Every voxel's relaxation, ``omega``, for each of the 8 sub-lattices (of ``shape``), as
+    in 2D (``solvers.methods.uniform_omega``): one array where the passes run in one kernel
+    each."""
+    if not stencil.packs_passes():
+        return (omega,) * len(CELLS)
+    return (stencil.computed_once(jnp.full(shape, omega, jnp.float64), unit),) * len(CELLS)
 
 
 # ------------------------------------------------------------------ held exponents
@@ -307,28 +363,32 @@ def _prepared(occupancy, goal, method: str, form: Formulation, damp_walls: bool)
     occupied, goal_mask = problem(occupancy, goal)
     fixed = occupied | goal_mask
     masks = make_masks(split(~fixed), meth)
+    links = stencil.tile_links(split(~occupied), 2, 3)
     if damp_walls:
         # omega = 1 at the voxels with a face neighbour that is a wall or the goal
         fixed_subs = split(fixed)
         near_fixed = tuple(functools.reduce(jnp.logical_or, [at(fixed_subs, c, off) for off in STEPS]) for c in CELLS)
 
-    def per_voxel(omega):
+    def per_voxel(omega, unit):
         if damp_walls:
             return tuple(jnp.where(n, 1.0, omega) for n in near_fixed)
-        return (omega,) * len(CELLS)
+        return uniform_omega(omega, masks.free[0].shape, unit)
 
     def run_at(state, omega, give_up, tol, patience, max_iters, check_every, tail=True, hold="any"):
-        om = per_voxel(omega)
         unit = stencil.unit_of(jnp.asarray(omega, jnp.float64))
+        om = per_voxel(omega, unit)
         settled = None
         if hasattr(form, "settle"):
-            reach = core.front_reach(core.front_speed(True, 2 if meth.blocks else 0), check_every, 2)
-            settled = core.held_sweeps(lambda m, e: core.tile_align(m, e, unit, masks.free, reach, 3),
+            speed = core.front_speed(True, 2 if meth.blocks else 0)
+            reach, steps = core.front_reach(speed, check_every, 2), core.front_steps(speed, check_every)
+            settled = core.held_sweeps(lambda m, e: core.tile_align(m, e, unit, masks.free, reach, 3, links, steps),
                                        lambda e: tile_scales(e[0], meth),
                                        lambda e: scales(e, meth),
                                        lambda m, e: align(m, e, meth, masks),
-                                       lambda fs: lambda x, probe: sweep(x, masks, meth, FLIPPED, om, fs, unit, probe))
-        return core.loop(state, lambda phi, probe: sweep(phi, masks, meth, form, om, unit=unit, probe=probe),
+                                       lambda fs: sweeps(lambda x, probe: framed_sweep(x, masks, meth, FLIPPED, om, fs,
+                                                                                       unit, probe)))
+        return core.loop(state, sweeps(lambda phi, probe: framed_sweep(phi, masks, meth, form, om, unit=unit,
+                                                                       probe=probe)),
                          tol, patience, max_iters,
                          form=form, check_every=check_every, settled=settled, give_up=give_up, tail=tail,
                          hold=hold)
