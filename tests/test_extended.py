@@ -215,3 +215,56 @@ def test_held_exponents_share_one_per_tile_where_the_tiles_fit(record_loops):
     assert int(held.iterations) == int(plain.iterations) == 440
     assert int(held.held_iterations) >= 64 and int(plain.held_iterations) == 0
     np.testing.assert_array_equal(np.asarray(held.potential), u)
+
+
+def _serpentine(h=32, w=128, pitch=5):
+    """A one-cell corridor from the goal at (1, 1) along rows ``pitch`` apart, turning at the
+    ends: a row's cells lie across a thick wall from those of the next, which are ``w`` cells
+    further along the corridor and far smaller."""
+    g = np.ones((h, w), bool)
+    rows = list(range(1, h - 1, pitch))
+    for i, r in enumerate(rows):
+        g[r, 1:w - 1] = False
+        if i + 1 < len(rows):
+            c = w - 2 if i % 2 == 0 else 1
+            g[r:rows[i + 1] + 1, c] = False
+    return g, (1, 1)
+
+
+def test_the_front_is_held_where_a_box_around_it_reaches_through_walls():
+    """Around the front in a winding corridor, the box of tiles that values could come from
+    in one stretch (``core.front_reach``) holds the rows above, across the walls, whose
+    values lie further above the front's than one tile exponent allows: a box alone keeps the
+    loop from holding exponents while the front moves there. Values come only along the
+    corridor, and the bounds along paths between linked tiles (``core.front_bounds``) allow
+    it: every sweep is held, and the field is the direct solve's."""
+    from hpf_jax.solvers import core, lattice, stencil
+
+    grid, goal = _serpentine()
+    mid = hpf.solve(grid, goal, "sor", formulation="extended", max_iters=240, throw=False)
+    # the premise: the state after 240 sweeps (the front half way) by the box alone does not fit
+    u = np.asarray(mid.potential)
+    h, w = u.shape
+    full = np.full(core.pad_shape(h, w), -np.inf)
+    full[:h, :w] = u
+    reached = np.isfinite(full)
+    mant = lattice.split(jnp.asarray(np.where(reached, 1.0, 0.0)))
+    expo = lattice.split(jnp.asarray(np.where(reached, np.round(full / np.log(2.0)), formulations.ZERO_EXPONENT)))
+    passable = np.zeros_like(reached)
+    passable[:h, :w] = ~grid
+    free = passable.copy()
+    free[goal] = False
+    free_subs = lattice.split(jnp.asarray(free))
+    speed = core.front_speed(True, 0)
+    reach, steps = core.front_reach(speed, 8, lattice.T), core.front_steps(speed, 8)
+    links = stencil.tile_links(lattice.split(jnp.asarray(passable)), lattice.T, 2)
+    assert np.any(free & ~reached)
+    assert not bool(core.tile_align(mant, expo, None, free_subs, reach, 2)[2])
+    assert bool(core.tile_align(mant, expo, None, free_subs, reach, 2, links, steps)[2])
+    sol = hpf.solve(grid, goal, "sor", formulation="extended")
+    assert int(sol.held_iterations) == int(sol.iterations) and int(sol.stuck_cells) == 0
+    reach_ = np.asarray(sol.reachable)
+    assert np.min(np.asarray(sol.potential)[reach_]) < -1400 * np.log(2.0)  # far below float64's range
+    direct = hpf.solve(grid, goal, "direct", formulation="extended")
+    np.testing.assert_allclose(np.asarray(sol.potential)[reach_], np.asarray(direct.potential)[reach_],
+                               rtol=1e-12, atol=1e-12)

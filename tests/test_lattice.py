@@ -157,3 +157,68 @@ def test_a_framed_sweep_is_the_plain_sweep():
         for x, y in zip(many, one):
             assert np.asarray(x).tobytes() == np.asarray(y).tobytes(), name
         assert float(change) == float(stencil.largest_change(form, before, one))
+
+
+def _tile_graph(passable, tile):
+    """The brute-force tile graph: tiles joined where two passable cells face each other
+    across their shared face; and, per cell, its tile."""
+    p = np.asarray(passable)
+    tiles = tuple(n // tile for n in p.shape)
+    edges = set()
+    for axis in range(p.ndim):
+        lo = tuple(slice(None, -1) if a == axis else slice(None) for a in range(p.ndim))
+        hi = tuple(slice(1, None) if a == axis else slice(None) for a in range(p.ndim))
+        for c in np.argwhere(p[lo] & p[hi]):
+            d = c.copy()
+            d[axis] += 1
+            s, t = tuple(c // tile), tuple(d // tile)
+            if s != t:
+                edges.add((s, t))
+                edges.add((t, s))
+    return tiles, edges
+
+
+def _within(tiles, edges, steps):
+    """Per tile, the tiles at most ``steps`` steps away in the tile graph (breadth first)."""
+    near = {}
+    for t in itertools.product(*[range(n) for n in tiles]):
+        seen, front = {t}, {t}
+        for _ in range(steps):
+            front = {v for u in front for (a, v) in edges if a == u} - seen
+            seen |= front
+        near[t] = seen
+    return near
+
+
+@pytest.mark.parametrize("shape, tile", [((12, 16), 4), ((6, 8, 6), 2)])
+def test_tile_links_bounds_are_those_of_the_tile_graph(shape, tile):
+    """``stencil.along_links`` gives each tile the largest and smallest value of the tiles a
+    path of at most ``steps`` linked steps joins to it, as a breadth-first search of the tile
+    graph does; and every tile a path of ``steps`` cell steps through passable cells reaches
+    is among them (the bound the held exponents' front relies on: ``core.front_bounds``)."""
+    from scipy import ndimage
+
+    rng = np.random.default_rng(11)
+    ndim = len(shape)
+    passable = rng.random(shape) < 0.6
+    subs = lattice.split(jnp.asarray(passable)) if ndim == 2 else _sweeps.split(jnp.asarray(passable))
+    links = stencil.tile_links(subs, tile, ndim)
+    tiles, edges = _tile_graph(passable, tile)
+    steps = 3
+    near = _within(tiles, edges, steps)
+    x = rng.normal(size=tiles)
+    hi, lo = stencil.along_links((jnp.asarray(x), jnp.asarray(x)), (jnp.maximum, jnp.minimum), (-np.inf, np.inf),
+                                 links=links, steps=steps)
+    for t, ts in near.items():
+        assert float(hi[t]) == max(x[u] for u in ts) and float(lo[t]) == min(x[u] for u in ts)
+    (same,) = stencil.along_links((jnp.asarray(x),), (jnp.maximum,), (-np.inf,), links=links, steps=steps,
+                                    active=jnp.array(False))
+    np.testing.assert_array_equal(np.asarray(same), x)
+    # cell paths of ``steps`` steps from each passable cell stay among those tiles
+    ball = ndimage.generate_binary_structure(ndim, 1)
+    for c in np.argwhere(passable)[::5]:
+        seen = np.zeros(shape, bool)
+        seen[tuple(c)] = True
+        for _ in range(steps):
+            seen = ndimage.binary_dilation(seen, ball) & passable
+        assert {tuple(v // tile) for v in np.argwhere(seen)} <= near[tuple(c // tile)]
