@@ -1,7 +1,8 @@
 """3D voxel worlds: the direct method's complete field against every 3D sweep method.
 
     python -m benchmarks.voxels [--quick] [--repeats 3] [--sizes 32,64] [--worlds building,forest,maze]
-                                [--methods gs,sor,2-blsor,4-blsor,8-blsor] [--formulations flipped,extended]
+                                [--methods gs,sor,2-blsor,4-blsor,8-blsor,4-blsor-inline,8-blsor-inline]
+                                [--formulations flipped,extended]
                                 [--max-iters 20000] [--omega 1.7] [--batch 8]
 
 Per generated world of n^3 voxels (``hpf_jax.voxels.worlds``; the maze on the odd size below
@@ -56,7 +57,7 @@ def main(argv=None) -> dict:
     p.add_argument("--worlds", default="building,forest,maze")
     p.add_argument("--max-iters", type=int, default=20_000)
     p.add_argument("--omega", type=float, default=1.7)
-    p.add_argument("--methods", default="gs,sor,2-blsor,4-blsor,8-blsor")
+    p.add_argument("--methods", default="gs,sor,2-blsor,4-blsor,8-blsor,4-blsor-inline,8-blsor-inline")
     p.add_argument("--formulations", default="flipped,extended")
     p.add_argument("--batch", type=int, default=0, help="time a batch of B buildings per size instead")
     p.add_argument("--skip-direct", action="store_true",

@@ -255,8 +255,7 @@ def test_the_front_is_held_where_a_box_around_it_reaches_through_walls():
     free = passable.copy()
     free[goal] = False
     free_subs = lattice.split(jnp.asarray(free))
-    speed = core.front_speed(True, 0)
-    reach, steps = core.front_reach(speed, 8, lattice.T), core.front_steps(speed, 8)
+    reach, steps = core.front_reach(core.front_speed(True, 0), 8, lattice.T), core.front_steps(True, False, 8)
     links = stencil.tile_links(lattice.split(jnp.asarray(passable)), lattice.T, 2)
     assert np.any(free & ~reached)
     assert not bool(core.tile_align(mant, expo, None, free_subs, reach, 2)[2])

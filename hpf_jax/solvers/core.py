@@ -302,8 +302,9 @@ def run(state: Carry, problem: Problem, omega, tol, patience, limit, *, method: 
         omegas = methods.damped_omega(open_, om) if damp_walls else methods.uniform_omega(om, masks.free[0].shape, unit)
         settled = None
         if hasattr(form, "settle"):
-            speed = front_speed(not meth.full, max(meth.group) if meth.blocks else 0)
-            reach, steps = front_reach(speed, check_every, lattice.T), front_steps(speed, check_every)
+            points, extent = not meth.full, max(meth.group) if meth.blocks else 0
+            reach = front_reach(front_speed(points, extent), check_every, lattice.T)
+            steps = front_steps(points, meth.blocks, check_every)
             settled = held_sweeps(lambda m, e: tile_align(m, e, unit, masks.free, reach, 2, links, steps),
                                   lambda e: methods.tile_scales(e[0], meth),
                                   lambda e: methods.scales(e, masks, meth),
@@ -705,10 +706,14 @@ def front_bounds(reach, ndim, links=None, steps=0):
     return bounds
 
 
-def front_steps(speed: int, check_every: int) -> int:
-    """The cell steps values travelling ``speed`` cells a sweep (``front_speed``) can take in a
-    stretch of ``check_every`` sweeps: at most that many tile faces crossed."""
-    return speed * check_every
+def front_steps(points: bool, blocks: bool, check_every: int) -> int:
+    """The tile faces values can cross in a stretch of ``check_every`` sweeps
+    (``front_bounds``): at most one a pass. A point pass (red, black; ``points``: the method
+    has them) moves a value one cell, from a cell it does not update into one it does; a
+    group pass (colour 0, 1; ``blocks``) from outside a group into it and across it, and
+    every group lies inside one tile (2D: the pairs and 2 x 2 groups at even offsets of a
+    4 x 4 tile; 3D: the pairs, squares and cubes of a 2 x 2 x 2 tile)."""
+    return ((2 if points else 0) + (2 if blocks else 0)) * check_every
 
 
 def _at_most_once(take, fn, x):

@@ -328,8 +328,8 @@ def along_links(xs, ops, fills, *, links, steps, active=True):
     ``jnp.minimum``) over the tiles that a path of at most ``steps`` steps between linked
     tiles (``tile_links``) joins to each tile, its ``fills`` entry where none: ``steps``
     rounds of one step in one loop, none where ``active`` (a bool, traced or not) is False.
-    A path of L cell steps through passable cells crosses at most L tile faces, each between
-    linked tiles, so the tiles it joins are among these (a tile's own cells count)."""
+    A path through passable cells that crosses at most ``steps`` tile faces (each between
+    linked tiles) joins tiles among these (a tile's own cells count)."""
     fills = [jnp.asarray(f, x.dtype) for x, f in zip(xs, fills)]
 
     def step(c):

@@ -8,7 +8,8 @@ of 2D maps (``hpf_jax.solve`` reads a 3-D array as a batch):
   formulation (complete fields far below float64's range in "extended" and "log"): "direct"
   (sparse LU), the red-black sweeps "gs" and "sor", and block SOR of pairs along the last
   axis ("2-blsor"), 2x2 squares in the (H, W) plane ("4-blsor") and 2x2x2 cubes
-  ("8-blsor"). ``solve(grids, goals, batch=True)``: a batch (B, D, H, W) with goals (B, 3),
+  ("8-blsor"), each also "-inline" (a sweep of group passes only).
+  ``solve(grids, goals, batch=True)``: a batch (B, D, H, W) with goals (B, 3),
   the sweeps under ``jax.vmap``.
 - ``trace(sol, start, connectivity=26)``: gradient descent with 6 or 26 neighbours.
 - ``worlds``: generated test worlds (``building``, ``forest``, ``maze``).

@@ -52,7 +52,10 @@ def solve(occupancy, goal, *, method: str | None = None, formulation: str = "ext
         "sor" (the default on an accelerator) or "gs" (red-black point sweeps), "2-blsor"
         (pairs along the last axis), "4-blsor" (2x2 squares in the (H, W) plane), "8-blsor"
         (2x2x2 cubes): block SOR, each group's system solved exactly, the voxels of groups
-        touching a wall or the goal by point SOR. Every method runs every formulation.
+        touching a wall or the goal by point SOR afterwards (the paper's algorithm); or
+        "2-blsor-inline", "4-blsor-inline", "8-blsor-inline": those voxels updated one by one
+        in their group's own pass, so a sweep is its two group passes (on the CPU, faster on
+        large grids: ``benchmarks/RESULTS.md``). Every method runs every formulation.
       formulation: "paper", "flipped", "log" or "extended" as in 2D ("log" and "extended":
         log(psi), complete far below float64's range).
       omega: the relaxation factor in [0.01, 2), default ``DEFAULT_OMEGA_3D`` (1.7); "gs" is

@@ -20,6 +20,14 @@ Passes, each from the current values (exact Gauss-Seidel order) and then written
   never touch. Colour 0 then colour 1, every group of the colour solving its block system
   exactly (``_blocks.py``) where all its voxels are free; then the free voxels of no such
   group by the red-black point pass (the paper's algorithm, section 5.2, carried over).
+  The inline methods (``Method3D.inline``: "2-blsor-inline", "4-blsor-inline",
+  "8-blsor-inline") have no point pass: a colour's pass also updates the free voxels of its
+  groups that are not all free, one after another in block order, each by the point formula
+  from its group's current values (``_one_by_one``). Groups of one colour never touch, so
+  that is Gauss-Seidel order still, with the ungrouped voxels ordered by their groups;
+  it converges as the paper's algorithm does (SOR on a symmetric positive definite system,
+  any order, 0 < omega < 2). Each group pass then computes that update beside the block
+  solve for every group and keeps one: more arithmetic, two passes fewer.
   A group pass computes every group of the sub-lattices it touches and keeps those of its
   colour by a mask: half its arithmetic is thrown away (the point pass throws none), the
   price of a layout of 8 sub-lattices instead of 64.
@@ -68,6 +76,9 @@ class Method3D:
     group: tuple | None = None
     block: Callable = _blocks.point
     relaxed: bool = True
+    #: the free voxels of groups that are not all free are updated in their group's pass,
+    #: one by one in block order, and a sweep has no point pass (``_group_pass``)
+    inline: bool = False
 
     @property
     def blocks(self) -> bool:
@@ -84,6 +95,12 @@ METHODS = {
         Method3D("4-blsor", "block SOR, 2x2 squares in the (H, W) plane", (False, True, True),
                  _blocks.square_block),
         Method3D("8-blsor", "block SOR, 2x2x2 cubes", (True, True, True), _blocks.cube_block),
+        Method3D("2-blsor-inline", "block SOR, pairs along W; a pair with a wall or the goal voxel by voxel "
+                 "in its pass", (False, False, True), _blocks.pair_block, inline=True),
+        Method3D("4-blsor-inline", "block SOR, 2x2 squares in (H, W); a square with a wall or the goal voxel by "
+                 "voxel in its pass", (False, True, True), _blocks.square_block, inline=True),
+        Method3D("8-blsor-inline", "block SOR, 2x2x2 cubes; a cube with a wall or the goal voxel by voxel in its "
+                 "pass", (True, True, True), _blocks.cube_block, inline=True),
     )
 }
 
@@ -155,6 +172,8 @@ class Masks:
     free: tuple    # free voxels (not occupied, not the goal)
     point: tuple   # voxels of the point passes: all free voxels, or those of no block group
     group: dict    # base -> (2, tiles) bool: that class's group is all free and of colour 0, 1
+    #: base -> (2, tiles) bool: that class's group has colour 0, 1 (the inline methods)
+    colour: dict = dataclasses.field(default_factory=dict)
 
 
 def make_masks(free, method: Method3D):
@@ -165,15 +184,18 @@ def make_masks(free, method: Method3D):
     for axis, g in enumerate(method.group):
         if g:
             tiles = tiles + jax.lax.broadcasted_iota(jnp.int32, (d2, h2, w2), axis)
-    group, grouped = {}, list(jnp.zeros_like(f) for f in free)
+    group, grouped, colours = {}, list(jnp.zeros_like(f) for f in free), {}
     for base in group_bases(method.group):
         cells = group_cells(base, method.group)
         ok = functools.reduce(jnp.logical_and, [free[index(c)] for c in cells])
         # colour: the grouped axes' tile indices plus the ungrouped axes' own offsets
         shift = sum(p for p, g in zip(base, method.group) if not g)
-        group[base] = jnp.stack([ok & ((tiles + shift) % 2 == colour) for colour in (0, 1)])
+        colours[base] = jnp.stack([(tiles + shift) % 2 == colour for colour in (0, 1)])
+        group[base] = colours[base] & ok
         for c in cells:
             grouped[index(c)] = grouped[index(c)] | ok
+    if method.inline:
+        return Masks(free=free, point=tuple(jnp.zeros_like(f) for f in free), group=group, colour=colours)
     point = tuple(f & ~g for f, g in zip(free, grouped))
     return Masks(free=free, point=point, group=group)
 
@@ -228,21 +250,53 @@ def _point_pass(phi, mask, cells, form, omega, scale=None, probe=None, unit=None
     return _replace(phi, updates, form, probe)
 
 
-def _group_pass(phi, masks, method: Method3D, colour, form, omega, scale=None, unit=None, probe=None):
+def _group_pass(phi, masks, method: Method3D, colour, form, omega, scale=None, unit=None, probe=None, point=None):
+    """One colour of the groups: each all-free group of the colour solves its block system
+    (``method.block``), over-relaxed voxel by voxel. An inline method's pass also updates the
+    free voxels of the colour's other groups, one after another in block order, each from
+    its group's current values (Gauss-Seidel within the group; ``_one_by_one``). ``scale``,
+    ``point``: the factors of a held sweep (``tile_scales``, ``scales``), or None."""
     block = stencil.sharing(method.block, unit)  # its shared terms computed once
     updates = {}
     for base in group_bases(method.group):
         cells = group_cells(base, method.group)
-        outside = [[framed_at(phi, c, off) for off in STEPS if not inside(c, off, method.group)] for c in cells]
+        near = {(c, off): framed_at(phi, c, off) for c in cells for off in STEPS if not inside(c, off, method.group)}
+        outside = [[near[(c, off)] for off in STEPS if not inside(c, off, method.group)] for c in cells]
         olds = tuple(_own(phi, c) for c in cells)
+        omegas = tuple(omega[index(c)] for c in cells)
         if scale is not None:  # the outside neighbours brought to the group's scale
             # (``tile_scales``); the group's own voxels share its tile's exponent already
             outside = [[stencil.scaled(x, f) for x, f in zip(xs, fs)] for xs, fs in zip(outside, scale[base])]
-        new = form.update(olds, outside, block, tuple(omega[index(c)] for c in cells))
+        new = form.update(olds, outside, block, omegas)
         ok = masks.group[base][colour]
+        if method.inline:
+            alone = _one_by_one(cells, near, olds, masks, method, form, omegas, point, unit)
+            new = [jnp.where(ok, n, a) for n, a in zip(new, alone)]
+            ok = masks.colour[base][colour]
         for c, n, o in zip(cells, new, olds):
             updates[c] = jnp.where(ok, n, o)
     return _replace(phi, updates, form, probe)
+
+
+def _one_by_one(cells, near, olds, masks, method: Method3D, form, omegas, point=None, unit=None):
+    """The free voxels of one class of groups updated one after another in block order, each
+    by the point formula from its neighbours outside the group (``near``) and its group's
+    current values, the fixed ones kept: the inline methods' update of a group that is not
+    all free. ``point``: a held sweep's point factors (``_factor_lists``), which bring each
+    neighbour, in the group or not, to the voxel's own scale."""
+    x = list(olds)
+    for v, c in enumerate(cells):
+        terms = []
+        for off in STEPS:
+            if inside(c, off, method.group):
+                terms.append(x[cells.index(tuple(p + d for p, d in zip(c, off)))])
+            else:
+                terms.append(near[(c, off)])
+        if point is not None:
+            terms = stencil.held_terms(terms, point[c], unit)
+        (new,) = form.update((x[v],), [terms], _blocks.point, (omegas[v],))
+        x[v] = jnp.where(masks.free[index(c)], new, x[v])
+    return x
 
 
 def sweep(phi, masks, method: Method3D, form, omega, scales=None, unit=None, probe=None):
@@ -267,8 +321,10 @@ def framed_sweep(phi, masks, method: Method3D, form, omega, scales=None, unit=No
     change = None
     if method.blocks:
         for colour in (0, 1):
-            phi, c = _group_pass(phi, masks, method, colour, form, omega, group, unit, probe)
+            phi, c = _group_pass(phi, masks, method, colour, form, omega, group, unit, probe, point)
             change = stencil.larger(change, c)
+    if method.inline:
+        return phi if probe is None else (phi, change)
     for cells in (RED, BLACK):
         phi, c = _point_pass(phi, masks.point, cells, form, omega, point, probe, unit)
         change = stencil.larger(change, c)
@@ -379,8 +435,9 @@ def _prepared(occupancy, goal, method: str, form: Formulation, damp_walls: bool)
         om = per_voxel(omega, unit)
         settled = None
         if hasattr(form, "settle"):
-            speed = core.front_speed(True, 2 if meth.blocks else 0)
-            reach, steps = core.front_reach(speed, check_every, 2), core.front_steps(speed, check_every)
+            points = not meth.inline
+            reach = core.front_reach(core.front_speed(points, 2 if meth.blocks else 0), check_every, 2)
+            steps = core.front_steps(points, meth.blocks, check_every)
             settled = core.held_sweeps(lambda m, e: core.tile_align(m, e, unit, masks.free, reach, 3, links, steps),
                                        lambda e: tile_scales(e[0], meth),
                                        lambda e: scales(e, meth),
