@@ -206,7 +206,10 @@ def _return_corridor_3d(n=68):
     return g, (0, 3, 3)
 
 
-def test_the_per_voxel_hold_is_a_loop_of_its_own_handed_over_to(record_loops):
+# "8-blsor-inline" on a grid one layer deep: every cube holds padded walls, so its pass
+# updates every voxel one by one, with each voxel's own held exponent after the handover
+@pytest.mark.parametrize("method", ["sor", "8-blsor-inline"])
+def test_the_per_voxel_hold_is_a_loop_of_its_own_handed_over_to(method, record_loops):
     """As in 2D: the first loop hands the solve over where the tiles stop fitting after the
     front, and the loop with each voxel's own held exponent goes on. N sweeps that way, past
     the handover, equal N extended sweeps with the test every sweep, bit for bit; the field
@@ -215,7 +218,7 @@ def test_the_per_voxel_hold_is_a_loop_of_its_own_handed_over_to(record_loops):
 
     grid, goal = _return_corridor_3d()
     calls = record_loops(_solve, "_compiled_sweeps")
-    sol = voxels.solve(grid, goal, method="sor", formulation="extended")
+    sol = voxels.solve(grid, goal, method=method, formulation="extended")
     (run, k, handed), (cells, k_end, again) = calls
     assert (run, cells) == ("run", "cells") and handed and not again and 0 < k < k_end == int(sol.iterations)
     direct = voxels.solve(grid, goal, method="direct", formulation="extended")
@@ -225,7 +228,7 @@ def test_the_per_voxel_hold_is_a_loop_of_its_own_handed_over_to(record_loops):
     np.testing.assert_allclose(u[reach], np.asarray(direct.potential)[reach], rtol=1e-12, atol=1e-12)
     n = k_end - 8  # past the handover
     assert k < n
-    kw = dict(method="sor", formulation="extended", tol=1e-300, patience=10**6, max_iters=n, throw=False)
+    kw = dict(method=method, formulation="extended", tol=1e-300, patience=10**6, max_iters=n, throw=False)
     calls.clear()
     held = voxels.solve(grid, goal, check_every=8, **kw)
     assert [name for name, _, _ in calls] == ["run", "cells"] and int(held.held_iterations) > 0

@@ -170,7 +170,8 @@ class Masks:
     """Per sub-lattice masks of one problem."""
 
     free: tuple    # free voxels (not occupied, not the goal)
-    point: tuple   # voxels of the point passes: all free voxels, or those of no block group
+    point: tuple   # voxels of the point passes: all free voxels, those of no block group, or
+    #                (the inline methods) none
     group: dict    # base -> (2, tiles) bool: that class's group is all free and of colour 0, 1
     #: base -> (2, tiles) bool: that class's group has colour 0, 1 (the inline methods)
     colour: dict = dataclasses.field(default_factory=dict)
