@@ -226,7 +226,9 @@ def held_factor(e_from, e_to):
     a value at exponent ``e_from`` to the scale of ``e_to`` in a sweep with held exponents
     (``solvers/core.py``). 0 where it is above 2 ** 1023 or below 2 ** -1022. Above: the
     receiving cell holds 0 with no scale (``ZERO_EXPONENT``: a wall, or a free cell no path
-    reaches), so it takes nothing. Below: a term that far below the values it is summed with."""
+    reaches), so it takes nothing; or, between tiles that no two passable cells join
+    (``solvers/stencil.tile_links``), a term across a wall, 0 or read only by a wall's
+    discarded update. Below: a term that far below the values it is summed with."""
     d = e_from - e_to
     return _pow2(jnp.where(d > 1023.0, -2048.0, d))
 
@@ -260,8 +262,9 @@ def share_tile_exponent(mantissas, exponents, smallest, once=None, waiting=None,
     (the weights of a few dozen updates), and at most 2 ** 200 above the largest, ``hi``.
     A tile with no nonzero cell takes E = max(lo, hi - above); and ``fits`` also asks of
     each tile with a waiting cell that E - lo <= below and hi - E <= above, so that what
-    arrives is neither flushed nor out of range at its tile's exponent (and neighbouring
-    tiles' exponents lie well within 2 ** 1022 of each other). A waiting tile with nothing
+    arrives is neither flushed nor out of range at its tile's exponent (and the exponents of
+    neighbouring tiles that passable cells join lie well within 2 ** 1022 of each other;
+    across a wall they may not, and ``held_factor`` gives 0 there). A waiting tile with nothing
     around it keeps E = ``ZERO_EXPONENT``: nothing can arrive there in those sweeps. Without
     ``waiting``, a tile with no nonzero cell has E = ``ZERO_EXPONENT``, whose factors to and
     from real exponents are 0."""

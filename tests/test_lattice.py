@@ -110,6 +110,20 @@ def test_framed_neighbours_are_the_shifts(lead):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
 
 
+@pytest.mark.parametrize("lead", [(), (2,)], ids=["plain", "channels"])
+def test_3d_framed_neighbours_are_the_shifts(lead):
+    rng = np.random.default_rng(7 + len(lead))
+    full = jnp.asarray(rng.normal(size=lead + (6, 8, 10)))
+    subs = _sweeps.split(full)
+    framed = _sweeps.frame(subs)
+    assert framed[0].shape == subs[0].shape[:-3] + tuple(n + 2 for n in subs[0].shape[-3:])
+    for cell, off in itertools.product(_sweeps.CELLS, _sweeps.STEPS + ((0, 0, 0),)):
+        np.testing.assert_array_equal(np.asarray(_sweeps.framed_at(framed, cell, off)),
+                                      np.asarray(_sweeps.at(subs, cell, off)))
+    for x, y in zip(_sweeps.unframe(framed), subs):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
 def test_reframe_keeps_the_frame_and_replaces_the_inside():
     rng = np.random.default_rng(5)
     framed = lattice.frame(lattice.split(jnp.asarray(padded_grid(rng, (8, 8)))))[3]

@@ -3,7 +3,11 @@ run-time unit gives the same values, bit for bit, as the sweep without it: the 2
 squares and the cubes (whose formulas compute terms once) in the formulations whose block
 inputs differ (linear values, exp-shifted values, held exponents' scaled mantissas), the 2D
 pairs in one form, on random maps whose groups touch walls and the goal.
-(The unit changes how XLA splits the sweep into kernels, never what a cell holds.)"""
+(The unit changes how XLA splits the sweep into kernels, never what a cell holds.)
+
+On the CPU the passes run in one kernel each and the sweeps leave the unit out
+(``stencil.packs_passes``); the sweeps here are those of a backend that does not pack them,
+where the unit is used."""
 
 import functools
 
@@ -19,6 +23,13 @@ from hpf_jax.voxels import _sweeps
 import reference as ref
 
 SWEEPS = 6
+
+
+@pytest.fixture(autouse=True)
+def unpacked(monkeypatch):
+    """The sweeps as on a backend whose passes are not packed into one kernel: there the unit
+    is used (on the CPU it is not)."""
+    monkeypatch.setattr(stencil, "packs_passes", lambda: False)  # read when a sweep is traced
 
 
 def test_computed_once_is_exact_and_not_folded():
@@ -86,7 +97,8 @@ def _sweeps_3d(grid, goal, start, method, form, unit):
     return _run_3d(phi, ~(occupied | goal_mask), jnp.float64(1.7), method=method, form=form, unit=unit)
 
 
-@pytest.mark.parametrize("method, form", [("4-blsor", "flipped"), ("8-blsor", "flipped"), ("8-blsor", "extended")])
+@pytest.mark.parametrize("method, form", [("4-blsor", "flipped"), ("8-blsor", "flipped"), ("8-blsor", "extended"),
+                                          ("8-blsor-inline", "extended")])
 def test_3d_block_sweeps_unchanged(method, form):
     f = get_formulation(form)
     for seed in range(2):

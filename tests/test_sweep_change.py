@@ -43,7 +43,7 @@ def _three_ways(phi, free, goal, probe, *, method, form, dim):
 # The extended form (whose solver loop measures its sweeps this way) for every kind of pass;
 # a linear form for the paper's block method, whose cells are split between two passes.
 CASES = [(2, m, "extended") for m in ("sor", "4-blsor", "2-blsor", "4-blsor-full", "2-blsor-full")] + [
-    (3, "sor", "extended"), (3, "8-blsor", "extended"), (2, "4-blsor", "paper")]
+    (3, "sor", "extended"), (3, "8-blsor", "extended"), (3, "4-blsor-inline", "extended"), (2, "4-blsor", "paper")]
 
 
 @pytest.mark.parametrize("dim, method, form_name", CASES)

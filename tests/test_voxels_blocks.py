@@ -141,6 +141,20 @@ def test_block_sweeps_are_block_gauss_seidel(method):
         np.testing.assert_allclose(np.asarray(sol.potential), want, rtol=1e-14, atol=0)
 
 
+@pytest.mark.parametrize("method", INLINE[1:])
+def test_inline_sweeps_on_odd_sizes(method):
+    """On odd sizes the last groups reach past the grid into the padding (walls there): the
+    inline methods update their free voxels one by one as block Gauss-Seidel in numpy does."""
+    rng = np.random.default_rng(23)
+    for _ in range(2):
+        grid, goal = random_grid(rng, (3, 5, 7), density=0.1)
+        want = block_gauss_seidel(grid, goal, SIZES[method], 8, inline=True)
+        sol = voxels.solve(grid, goal, method=method, formulation="flipped", omega=1.0, tol=1e-15, max_iters=8,
+                           throw=False)
+        assert int(sol.iterations) == 8 and np.count_nonzero(want) > 0.5 * (~grid).sum()
+        np.testing.assert_allclose(np.asarray(sol.potential), want, rtol=1e-14, atol=0)
+
+
 @pytest.mark.parametrize("method", ("gs", "sor") + BLOCKS + INLINE[1:])  # "gs" is "sor" at omega 1: one loop
 @pytest.mark.parametrize("formulation", ["log", "extended"])
 def test_complete_forms_by_sweeps_equal_spsolve(method, formulation):
@@ -170,9 +184,10 @@ def test_extended_is_flipped_bit_for_bit():
 @pytest.mark.parametrize("method", ["sor", "8-blsor", "4-blsor-inline"])
 def test_held_exponents_give_the_extended_sweeps_beyond_float64(method):
     """The loop holds the extended form's exponents for stretches of sweeps, one per tile where
-    the values fit and each voxel's own after the front elsewhere (as in 2D): on a maze whose
-    field falls far below float64's range, N sweeps that way equal N extended sweeps with the
-    test every sweep (which never holds them), bit for bit."""
+    the values fit, each voxel's own after the front elsewhere (as in 2D; which of the two ran
+    here is not asserted: the corridor below hands over to the second for sure): on a maze
+    whose field falls far below float64's range, N sweeps that way equal N extended sweeps
+    with the test every sweep (which never holds them), bit for bit."""
     grid = worlds.maze(15, 15, 15, seed=1)
     goal = tuple(int(v) for v in np.argwhere(~grid)[0])
     # the last arrival comes near sweep 262 (sor), convergence near 325

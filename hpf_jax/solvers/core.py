@@ -76,7 +76,7 @@ HELD_FLOOR = 2.0 ** -960
 TILE_RANGE = HELD_FLOOR * 2.0 ** 64
 #: ... and, around a tile with free cells still at 0 (``formulations.share_tile_exponent``),
 #: where its exponent lies at most ``FRONT_RANGE[0]`` above the smallest of the tiles that
-#: values can come from in one stretch (``front_reach``) and at most ``FRONT_RANGE[1]`` below
+#: values can come from in one stretch (``front_bounds``) and at most ``FRONT_RANGE[1]`` below
 #: the largest: what arrives, at least 2 ** -200 of the smallest (the weights of a few dozen
 #: updates) and at most 2 ** 200 above the largest, is then above ``TILE_RANGE`` and below
 #: 2 ** 1000 at its tile's exponent.
@@ -637,7 +637,8 @@ def loop(state: Carry, sweep, tol, patience, limit, *, form: Formulation, check_
 #
 # The front of nonzero values moves under held exponents too: a tile it has not reached
 # takes the smallest exponent of the tiles around it that values can come from in one
-# stretch (``front_reach``), so what arrives is far inside the range (``FRONT_RANGE``).
+# stretch (``front_bounds``: within a box, and along paths between tiles that passable
+# cells join), so what arrives is far inside the range (``FRONT_RANGE``).
 #
 # That range is the limit: a tile whose values lie more than about 2 ** 896 apart
 # (``TILE_RANGE``: beside a thin wall whose other side is reached a long way round) cannot
@@ -671,6 +672,8 @@ def tile_align(mantissas, exponents, unit=None, free=None, reach=0, ndim=2, link
     ``links`` (``stencil.tile_links`` of the cells values pass through, or None) with
     ``steps`` (``front_steps``): those tiles are also only the ones that paths between linked
     tiles join (``front_bounds``)."""
+    if links is not None and steps < 1:
+        raise ValueError(f"tile links need the steps values can take in a stretch (front_steps), not {steps}")
     once = None if unit is None else functools.partial(stencil.computed_once, unit=unit)
     waiting = bounds = None
     if free is not None:
@@ -699,9 +702,9 @@ def front_bounds(reach, ndim, links=None, steps=0):
         hi = stencil.around(high, jnp.maximum, ZERO_EXPONENT, reach=reach, ndim=ndim)
         if links is None:
             return lo, hi
-        plo, phi = stencil.along_links((low, high), (jnp.minimum, jnp.maximum), (jnp.inf, ZERO_EXPONENT),
-                                       links=links, steps=steps, active=active)
-        return jnp.maximum(lo, plo), jnp.minimum(hi, phi)
+        path_lo, path_hi = stencil.along_links((low, high), (jnp.minimum, jnp.maximum), (jnp.inf, ZERO_EXPONENT),
+                                               links=links, steps=steps, active=active)
+        return jnp.maximum(lo, path_lo), jnp.minimum(hi, path_hi)
 
     return bounds
 

@@ -308,7 +308,8 @@ def moved(x, s, axis, fill):
 
 def tile_links(passable, tile, ndim):
     """Which tiles of side ``tile`` values can pass between: {(axis, s): bool tile array},
-    True at a tile whose neighbour one tile along ``axis`` (0 .. ndim - 1), the ``s`` way,
+    True at a tile whose neighbour one tile along ``axis`` (0 .. ndim - 1 of the last ``ndim``
+    axes), the ``s`` way,
     holds a passable cell face to face with a passable cell of its own. ``passable``: the
     tile**ndim sub-lattices (cell order row-major, as ``lattice.split`` and
     ``voxels._sweeps.split`` number them) of the cells values pass through."""
@@ -316,10 +317,10 @@ def tile_links(passable, tile, ndim):
     links = {}
     for axis in range(ndim):
         across = [passable[cells.index(c)] & moved(passable[cells.index(c[:axis] + (0,) + c[axis + 1:])], 1,
-                                                     axis, False)
+                                                     axis - ndim, False)
                   for c in cells if c[axis] == tile - 1]
         links[(axis, 1)] = functools.reduce(jnp.logical_or, across)
-        links[(axis, -1)] = moved(links[(axis, 1)], -1, axis, False)
+        links[(axis, -1)] = moved(links[(axis, 1)], -1, axis - ndim, False)
     return links
 
 
@@ -331,6 +332,7 @@ def along_links(xs, ops, fills, *, links, steps, active=True):
     A path through passable cells that crosses at most ``steps`` tile faces (each between
     linked tiles) joins tiles among these (a tile's own cells count)."""
     fills = [jnp.asarray(f, x.dtype) for x, f in zip(xs, fills)]
+    ndim = len(links) // 2  # the tile arrays' last axes, as ``tile_links`` counts them
 
     def step(c):
         i, ys = c
@@ -338,7 +340,7 @@ def along_links(xs, ops, fills, *, links, steps, active=True):
         for y, op, fill in zip(ys, ops, fills):
             out = y
             for (axis, s), link in links.items():
-                out = op(out, jnp.where(link, moved(y, s, axis, fill), fill))
+                out = op(out, jnp.where(link, moved(y, s, axis - ndim, fill), fill))
             outs.append(out)
         return i + 1, tuple(outs)
 

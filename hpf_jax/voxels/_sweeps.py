@@ -24,9 +24,10 @@ Passes, each from the current values (exact Gauss-Seidel order) and then written
   "8-blsor-inline") have no point pass: a colour's pass also updates the free voxels of its
   groups that are not all free, one after another in block order, each by the point formula
   from its group's current values (``_one_by_one``). Groups of one colour never touch, so
-  that is Gauss-Seidel order still, with the ungrouped voxels ordered by their groups;
-  it converges as the paper's algorithm does (SOR on a symmetric positive definite system,
-  any order, 0 < omega < 2). Each group pass then computes that update beside the block
+  that is Gauss-Seidel order still, with the ungrouped voxels ordered by their groups:
+  block SOR on a symmetric positive definite system, which converges for any order at a
+  uniform 0 < omega < 2 (with omega 1 beside walls, ``damp_walls``, observed, not proved,
+  as for the paper's algorithm). Each group pass computes that update beside the block
   solve for every group and keeps one: more arithmetic, two passes fewer.
   A group pass computes every group of the sub-lattices it touches and keeps those of its
   colour by a mask: half its arithmetic is thrown away (the point pass throws none), the
@@ -353,7 +354,7 @@ def uniform_omega(omega, shape, unit):
 
 
 def align(mantissas, exponents, method: Method3D, masks: Masks):
-    """The held state with the voxels of every all-free group (those a group pass updates)
+    """The held state with the voxels of every all-free group (those a group pass solves as a block)
     at the group's largest exponent, as in 2D (``solvers/methods.align``)."""
     if not method.blocks:
         return mantissas, exponents
@@ -395,7 +396,8 @@ def tile_scales(ref, method: Method3D):
 def _factor_lists(factor, method: Method3D):
     """(group, point) of ``scales`` and ``tile_scales``, from ``factor(cell, off, own)``: the
     factor (or None) that brings the neighbour at ``off`` of sub-lattice ``cell`` to the
-    scale of voxel ``own`` (a group's first voxel in a group pass, the voxel in a point pass)."""
+    scale of voxel ``own`` (a group's first voxel in a group pass, the voxel in a point pass
+    and in an inline method's voxel-by-voxel update, ``_one_by_one``)."""
     group = None
     if method.blocks:
         group = {}
