@@ -299,29 +299,26 @@ def bfs_host(free, goal):
     return np.where(np.isfinite(dist), dist, -1).astype(np.int32).reshape(free.shape)
 
 
-def moved(x, s, axis, fill):
-    """``y[i] = x[i + s]`` along ``axis`` for s = -1 or +1, ``fill`` where that falls outside."""
-    pads = [(0, 0, 0)] * x.ndim
-    pads[axis] = (-1, 1, 0) if s == 1 else (1, -1, 0)
-    return jax.lax.pad(x, jnp.asarray(fill, x.dtype), pads)
-
-
 def tile_links(passable, tile, ndim):
     """Which tiles of side ``tile`` values can pass between: {(axis, s): bool tile array},
-    True at a tile whose neighbour one tile along ``axis`` (0 .. ndim - 1 of the last ``ndim``
-    axes), the ``s`` way,
-    holds a passable cell face to face with a passable cell of its own. ``passable``: the
-    tile**ndim sub-lattices (cell order row-major, as ``lattice.split`` and
-    ``voxels._sweeps.split`` number them) of the cells values pass through."""
+    True at a tile whose neighbour one tile along ``axis``, the ``s`` way, holds a passable
+    cell face to face with a passable cell of its own. ``passable``: the tile**ndim
+    sub-lattices (cell order row-major, as ``lattice.split`` and ``voxels._sweeps.split``
+    number them) of the cells values pass through, each of ``ndim`` axes (a batch goes
+    through ``jax.vmap``)."""
     cells = list(itertools.product(range(tile), repeat=ndim))
     links = {}
     for axis in range(ndim):
-        across = [passable[cells.index(c)] & moved(passable[cells.index(c[:axis] + (0,) + c[axis + 1:])], 1,
-                                                     axis - ndim, False)
+        up = _unit_step(axis, 1, ndim)
+        across = [passable[cells.index(c)] & shift(passable[cells.index(c[:axis] + (0,) + c[axis + 1:])], up, False)
                   for c in cells if c[axis] == tile - 1]
         links[(axis, 1)] = functools.reduce(jnp.logical_or, across)
-        links[(axis, -1)] = moved(links[(axis, 1)], -1, axis - ndim, False)
+        links[(axis, -1)] = shift(links[(axis, 1)], _unit_step(axis, -1, ndim), False)
     return links
+
+
+def _unit_step(axis, s, ndim):
+    return tuple(s if a == axis else 0 for a in range(ndim))
 
 
 def along_links(xs, ops, fills, *, links, steps, active=True):
@@ -332,7 +329,7 @@ def along_links(xs, ops, fills, *, links, steps, active=True):
     A path through passable cells that crosses at most ``steps`` tile faces (each between
     linked tiles) joins tiles among these (a tile's own cells count)."""
     fills = [jnp.asarray(f, x.dtype) for x, f in zip(xs, fills)]
-    ndim = len(links) // 2  # the tile arrays' last axes, as ``tile_links`` counts them
+    ndim = len(links) // 2  # the tile arrays' axes, as ``tile_links`` counts them
 
     def step(c):
         i, ys = c
@@ -340,7 +337,7 @@ def along_links(xs, ops, fills, *, links, steps, active=True):
         for y, op, fill in zip(ys, ops, fills):
             out = y
             for (axis, s), link in links.items():
-                out = op(out, jnp.where(link, moved(y, s, axis - ndim, fill), fill))
+                out = op(out, jnp.where(link, shift(y, _unit_step(axis, s, ndim), fill), fill))
             outs.append(out)
         return i + 1, tuple(outs)
 
