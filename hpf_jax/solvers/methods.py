@@ -46,7 +46,7 @@ import jax.numpy as jnp
 
 from ..formulations import held_factor, share_exponent
 from . import blocks, lattice, stencil
-from .lattice import CELLS, T, at, replace
+from .lattice import CELLS, T, at
 from .table import Method
 
 
@@ -148,14 +148,8 @@ def _own(phi, a, b):
 
 def _replaced(phi, updates, form, probe):
     """(the framed phi with ``updates`` ({(a, b): new inside}) in place, the change of the
-    cells they rewrote where ``probe`` asks for it: ``stencil.pass_change``). On the CPU the
-    pass's outputs are computed by one kernel (``stencil.in_one_kernel``)."""
-    olds = [_own(phi, a, b) for a, b in updates]
-    change = stencil.pass_change(form, probe, olds, list(updates.values()))
-    framed = [lattice.reframe(phi[a * T + b], x) for (a, b), x in updates.items()]
-    if stencil.packs_passes():
-        framed = stencil.in_one_kernel(framed)
-    return replace(phi, dict(zip(updates, framed))), change
+    cells they rewrote where ``probe`` asks for it: ``stencil.rewritten``)."""
+    return stencil.rewritten(phi, {a * T + b: x for (a, b), x in updates.items()}, form, probe, 2)
 
 
 def _point_pass(phi, mask, cells, form, omega, scale=None, probe=None, unit=None):
@@ -382,10 +376,5 @@ def damped_omega(open_, omega):
 
 def uniform_omega(omega, shape, unit):
     """The relaxation of every cell, ``omega``, for each of the 16 sub-lattices (of ``shape``):
-    the scalar itself, or where the passes run in one kernel each (``stencil.packs_passes``)
-    one array of it, written to memory once (``stencil.computed_once``). Why: LLVM left a
-    pass's kernel unvectorised where it read omega as a scalar (measured, 2-2.4x the time
-    of the same kernel reading an array)."""
-    if not stencil.packs_passes():
-        return (omega,) * len(CELLS)
-    return (stencil.computed_once(jnp.full(shape, omega, jnp.float64), unit),) * len(CELLS)
+    ``stencil.uniform_omega``."""
+    return stencil.uniform_omega(omega, shape, unit, len(CELLS))

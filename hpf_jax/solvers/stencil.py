@@ -205,6 +205,33 @@ def reframed(old, inside, ndim):
     return jnp.where(interior, grown, old)
 
 
+def rewritten(phi, updates, form, probe, ndim):
+    """(the framed sub-lattices ``phi`` with ``updates`` ({index: new inside}) in place, the
+    change of the cells they rewrote where ``probe`` asks for it: ``pass_change``): the end of
+    every 2D and 3D pass. The frames are kept (``reframed``), and on the CPU the pass's
+    outputs are computed by one kernel (``in_one_kernel``)."""
+    olds = [unframed(phi[i], ndim) for i in updates]
+    change = pass_change(form, probe, olds, list(updates.values()))
+    framed = [reframed(phi[i], x, ndim) for i, x in updates.items()]
+    if packs_passes():
+        framed = in_one_kernel(framed)
+    out = list(phi)
+    for i, x in zip(updates, framed):
+        out[i] = x
+    return tuple(out), change
+
+
+def uniform_omega(omega, shape, unit, count):
+    """The relaxation of every cell, ``omega``, for each of ``count`` sub-lattices (of
+    ``shape``): the scalar itself, or where the passes run in one kernel each
+    (``packs_passes``) one array of it, written to memory once (``computed_once``). Why:
+    LLVM left a pass's kernel unvectorised where it read omega as a scalar (measured, 2-2.4x
+    the time of the same kernel reading an array)."""
+    if not packs_passes():
+        return (omega,) * count
+    return (computed_once(jnp.full(shape, omega, jnp.float64), unit),) * count
+
+
 def packs_passes() -> bool:
     """Whether a pass's outputs go through ``in_one_kernel``: on the CPU backend, whose
     compiler fuses each output of a pass into a kernel of its own (GPU compilers fuse

@@ -226,17 +226,8 @@ def _own(phi, cell):
 
 def _replace(phi, updates, form, probe):
     """(the framed phi with ``updates`` ({cell: new inside}) in place, the change of the
-    voxels they rewrote where ``probe`` asks for it: ``stencil.pass_change``). On the CPU the
-    pass's outputs are computed by one kernel (``stencil.in_one_kernel``)."""
-    olds = [_own(phi, cell) for cell in updates]
-    change = stencil.pass_change(form, probe, olds, list(updates.values()))
-    framed = [stencil.reframed(phi[index(cell)], x, 3) for cell, x in updates.items()]
-    if stencil.packs_passes():
-        framed = stencil.in_one_kernel(framed)
-    out = list(phi)
-    for cell, x in zip(updates, framed):
-        out[index(cell)] = x
-    return tuple(out), change
+    voxels they rewrote where ``probe`` asks for it: ``stencil.rewritten``)."""
+    return stencil.rewritten(phi, {index(cell): x for cell, x in updates.items()}, form, probe, 3)
 
 
 def _point_pass(phi, mask, cells, form, omega, scale=None, probe=None, unit=None):
@@ -340,15 +331,6 @@ def sweeps(step):
     return lattice.Framed(step, frame, unframe)
 
 
-def uniform_omega(omega, shape, unit):
-    """Every voxel's relaxation, ``omega``, for each of the 8 sub-lattices (of ``shape``), as
-    in 2D (``solvers.methods.uniform_omega``): one array where the passes run in one kernel
-    each."""
-    if not stencil.packs_passes():
-        return (omega,) * len(CELLS)
-    return (stencil.computed_once(jnp.full(shape, omega, jnp.float64), unit),) * len(CELLS)
-
-
 # ------------------------------------------------------------------ held exponents
 # (the extended formulation's cheap sweeps, ``core.held_sweeps``, as in 2D)
 
@@ -431,7 +413,7 @@ def _prepared(occupancy, goal, method: str, form: Formulation, damp_walls: bool)
     def per_voxel(omega, unit):
         if damp_walls:
             return tuple(jnp.where(n, 1.0, omega) for n in near_fixed)
-        return uniform_omega(omega, masks.free[0].shape, unit)
+        return stencil.uniform_omega(omega, masks.free[0].shape, unit, len(CELLS))
 
     def run_at(state, omega, give_up, tol, patience, max_iters, check_every, tail=True, hold="any"):
         unit = stencil.unit_of(jnp.asarray(omega, jnp.float64))
